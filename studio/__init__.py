@@ -1,0 +1,1 @@
+"""The application shell (main window hosting the pages) and the ``touche`` command line."""

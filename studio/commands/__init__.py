@@ -1,0 +1,1 @@
+"""One module per ``touche`` subcommand; each exposes ``register(subparsers)``."""

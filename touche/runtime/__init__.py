@@ -1,0 +1,1 @@
+"""touche/runtime."""

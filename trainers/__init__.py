@@ -1,0 +1,1 @@
+"""Trainers: PyTorch models, the shared training loop, evaluation, plots and export."""
