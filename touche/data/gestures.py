@@ -58,6 +58,48 @@ def labels_from_segments(n_frames: int, segments: np.ndarray) -> tuple[np.ndarra
     return label, progress
 
 
+PROGRESS_EDITED_ATTR = "progress_edited"  # stream attribute: progress was hand-edited (SCHEMA.md)
+
+
+def progress_problem(progress: np.ndarray, segments: np.ndarray, edited: bool = False) -> str | None:
+    """Why ``progress`` breaks schema v1 for ``segments``, or ``None``.
+
+    By default progress must rise linearly over each segment (:func:`labels_from_segments`).
+    A stream whose ``progress_edited`` attribute is true may hold a hand-edited curve instead:
+    inside each segment non-decreasing from 0 at ``start`` to 1 at ``stop - 1``, 0 outside.
+    """
+    progress = np.asarray(progress, dtype=np.float64).reshape(-1)
+    n = progress.shape[0]
+    _, linear = labels_from_segments(n, segments)
+    if np.allclose(progress, linear, atol=1e-5):
+        return None
+    if not edited:
+        return "progress does not rise linearly from 0 to 1 over each segment"
+    tol = 1e-5
+    edges = np.zeros(n + 1, dtype=np.int64)
+    is_start = np.zeros(n, dtype=bool)
+    for seg in segments:
+        a, z = int(seg["start"]), int(seg["stop"])
+        edges[a] += 1
+        edges[z] -= 1
+        is_start[a] = True
+    inside = np.cumsum(edges[:-1]) > 0
+    if np.any(np.abs(progress[~inside]) > tol):
+        return "progress is not 0 outside the segments"
+    if np.any(progress < -tol) or np.any(progress > 1 + tol):
+        return "progress leaves the range 0..1"
+    rising = inside[1:] & ~is_start[1:]
+    if np.any(np.diff(progress)[rising] < -tol):
+        return "hand-edited progress decreases inside a segment"
+    start, stop = segments["start"].astype(np.int64), segments["stop"].astype(np.int64)
+    if np.any(np.abs(progress[stop - 1] - 1.0) > tol):
+        return "hand-edited progress does not reach 1 at the end of a segment"
+    longer = stop - start > 1
+    if np.any(np.abs(progress[start[longer]]) > tol):
+        return "hand-edited progress does not start at 0"
+    return None
+
+
 def segments_from_button(button: np.ndarray) -> list[tuple[int, int]]:
     """(start, stop) frame ranges where ``button`` is held (stop exclusive)."""
     b = np.concatenate([[False], np.asarray(button, dtype=bool), [False]])
@@ -218,9 +260,10 @@ class GestureStream:
         if seg:
             out.append(seg)
         else:
-            label, progress = labels_from_segments(self.n_frames, self.segments)
+            label, _ = labels_from_segments(self.n_frames, self.segments)
             if not np.array_equal(label, self.label):
                 out.append("label does not follow the segment table")
-            if not np.allclose(progress, self.progress, atol=1e-5):
-                out.append("progress does not rise linearly over each segment")
+            problem = progress_problem(self.progress, self.segments, bool(self.attrs.get(PROGRESS_EDITED_ATTR)))
+            if problem:
+                out.append(problem)
         return out
