@@ -745,14 +745,17 @@ def assign_fractions(keys: list[str], fractions: dict[str, float]) -> dict[str, 
     splits = list(fractions)
     total = sum(fractions.values())
     n = len(keys)
-    counts = [int(round(n * fractions[s] / total)) for s in splits]
+    exact = [n * fractions[s] / total for s in splits]
+    counts = [int(np.floor(x)) for x in exact]
+    # largest remainder; ties go to the earlier split (train first)
+    for i in sorted(range(len(splits)), key=lambda i: (-(exact[i] - counts[i]), i))[: n - sum(counts)]:
+        counts[i] += 1
     if n >= len(splits):
         for i in range(len(splits)):
             if counts[i] == 0:
                 j = int(np.argmax(counts))
                 counts[j] -= 1
                 counts[i] = 1
-    counts[0] += n - sum(counts)
     out, i = {}, 0
     for s, c in zip(splits, counts):
         out[s] = keys[i : i + c]
