@@ -631,6 +631,18 @@ class Dataset:
         Default fractions: gestures train 0.70 / val 0.15 / test 0.15 (the paper's 70 % for
         training), mocap train 0.8 / test 0.2.
         """
+        result = self.propose_splits(fractions, seed=seed)
+        for split, names in result.items():
+            self.set_split(split, names)
+        return result
+
+    def propose_splits(
+        self,
+        fractions: dict[str, float] | None = None,
+        *,
+        seed: int = 0,
+    ) -> dict[str, list[str]]:
+        """The splits :meth:`make_splits` would write, without writing them (read-only files)."""
         if fractions is None:
             fractions = {"train": 0.7, "val": 0.15, "test": 0.15} if self.kind == "gestures" else {"train": 0.8, "test": 0.2}
         groups: dict[str, list[str]] = {}
@@ -642,10 +654,7 @@ class Dataset:
         order = np.random.default_rng(seed).permutation(len(keys))
         keys = [keys[i] for i in order]
         out = assign_fractions(keys, fractions)
-        result = {split: sorted(n for k in ks for n in groups[k]) for split, ks in out.items()}
-        for split, names in result.items():
-            self.set_split(split, names)
-        return result
+        return {split: sorted(n for k in ks for n in groups[k]) for split, ks in out.items()}
 
     # --- summary -------------------------------------------------------------------------
     def summary(self) -> dict[str, Any]:

@@ -1,0 +1,158 @@
+"""Gesture features: both hands in the smoothed head frame (the paper's "point of view").
+
+The one definition that training, evaluation and the runtime share. Per frame, 14 floats:
+
+    left  x y z qx qy qz qw | right x y z qx qy qz qw
+
+each hand's pose expressed in a yaw-only reference frame that follows the head with
+exponential smoothing (:func:`touche.geometry.head_reference_frames`), quaternions (x, y, z, w)
+with their sign kept continuous along the stream (the first frame takes w >= 0).
+:func:`stream_features` computes a whole stream at once; :class:`GestureFeatureStream` computes
+the same numbers one frame at a time (the streaming twin, tested equal).
+
+Normalisation (:class:`FeatureNormalizer`) is fitted on the training streams and stored with the
+model, so the runtime applies exactly what training saw.
+
+Targets (:func:`frame_targets`): per-frame class (``IGNORE`` inside segments flagged BAD, REDO or
+INCOMPLETE: those frames are neither a gesture nor "none") and progress.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+from touche import ToucheError
+from touche.data import GestureStream, SegmentFlag
+from touche.geometry import (
+    HeadFrameSmoother,
+    continuous_quaternions,
+    head_reference_frames,
+    relative_pose,
+    smoothing_alpha,
+)
+
+FEATURE_NAMES = tuple(f"{hand}.{c}" for hand in ("left", "right") for c in ("x", "y", "z", "qx", "qy", "qz", "qw"))
+N_FEATURES = len(FEATURE_NAMES)
+IGNORE = -1  # target class of frames the losses and metrics skip
+DEFAULT_SKIP_FLAGS = int(SegmentFlag.BAD | SegmentFlag.REDO | SegmentFlag.INCOMPLETE)
+
+
+@dataclass(frozen=True)
+class FeatureSpec:
+    """How features are computed; stored in every model bundle."""
+
+    fps: float = 90.0
+    head_time_constant_s: float = 0.5  # exponential smoothing of the head reference frame
+
+    @property
+    def alpha(self) -> float:
+        return smoothing_alpha(self.head_time_constant_s, self.fps)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {**asdict(self), "names": list(FEATURE_NAMES)}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> FeatureSpec:
+        names = d.get("names")
+        if names is not None and tuple(names) != FEATURE_NAMES:
+            raise ToucheError(f"model features {names} differ from this version's {list(FEATURE_NAMES)}")
+        return cls(fps=float(d["fps"]), head_time_constant_s=float(d["head_time_constant_s"]))
+
+
+def _canonical_start(q: np.ndarray) -> np.ndarray:
+    """Continuous signs along axis 0, the first quaternion with w >= 0."""
+    q = np.array(q, dtype=np.float64)
+    if len(q) and q[0, 3] < 0:
+        q[0] = -q[0]
+    return continuous_quaternions(q)
+
+
+def hand_features(head: np.ndarray, left: np.ndarray, right: np.ndarray, spec: FeatureSpec) -> np.ndarray:
+    """(N, 14) float64 features of (N, 7) head, left and right poses."""
+    head = np.asarray(head, dtype=np.float64)
+    ref = head_reference_frames(head, spec.alpha)
+    parts = []
+    for hand in (left, right):
+        rel = relative_pose(ref, np.asarray(hand, dtype=np.float64)).reshape(-1, 7)
+        parts += [rel[:, :3], _canonical_start(rel[:, 3:])]
+    return np.concatenate(parts, axis=1) if len(head) else np.zeros((0, N_FEATURES))
+
+
+def stream_features(stream: GestureStream, spec: FeatureSpec) -> np.ndarray:
+    """(N, 14) float32 features of a stream (its own fps must match the spec's)."""
+    if abs(stream.fps - spec.fps) > 1e-6:
+        raise ToucheError(f"stream {stream.name!r} is sampled at {stream.fps:g} fps; the features expect {spec.fps:g} fps")
+    return hand_features(stream.head, stream.left, stream.right, spec).astype(np.float32)
+
+
+class GestureFeatureStream:
+    """Streaming twin of :func:`hand_features`: one frame in, 14 features out."""
+
+    def __init__(self, spec: FeatureSpec) -> None:
+        self.spec = spec
+        self._smoother = HeadFrameSmoother(spec.alpha)
+        self.reset()
+
+    def reset(self) -> None:
+        self._smoother.reset()
+        self._last_q: list[np.ndarray | None] = [None, None]
+
+    def update(self, head: np.ndarray, left: np.ndarray, right: np.ndarray) -> np.ndarray:
+        ref = self._smoother.update(np.asarray(head, dtype=np.float64))
+        rel = relative_pose(ref[None], np.stack([left, right]).astype(np.float64))  # (2, 7)
+        out = np.empty(N_FEATURES)
+        for i in range(2):
+            q = rel[i, 3:]
+            last = self._last_q[i]
+            if (last is None and q[3] < 0) or (last is not None and float(q @ last) < 0):
+                q = -q
+            self._last_q[i] = q
+            out[7 * i : 7 * i + 3] = rel[i, :3]
+            out[7 * i + 3 : 7 * i + 7] = q
+        return out
+
+
+@dataclass(frozen=True)
+class FeatureNormalizer:
+    """Per-feature ``(x - mean) / std``, fitted on training frames and stored with the model."""
+
+    mean: np.ndarray
+    std: np.ndarray
+
+    @classmethod
+    def fit(cls, features: list[np.ndarray], min_std: float = 1e-3) -> FeatureNormalizer:
+        x = np.concatenate([np.asarray(f, dtype=np.float64) for f in features], axis=0)
+        if len(x) == 0:
+            raise ToucheError("cannot fit feature normalisation on no frames")
+        return cls(mean=x.mean(axis=0), std=np.maximum(x.std(axis=0), min_std))
+
+    def apply(self, x: np.ndarray) -> np.ndarray:
+        return (np.asarray(x) - self.mean) / self.std
+
+    def to_dict(self) -> dict[str, list[float]]:
+        return {"mean": [float(v) for v in self.mean], "std": [float(v) for v in self.std]}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> FeatureNormalizer:
+        mean, std = np.asarray(d["mean"], dtype=np.float64), np.asarray(d["std"], dtype=np.float64)
+        if mean.shape != (N_FEATURES,) or std.shape != (N_FEATURES,) or np.any(std <= 0):
+            raise ToucheError(f"feature normalisation must hold {N_FEATURES} means and positive stds")
+        return cls(mean=mean, std=std)
+
+
+def frame_targets(stream: GestureStream, skip_flags: int = DEFAULT_SKIP_FLAGS) -> tuple[np.ndarray, np.ndarray]:
+    """Per-frame class (int64, ``IGNORE`` inside skipped segments) and progress (float32)."""
+    y = stream.label.astype(np.int64).copy()
+    for seg in stream.segments:
+        if int(seg["flags"]) & skip_flags:
+            y[int(seg["start"]) : int(seg["stop"])] = IGNORE
+    return y, stream.progress.astype(np.float32)
+
+
+def kept_segments(stream: GestureStream, skip_flags: int = DEFAULT_SKIP_FLAGS) -> np.ndarray:
+    """The segments not flagged with any of ``skip_flags``."""
+    seg = stream.segments
+    return seg[(seg["flags"].astype(np.int64) & skip_flags) == 0]

@@ -1,0 +1,326 @@
+"""The streaming gesture recogniser, in numpy: one frame in, class, progress and events out.
+
+The network is the paper's causal 1-D convolution (``trainers/gesture.py`` trains it). Here it
+runs without torch from a model bundle (``gesture.safetensors`` + ``gesture.json``):
+
+- :class:`ConvNet` holds the weights and runs a whole sequence at once (``forward``);
+- :class:`StreamingConvNet` runs the same maths one frame at a time. Each layer keeps a ring
+  buffer of its last ``(kernel - 1) * dilation + 1`` inputs, so a frame costs one small
+  matrix-vector product per layer, never a recomputation of the 16-frame window. The buffers
+  start at zero, which is exactly the causal zero padding of the batch model;
+- :class:`EventDetector` turns per-frame predictions into the paper's events: a gesture
+  *begins* when it is detected with progress under 50 % and *ends* when its progress passes
+  50 %;
+- :class:`GestureRecognizer` chains features (``touche.features.gesture``), network and events.
+
+Shapes: T frames, F features (14), C channels, K taps, L classes (9).
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from touche import ToucheError
+from touche.data import CLASSES, GestureStream
+from touche.features.gesture import (
+    N_FEATURES,
+    FeatureNormalizer,
+    FeatureSpec,
+    GestureFeatureStream,
+    stream_features,
+)
+from touche.runtime.bundle import BundleError, load_model
+
+MODEL_NAME = "gesture"
+
+
+# --- the network --------------------------------------------------------------------------
+@dataclass(frozen=True)
+class ConvLayer:
+    weight: np.ndarray  # (C_out, C_in, K), as torch's Conv1d stores it
+    bias: np.ndarray  # (C_out,)
+    dilation: int
+
+    @property
+    def span(self) -> int:
+        return (self.weight.shape[2] - 1) * self.dilation + 1
+
+
+class ConvNet:
+    """Causal dilated 1-D convolutions with ReLU, then a class head and a progress head."""
+
+    def __init__(
+        self,
+        layers: list[ConvLayer],
+        class_w: np.ndarray,
+        class_b: np.ndarray,
+        progress_w: np.ndarray,
+        progress_b: np.ndarray,
+        normalizer: FeatureNormalizer,
+    ) -> None:
+        self.layers = layers
+        self.class_w, self.class_b = class_w, class_b  # (L, C), (L,)
+        self.progress_w, self.progress_b = progress_w.reshape(-1), float(np.ravel(progress_b)[0])  # (C,), scalar
+        self.normalizer = normalizer
+        c_in = N_FEATURES
+        for i, layer in enumerate(layers):
+            if layer.weight.ndim != 3 or layer.weight.shape[1] != c_in or layer.bias.shape != (layer.weight.shape[0],):
+                raise ToucheError(f"gesture model layer {i} has weights {layer.weight.shape} that do not chain")
+            c_in = layer.weight.shape[0]
+        if class_w.shape != (len(CLASSES), c_in) or self.progress_w.shape != (c_in,):
+            raise ToucheError(f"gesture model heads {class_w.shape} / {progress_w.shape} do not fit {c_in} channels")
+
+    @property
+    def receptive_field(self) -> int:
+        return 1 + sum(layer.span - 1 for layer in self.layers)
+
+    @classmethod
+    def from_tensors(cls, tensors: dict[str, np.ndarray], meta: dict[str, Any]) -> ConvNet:
+        arch = meta["architecture"]
+        try:
+            layers = [
+                ConvLayer(
+                    tensors[f"convs.{i}.weight"].astype(np.float64),
+                    tensors[f"convs.{i}.bias"].astype(np.float64),
+                    int(d),
+                )
+                for i, d in enumerate(arch["dilations"])
+            ]
+            return cls(
+                layers,
+                tensors["class_head.weight"].astype(np.float64),
+                tensors["class_head.bias"].astype(np.float64),
+                tensors["progress_head.weight"].astype(np.float64),
+                tensors["progress_head.bias"].astype(np.float64),
+                FeatureNormalizer.from_dict(meta["normalization"]),
+            )
+        except KeyError as e:
+            raise ToucheError(f"gesture model lacks {e.args[0]!r}") from None
+
+    def forward(self, features: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Whole sequence: (T, F) raw features -> logits (T, L), progress (T,)."""
+        h = self.normalizer.apply(np.asarray(features, dtype=np.float64))  # (T, F)
+        T = h.shape[0]
+        for layer in self.layers:
+            K, d = layer.weight.shape[2], layer.dilation
+            pad = np.concatenate([np.zeros((layer.span - 1, h.shape[1])), h])  # causal zero padding
+            taps = np.concatenate([pad[k * d : k * d + T] for k in range(K)], axis=1)  # (T, K*C_in)
+            w = layer.weight.transpose(0, 2, 1).reshape(layer.weight.shape[0], -1)  # (C_out, K*C_in)
+            h = np.maximum(taps @ w.T + layer.bias, 0.0)
+        logits = h @ self.class_w.T + self.class_b
+        progress = _sigmoid(h @ self.progress_w + self.progress_b)
+        return logits, progress
+
+
+class StreamingConvNet:
+    """:class:`ConvNet` one frame at a time, with one ring buffer per layer."""
+
+    def __init__(self, net: ConvNet) -> None:
+        self.net = net
+        norm = net.normalizer
+        self._scale = 1.0 / norm.std
+        self._shift = -norm.mean / norm.std
+        self._layers = []
+        for layer in net.layers:
+            c_out, c_in, K = layer.weight.shape
+            w = np.ascontiguousarray(layer.weight.transpose(0, 2, 1).reshape(c_out, K * c_in))  # taps oldest first
+            # the ring is stored twice over so that the last `span` inputs are one slice
+            ring = np.zeros((2 * layer.span, c_in))
+            self._layers.append([w, layer.bias.copy(), layer.span, layer.dilation, ring, 0])
+        self._heads_w = np.vstack([net.class_w, net.progress_w[None]])  # (L + 1, C)
+        self._heads_b = np.concatenate([net.class_b, [net.progress_b]])
+
+    def reset(self) -> None:
+        for state in self._layers:
+            state[4][:] = 0.0
+            state[5] = 0
+
+    def step(self, features: np.ndarray) -> tuple[np.ndarray, float]:
+        """One frame: (F,) raw features -> logits (L,), progress."""
+        x = features * self._scale + self._shift
+        for state in self._layers:
+            w, b, span, d, ring, pos = state
+            ring[pos] = x
+            ring[pos + span] = x
+            window = ring[pos + 1 : pos + 1 + span : d]  # (K, C_in), oldest first
+            state[5] = pos + 1 if pos + 1 < span else 0
+            x = w @ window.reshape(-1)
+            x += b
+            np.maximum(x, 0.0, out=x)
+        out = self._heads_w @ x
+        out += self._heads_b
+        return out[:-1], 1.0 / (1.0 + np.exp(-out[-1]))
+
+
+def _sigmoid(x: np.ndarray) -> np.ndarray:
+    return 1.0 / (1.0 + np.exp(-x))
+
+
+def softmax(logits: np.ndarray) -> np.ndarray:
+    z = np.exp(logits - logits.max(axis=-1, keepdims=True))
+    return z / z.sum(axis=-1, keepdims=True)
+
+
+# --- events -------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class EventConfig:
+    """When predictions become events (stored in the bundle JSON, editable there)."""
+
+    split: float = 0.5  # progress below: a gesture may begin; above: it ends (the paper's 50 %)
+    min_confidence: float = 0.0  # class probability needed to count as detected
+    hold_frames: int = 2  # frames a class must persist before it counts (debounce)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any] | None) -> EventConfig:
+        d = d or {}
+        return cls(**{k: type(getattr(cls, k))(v) for k, v in d.items() if k in cls.__dataclass_fields__})
+
+
+@dataclass(frozen=True)
+class GestureEvent:
+    kind: str  # "begin" or "end"
+    label: int  # class index 1..8
+    frame: int  # frame index since the recogniser's start (or reset)
+    progress: float
+    confidence: float
+    complete: bool = True  # False for an "end" because the gesture was lost before 50 %
+
+    @property
+    def name(self) -> str:
+        return CLASSES[self.label]
+
+
+class EventDetector:
+    """The paper's begin / end events over per-frame class and progress.
+
+    - idle, class c detected (``hold_frames`` in a row) with progress < split: **begin** c;
+    - c active and detected with progress > split: **end** c (complete);
+    - c active, then "none" or another class detected before its end: **end** c, incomplete
+      (and another class under split begins at once);
+    - a class first detected already past the split is taken as seen: no begin, no end.
+    """
+
+    def __init__(self, config: EventConfig | None = None) -> None:
+        self.config = config or EventConfig()
+        self.reset()
+
+    def reset(self) -> None:
+        self.frame = -1
+        self.active = 0  # the gesture currently followed (0: none)
+        self.ended = True
+        self._cand = 0
+        self._count = 0
+
+    def update(self, label: int, confidence: float, progress: float) -> list[GestureEvent]:
+        cfg = self.config
+        self.frame += 1
+        if confidence < cfg.min_confidence:
+            label = 0
+        if label == self._cand:
+            self._count += 1
+        else:
+            self._cand, self._count = label, 1
+        if self._count < cfg.hold_frames:
+            return []
+        events: list[GestureEvent] = []
+        if label == 0:
+            if self.active and not self.ended:
+                events.append(GestureEvent("end", self.active, self.frame, progress, confidence, complete=False))
+            self.active, self.ended = 0, True
+            return events
+        if label == self.active:
+            if not self.ended and progress > cfg.split:
+                events.append(GestureEvent("end", label, self.frame, progress, confidence))
+                self.ended = True
+            return events
+        # a new class
+        if self.active and not self.ended:
+            events.append(GestureEvent("end", self.active, self.frame, progress, confidence, complete=False))
+        self.active = label
+        if progress < cfg.split:
+            events.append(GestureEvent("begin", label, self.frame, progress, confidence))
+            self.ended = False
+        else:
+            self.ended = True
+        return events
+
+
+def detect_events(probs: np.ndarray, progress: np.ndarray, config: EventConfig | None = None) -> list[GestureEvent]:
+    """Events of a whole sequence of predictions (T, L) and (T,)."""
+    det = EventDetector(config)
+    labels = np.argmax(probs, axis=1)
+    conf = probs[np.arange(len(labels)), labels]
+    out: list[GestureEvent] = []
+    for lab, c, p in zip(labels.tolist(), conf.tolist(), np.asarray(progress).tolist()):
+        out += det.update(lab, c, p)
+    return out
+
+
+# --- the recogniser -----------------------------------------------------------------------
+@dataclass
+class Recognition:
+    """The recogniser's answer for one frame."""
+
+    probs: np.ndarray  # (L,)
+    progress: float
+    events: list[GestureEvent] = field(default_factory=list)
+
+    @property
+    def label(self) -> int:
+        return int(np.argmax(self.probs))
+
+    @property
+    def name(self) -> str:
+        return CLASSES[self.label]
+
+
+class GestureRecognizer:
+    """Head and hand poses in, one frame at a time; class, progress and events out."""
+
+    def __init__(self, net: ConvNet, spec: FeatureSpec, events: EventConfig | None = None, meta: dict | None = None) -> None:
+        self.net = net
+        self.spec = spec
+        self.meta = meta or {}
+        self.features = GestureFeatureStream(spec)
+        self.stream = StreamingConvNet(net)
+        self.events = EventDetector(events)
+
+    @classmethod
+    def load(cls, run_dir: str | os.PathLike, name: str = MODEL_NAME, events: EventConfig | None = None) -> GestureRecognizer:
+        """From a run folder's bundle (no torch, nothing executed from the files)."""
+        tensors, meta = load_model(run_dir, name)
+        if meta.get("model") != "gesture-conv1d":
+            raise BundleError(f"{run_dir}/{name}.json", f"is a {meta.get('model')!r} model, not a gesture recogniser")
+        if list(meta.get("classes", [])) != list(CLASSES):
+            raise BundleError(f"{run_dir}/{name}.json", "its classes differ from the schema's nine")
+        net = ConvNet.from_tensors(tensors, meta)
+        spec = FeatureSpec.from_dict(meta["features"])
+        return cls(net, spec, events or EventConfig.from_dict(meta.get("events")), meta)
+
+    def reset(self) -> None:
+        self.features.reset()
+        self.stream.reset()
+        self.events.reset()
+
+    def step_features(self, features: np.ndarray) -> Recognition:
+        logits, progress = self.stream.step(features)
+        probs = softmax(logits)
+        label = int(np.argmax(probs))
+        return Recognition(probs, float(progress), self.events.update(label, float(probs[label]), float(progress)))
+
+    def update(self, head: np.ndarray, left: np.ndarray, right: np.ndarray) -> Recognition:
+        """One frame of (7,) poses x y z qx qy qz qw."""
+        return self.step_features(self.features.update(head, left, right))
+
+    def run(self, stream: GestureStream) -> dict[str, Any]:
+        """A whole stream at once (same numbers as frame by frame): probs, progress, events."""
+        logits, progress = self.net.forward(stream_features(stream, self.spec))
+        probs = softmax(logits)
+        return {"probs": probs, "progress": progress, "events": detect_events(probs, progress, self.events.config)}
+
+    def describe(self) -> dict[str, Any]:
+        return {"receptive_field": self.net.receptive_field, "features": self.spec.to_dict(), "events": asdict(self.events.config)}
