@@ -21,7 +21,14 @@ import numpy as np
 
 from touche import ToucheError, __version__
 from touche.data import atomic
-from touche.data.gestures import GestureStream, check_segments, labels_from_segments, quat_problem
+from touche.data.gestures import (
+    PROGRESS_EDITED_ATTR,
+    GestureStream,
+    check_segments,
+    labels_from_segments,
+    progress_problem,
+    quat_problem,
+)
 from touche.data.mocap import MocapClip
 from touche.data.schema import (
     CLASSES,
@@ -213,8 +220,10 @@ def _check_values(g: h5py.Group, kind: str) -> str | None:
             label, progress = labels_from_segments(n, seg)
             if not np.array_equal(label, g["label"][()]):
                 return f"{g.name}/label does not follow the segment table"
-            if not np.allclose(progress, g["progress"][()], atol=1e-5):
-                return f"{g.name}/progress does not rise linearly from 0 to 1 over each segment"
+            edited = bool(_decode_attr(g.attrs.get(PROGRESS_EDITED_ATTR, False)))
+            problem = progress_problem(g["progress"][()], seg, edited)
+            if problem:
+                return f"{g.name}/{problem}"
     else:
         n = g["t"].shape[0]
         step = max(1, CHECK_CHUNK_ROWS // max(1, g["joint_pos"].shape[1]))
