@@ -1,0 +1,325 @@
+"""Quality checks over a gestures or mocap file: statistics and a list of suspicious spans.
+
+``run_qa(path)`` returns the JSON-able report that ``touche qa`` writes (``docs/labeler.md``
+describes every key). For gestures files: ``class_counts``, ``durations`` (per class: count,
+min, median, max in seconds), ``tracking_loss`` (per stream: share of frames with a device
+untracked), ``suspicious`` (entries with ``stream``, ``start``, ``stop`` frames, ``seconds``,
+``label``, ``reasons`` and ``details``) and a ``summary``. For mocap files: the clips, their
+cleaning reports summed up (what was filled, what is still missing) and suspicious clips.
+
+Reasons (``REASONS``) are a closed, documented set, so that tools can act on them.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from touche.data import CLASSES, Dataset, FrameFlag, SegmentFlag
+from touche.data.gestures import PROGRESS_EDITED_ATTR
+from touche.data.schema import CLASS_DIRECTIONS
+from touche.geometry import blade_from_controller, yaw_of, yaw_rotation
+
+REASONS: dict[str, str] = {
+    "too_short": "the segment is shorter than min_s, or than rel_short x its class median",
+    "too_long": "the segment is longer than max_s, or than rel_long x its class median",
+    "direction_mismatch": "the blade tip travels more than max_angle_deg away from the class direction",
+    "little_motion": "the blade tip travels less than min_motion_m over the segment",
+    "tracking_lost": "a device is untracked (or disconnected) during the span",
+    "progress_invalid": "progress does not rise from 0 to 1 over the segment (or is not 0 outside)",
+    "label_invalid": "the per-frame label disagrees with the segment table",
+    "prompt_mismatch": "the performed class differs from the prompted one",
+    "flagged": "the segment carries flags (BAD, REDO, TOO_SHORT, ...) set by the recorder or a curator",
+    "model_disagrees": "the recogniser (--model) predicts another class over the middle of the segment",
+    "still_missing": "mocap: the cleaning report says data is still missing after cleaning",
+    "not_finite": "mocap: joint positions or blades hold NaN or infinite values",
+}
+
+
+@dataclass(frozen=True)
+class QAConfig:
+    min_s: float = 0.15
+    max_s: float = 3.0
+    rel_short: float = 1 / 3
+    rel_long: float = 3.0
+    min_class_n: int = 5  # relative duration checks need this many segments of the class
+    max_angle_deg: float = 67.5  # beyond the two neighbouring classes
+    min_motion_m: float = 0.05
+    end_frames: int = 3  # frames averaged at each end of a segment for its motion
+    dropout_min_frames: int = 1
+    model_min_share: float = 0.5  # the middle half must be this sure of another class
+
+
+def _stats(values: list[float]) -> dict[str, Any]:
+    if not values:
+        return {"count": 0, "min": None, "median": None, "max": None}
+    a = np.asarray(values, dtype=np.float64)
+    return {"count": int(a.size), "min": round(float(a.min()), 4), "median": round(float(np.median(a)), 4),
+            "max": round(float(a.max()), 4)}
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    b = np.concatenate([[False], mask.astype(bool), [False]])
+    e = np.flatnonzero(np.diff(b.astype(np.int8)))
+    return [(int(a), int(z)) for a, z in zip(e[0::2], e[1::2])]
+
+
+def blade_motion(head: np.ndarray, hand: np.ndarray, blade_m: float, k: int) -> np.ndarray:
+    """(right, up) travel of the blade tip over a span, in the head's yaw frame (player view)."""
+    k = max(1, min(k, hand.shape[0] // 2 or 1))
+    tip = blade_from_controller(np.concatenate([hand[:k], hand[-k:]]).astype(np.float64), blade_m)[:, 0]
+    d = tip[k:].mean(axis=0) - tip[:k].mean(axis=0)
+    yaw = float(np.angle(np.mean(np.exp(1j * yaw_of(head.astype(np.float64))))))
+    local = yaw_rotation(yaw).inv().apply(d[None])[0]  # facing -Z: right is +x, up is +y
+    return np.array([local[0], local[1]])
+
+
+def nearest_class(v: np.ndarray) -> int:
+    dirs = np.array([CLASS_DIRECTIONS[c] for c in range(1, 9)])
+    return int(np.argmax(dirs @ v)) + 1
+
+
+def _flag_names(flags: int) -> list[str]:
+    return [f.name for f in SegmentFlag if flags & f and f.name]
+
+
+def _model_predictions(recognizer, stream) -> np.ndarray:
+    return np.asarray(recognizer.run(stream)["probs"])
+
+
+def qa_gestures(ds: Dataset, config: QAConfig = QAConfig(), recognizer=None) -> dict[str, Any]:
+    cfg = config
+    suspicious: list[dict[str, Any]] = []
+    class_counts = {c: 0 for c in CLASSES[1:]}
+    durations: dict[str, list[float]] = {c: [] for c in CLASSES[1:]}
+    tracking: dict[str, float] = {}
+    tracking_dev: dict[str, dict[str, float]] = {}
+    streams: list[dict[str, Any]] = []
+    per_segment: list[tuple[str, int, float, dict[str, Any]]] = []
+    total_frames = 0
+    total_s = 0.0
+    for name in ds.names():
+        info = ds.info(name)
+        n, fps = int(info["frames"]), float(info["fps"])
+        seg = np.asarray(info["segments"])
+        total_frames += n
+        total_s += n / fps
+        tracked = ds.read_frames(name, "tracked")
+        lost = ~tracked
+        if "frame_flags" in ds.h5["streams"][name]:
+            ff = ds.read_frames(name, "frame_flags")
+            lost |= ((ff & FrameFlag.DEVICE_LOST) != 0)[:, None]
+        any_lost = lost.any(axis=1)
+        tracking[name] = round(float(any_lost.mean()) if n else 0.0, 6)
+        tracking_dev[name] = {d: round(float(lost[:, i].mean()) if n else 0.0, 6)
+                              for i, d in enumerate(("head", "left", "right"))}
+        streams.append({"name": name, "subject": info.get("subject", ""), "frames": n, "seconds": round(n / fps, 3),
+                        "segments": len(seg), "flags": info.get("flags", []) or []})
+        label = ds.read_frames(name, "label")
+        progress = ds.read_frames(name, "progress").astype(np.float64)
+        edited = bool(info.get(PROGRESS_EDITED_ATTR))
+        handed = str(info.get("handedness", "right"))
+        blade_m = float(info.get("blade_m", 1.0) or 1.0)
+        head = ds.read_frames(name, "head")
+        hand = ds.read_frames(name, "left" if handed == "left" else "right")
+        probs = None
+        if recognizer is not None and len(seg):
+            probs = _model_predictions(recognizer, ds.read_stream(name))
+        inside = np.zeros(n, bool)
+        for i, s in enumerate(seg):
+            a, z, c = int(s["start"]), int(s["stop"]), int(s["label"])
+            inside[a:z] = True
+            cname = CLASSES[c] if 0 <= c < len(CLASSES) else str(c)
+            reasons: list[str] = []
+            details: dict[str, Any] = {"segment": i}
+            if cname in class_counts:
+                class_counts[cname] += 1
+                durations[cname].append((z - a) / fps)
+            if np.any(any_lost[a:z]):
+                reasons.append("tracking_lost")
+                details["lost_frames"] = int(any_lost[a:z].sum())
+            if np.any(label[a:z] != c):
+                reasons.append("label_invalid")
+            p = progress[a:z]
+            lin = np.arange(z - a) / (z - a - 1) if z - a > 1 else np.ones(1)
+            if edited:
+                ok = (np.all(np.diff(p) >= -1e-5) and abs(p[-1] - 1) <= 1e-5 and (z - a == 1 or abs(p[0]) <= 1e-5)
+                      and np.all((p >= -1e-5) & (p <= 1 + 1e-5)))
+            else:
+                ok = bool(np.allclose(p, lin, atol=1e-4))
+            if not ok:
+                reasons.append("progress_invalid")
+            prompted = int(s["prompted"])
+            if prompted and prompted != c:
+                reasons.append("prompt_mismatch")
+                details["prompted"] = CLASSES[prompted]
+            if int(s["flags"]):
+                reasons.append("flagged")
+                details["flags"] = _flag_names(int(s["flags"]))
+            if c in CLASS_DIRECTIONS and z - a >= 2:
+                v = blade_motion(head[a:z], hand[a:z], blade_m, cfg.end_frames)
+                dist = float(np.hypot(*v))
+                details["motion_m"] = round(dist, 4)
+                if dist < cfg.min_motion_m:
+                    reasons.append("little_motion")
+                else:
+                    cosang = float(np.dot(v / dist, CLASS_DIRECTIONS[c]))
+                    angle = float(np.degrees(np.arccos(np.clip(cosang, -1, 1))))
+                    details["motion_angle_deg"] = round(angle, 1)
+                    if angle > cfg.max_angle_deg:
+                        reasons.append("direction_mismatch")
+                        details["motion_class"] = CLASSES[nearest_class(v / dist)]
+            if probs is not None:
+                k0, k1 = a + (z - a) // 4, a + max(1, (3 * (z - a)) // 4)
+                mean = probs[k0:k1].mean(axis=0)
+                pred = int(np.argmax(mean))
+                if pred != c and mean[pred] >= cfg.model_min_share * mean.sum():
+                    reasons.append("model_disagrees")
+                    details["model_label"] = CLASSES[pred]
+                    details["model_confidence"] = round(float(mean[pred]), 3)
+            per_segment.append((name, i, (z - a) / fps, {"stream": name, "start": a, "stop": z,
+                                                          "seconds": [round(a / fps, 3), round(z / fps, 3)],
+                                                          "label": cname, "reasons": reasons, "details": details}))
+        # outside the segments: tracking dropouts and stray labels or progress
+        for a, z in _runs(any_lost & ~inside):
+            if z - a >= cfg.dropout_min_frames:
+                suspicious.append({"stream": name, "start": a, "stop": z, "seconds": [round(a / fps, 3), round(z / fps, 3)],
+                                   "label": "none", "reasons": ["tracking_lost"], "details": {"lost_frames": z - a}})
+        for a, z in _runs(~inside & ((label != 0) | (np.abs(progress) > 1e-5))):
+            r = []
+            if np.any(label[a:z] != 0):
+                r.append("label_invalid")
+            if np.any(np.abs(progress[a:z]) > 1e-5):
+                r.append("progress_invalid")
+            suspicious.append({"stream": name, "start": a, "stop": z, "seconds": [round(a / fps, 3), round(z / fps, 3)],
+                               "label": "none", "reasons": r, "details": {}})
+    # durations against each class's median (pooled over the file)
+    medians = {c: float(np.median(v)) for c, v in durations.items() if len(v) >= cfg.min_class_n}
+    for _, _, dur, entry in per_segment:
+        med = medians.get(entry["label"])
+        if dur < cfg.min_s or (med is not None and dur < cfg.rel_short * med):
+            entry["reasons"].insert(0, "too_short")
+        if dur > cfg.max_s or (med is not None and dur > cfg.rel_long * med):
+            entry["reasons"].insert(0, "too_long")
+        if entry["reasons"]:
+            entry["details"]["duration_s"] = round(dur, 4)
+            suspicious.append(entry)
+    suspicious.sort(key=lambda e: (e["stream"], e["start"]))
+    by_reason = {r: 0 for r in REASONS}
+    for e in suspicious:
+        for r in e["reasons"]:
+            by_reason[r] += 1
+    lost_total = sum(tracking[s["name"]] * s["frames"] for s in streams)
+    return {
+        "class_counts": class_counts,
+        "durations": {c: _stats(v) for c, v in durations.items()},
+        "tracking_loss": tracking,
+        "tracking_loss_by_device": tracking_dev,
+        "suspicious": suspicious,
+        "streams": streams,
+        "summary": {
+            "streams": len(streams),
+            "segments": sum(s["segments"] for s in streams),
+            "frames": total_frames,
+            "seconds": round(total_s, 3),
+            "tracking_loss": round(lost_total / total_frames, 6) if total_frames else 0.0,
+            "suspicious": len(suspicious),
+            "by_reason": {r: k for r, k in by_reason.items() if k},
+            "bad_streams": [s["name"] for s in streams if "bad" in s["flags"]],
+        },
+    }
+
+
+def _missing(value: Any) -> float:
+    if isinstance(value, bool):
+        return float(value)
+    if isinstance(value, (int, float)):
+        return float(value)
+    if isinstance(value, (list, dict, str)):
+        return float(len(value))
+    return 0.0
+
+
+def qa_mocap(ds: Dataset) -> dict[str, Any]:
+    clips, suspicious = [], []
+    totals: dict[str, float] = {}
+    kinds: dict[str, int] = {}
+    durations: dict[str, list[float]] = {}
+    still_missing = 0
+    for name in ds.names():
+        info = ds.info(name)
+        n, fps = int(info["frames"]), float(info["fps"])
+        kind = str(info.get("kind", ""))
+        kinds[kind] = kinds.get(kind, 0) + 1
+        durations.setdefault(kind, []).append(n / fps)
+        cleaning = info.get("cleaning") if isinstance(info.get("cleaning"), dict) else {}
+        summary = cleaning.get("summary", {}) if isinstance(cleaning.get("summary"), dict) else {}
+        for k, v in summary.items():
+            if isinstance(v, (int, float)) and not isinstance(v, bool):
+                totals[k] = totals.get(k, 0) + v
+        missing = {k: v for k, v in summary.items() if ("missing" in k or "unfilled" in k) and _missing(v) > 0}
+        direction = int(info.get("direction", 0) or 0)
+        label = CLASSES[direction] if direction else kind
+        reasons = []
+        if missing:
+            reasons.append("still_missing")
+            still_missing += 1
+        finite = True
+        for field in ("joint_pos", "sword", "opponent_sword"):
+            step = 1 << 14
+            for a in range(0, n, step):
+                if not np.all(np.isfinite(ds.read_frames(name, field, a, a + step))):
+                    finite = False
+                    break
+        if not finite:
+            reasons.append("not_finite")
+        clips.append({"name": name, "kind": kind, "direction": CLASSES[direction], "frames": n,
+                      "seconds": round(n / fps, 3), "cleaning": summary, "flags": info.get("flags", []) or []})
+        if reasons:
+            suspicious.append({"stream": name, "start": 0, "stop": n, "seconds": [0.0, round(n / fps, 3)],
+                               "label": label, "reasons": reasons, "details": {"missing": missing}})
+    return {
+        "clips": clips,
+        "clip_kinds": kinds,
+        "durations": {k: _stats(v) for k, v in durations.items()},
+        "cleaning": {"totals": totals, "clips_still_missing": still_missing},
+        "suspicious": suspicious,
+        "summary": {
+            "clips": len(clips),
+            "suspicious": len(suspicious),
+            "clips_cleaned": sum(1 for c in clips if c["cleaning"]),
+            "clips_still_missing": still_missing,
+            **{f"total_{k}": v for k, v in totals.items()},
+        },
+    }
+
+
+def load_recognizer(run: str | os.PathLike):
+    """The gesture recogniser of a training run folder (``touche.runtime.recognizer``)."""
+    from touche.runtime.recognizer import GestureRecognizer  # the runtime is optional for QA
+
+    return GestureRecognizer.load(run)
+
+
+def run_qa(path: str | os.PathLike, *, model: str | os.PathLike | None = None,
+           config: QAConfig = QAConfig()) -> dict[str, Any]:
+    """The QA report of a file (see the module docstring and docs/labeler.md)."""
+    path = Path(path)
+    with Dataset.open(path) as ds:
+        if ds.kind == "gestures":
+            recognizer = load_recognizer(model) if model is not None else None
+            report = qa_gestures(ds, config, recognizer)
+        else:
+            if model is not None:
+                from labeler.edits import EditError
+
+                raise EditError(f"{path}: --model checks gestures files; this is a mocap file")
+            report = qa_mocap(ds)
+        report = {"file": str(path), "kind": ds.kind, "reasons": REASONS, **report}
+        if model is not None:
+            report["model"] = str(model)
+    return report
