@@ -11,6 +11,8 @@ towards the thumb.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.signal import lfilter
 from scipy.spatial.transform import Rotation
@@ -152,19 +154,22 @@ class HeadFrameSmoother:
         self._unwrapped = 0.0
 
     def update(self, head_pose: np.ndarray) -> np.ndarray:
-        raw = float(yaw_of(np.asarray(head_pose, dtype=np.float64)[None])[0])
+        # Scalar maths on purpose (one frame; scipy's per-call overhead dominates here):
+        # yaw_of for one quaternion and yaw_rotation's (0, sin(θ/2), 0, cos(θ/2)).
+        x, y, z, qx, qy, qz, qw = (float(v) for v in head_pose[:7])
+        raw = math.atan2(2.0 * (qx * qz + qw * qy), 1.0 - 2.0 * (qx * qx + qy * qy))
         if self._state is None:
             self._unwrapped = raw
-            x = np.array([*head_pose[:3], raw], dtype=np.float64)
-            self._state = x
+            self._state = np.array([x, y, z, raw], dtype=np.float64)
         else:
-            d = (raw - self._last_raw_yaw + np.pi) % (2 * np.pi) - np.pi
+            d = (raw - self._last_raw_yaw + math.pi) % (2 * math.pi) - math.pi
             self._unwrapped += d
-            x = np.array([*head_pose[:3], self._unwrapped], dtype=np.float64)
-            self._state = self.alpha * x + (1.0 - self.alpha) * self._state
+            a = self.alpha
+            self._state = a * np.array([x, y, z, self._unwrapped]) + (1.0 - a) * self._state
         self._last_raw_yaw = raw
         s = self._state
-        return make_pose(s[:3], yaw_rotation(s[3]).as_quat()[0])
+        half = 0.5 * float(s[3])
+        return np.array([s[0], s[1], s[2], 0.0, math.sin(half), 0.0, math.cos(half)])
 
 
 # --- blades ---------------------------------------------------------------------------------

@@ -283,7 +283,7 @@ def make_loss(weights: np.ndarray, cfg: GestureConfig):
         with torch.no_grad():
             valid = y >= 0
             acc = (logits.argmax(-1) == y)[valid].float().mean() if bool(valid.any()) else torch.tensor(0.0)
-        return ce + cfg.progress_weight * pl, {"ce": float(ce), "progress_mse": float(pl), "acc": float(acc)}
+        return ce + cfg.progress_weight * pl, {"ce": ce.item(), "progress_mse": pl.item(), "acc": acc.item()}
 
     return loss_fn
 

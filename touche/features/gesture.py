@@ -98,20 +98,27 @@ class GestureFeatureStream:
 
     def reset(self) -> None:
         self._smoother.reset()
-        self._last_q: list[np.ndarray | None] = [None, None]
+        self._last_q: list[tuple[float, ...] | None] = [None, None]
 
     def update(self, head: np.ndarray, left: np.ndarray, right: np.ndarray) -> np.ndarray:
-        ref = self._smoother.update(np.asarray(head, dtype=np.float64))
-        rel = relative_pose(ref[None], np.stack([left, right]).astype(np.float64))  # (2, 7)
+        ref = self._smoother.update(head)
+        # The reference frame is a yaw about +Y (0, s, 0, c) at position r: the hand in it is
+        # R_y(-θ)(p - r) and conj(q_ref) * q, written out in scalars because this runs once a
+        # frame (the batch path, :func:`hand_features`, uses scipy; the tests hold them equal).
+        rx, ry, rz, s, c = float(ref[0]), float(ref[1]), float(ref[2]), float(ref[4]), float(ref[6])
+        cos_t, sin_t = c * c - s * s, 2.0 * s * c
         out = np.empty(N_FEATURES)
-        for i in range(2):
-            q = rel[i, 3:]
+        for i, hand in enumerate((left, right)):
+            px, py, pz, bx, by, bz, bw = (float(v) for v in hand[:7])
+            dx, dz = px - rx, pz - rz
+            q = (c * bx - s * bz, c * by - s * bw, c * bz + s * bx, c * bw + s * by)
             last = self._last_q[i]
-            if (last is None and q[3] < 0) or (last is not None and float(q @ last) < 0):
-                q = -q
+            if (last is None and q[3] < 0) or (
+                last is not None and q[0] * last[0] + q[1] * last[1] + q[2] * last[2] + q[3] * last[3] < 0
+            ):
+                q = (-q[0], -q[1], -q[2], -q[3])
             self._last_q[i] = q
-            out[7 * i : 7 * i + 3] = rel[i, :3]
-            out[7 * i + 3 : 7 * i + 7] = q
+            out[7 * i : 7 * i + 7] = (cos_t * dx - sin_t * dz, py - ry, sin_t * dx + cos_t * dz, *q)
         return out
 
 

@@ -1,0 +1,130 @@
+"""The gesture recogniser's commands: ``touche train|evaluate|export gesture ...``.
+
+Dispatched by ``studio/commands/train.py``, ``evaluate.py`` and ``export.py``. torch is
+imported inside the command functions only.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+from touche import ToucheError
+
+
+def register_train(sub) -> None:
+    p = sub.add_parser(
+        "gesture",
+        help="train the gesture recogniser (the paper's causal 1-D convolution)",
+        description="Train the gesture recogniser on a gestures file. Splits by stream come from "
+        "the file (or 70/15/15 by stream, augmented copies with their originals). Running again "
+        "on the same RUN resumes from its last checkpoint.",
+    )
+    p.add_argument("data", help="gestures .h5 (schema v1)")
+    p.add_argument("--out", required=True, help="run folder: checkpoints, log.jsonl, the model bundle")
+    p.add_argument("--preset", default="quick", choices=["quick", "paper", "smoke"], help="training preset (default: quick)")
+    p.add_argument("--steps", type=int, help="override the preset's number of steps")
+    p.add_argument("--seed", type=int, help="override the seed (batches, initialisation)")
+    p.add_argument("--threads", type=int, help="torch CPU threads (default: the preset's)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override any config field (JSON value), repeatable")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run_train)
+
+
+def register_evaluate(sub) -> None:
+    p = sub.add_parser(
+        "gesture",
+        help="evaluate a gesture recogniser: Figure 3, confusion, events",
+        description="Evaluate RUN's recogniser (numpy runtime) on DATA: the test split when DATA "
+        "is the file it trained on, every stream otherwise (or --split).",
+    )
+    p.add_argument("run", help="run folder with gesture.safetensors + gesture.json")
+    p.add_argument("data", help="gestures .h5 to evaluate on")
+    p.add_argument("--out", default=None, help="report.json path (default: RUN/report.json)")
+    p.add_argument("--plots", default=None, metavar="DIR", help="write figure3.png, confusion.png, training.png here")
+    p.add_argument("--split", default="auto", help="a split name of DATA, 'all', or 'auto' (default)")
+    p.add_argument("--compare", action="append", default=[], metavar="LABEL=RUN", help="also report another run on the same streams (e.g. noaug=runs/noaug)")
+    p.set_defaults(func=run_evaluate)
+
+
+def register_export(sub) -> None:
+    p = sub.add_parser("gesture", help="write RUN/gesture.onnx from the run's bundle")
+    p.add_argument("run", help="run folder with gesture.safetensors + gesture.json")
+    p.set_defaults(func=run_export)
+
+
+def _parse_sets(items: list[str]) -> dict:
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise ToucheError(f"--set {item!r}: expected KEY=VALUE")
+        try:
+            out[key] = json.loads(value)
+        except ValueError:
+            out[key] = value
+    return out
+
+
+def run_train(args) -> int:
+    from trainers.gesture import preset_config, train_gesture
+
+    if not Path(args.data).is_file():
+        raise ToucheError(f"{args.data}: no such file")
+    overrides = _parse_sets(args.set)
+    for key in ("steps", "seed", "threads"):
+        if getattr(args, key) is not None:
+            overrides[key] = getattr(args, key)
+    try:
+        cfg = preset_config(args.preset, **overrides)
+    except TypeError as e:
+        raise ToucheError(f"bad config override: {e}") from None
+    summary = train_gesture(args.data, args.out, cfg, progress=not args.no_progress)
+    val = summary["val"]
+    print(
+        f"trained {summary['steps']} steps in {summary['seconds']:.0f} s on {summary['train_frames']:,} frames"
+        f"{' (resumed)' if summary['resumed'] else ''}: validation frame accuracy {val.get('frame_accuracy', float('nan')):.3f}, "
+        f"mid accuracy {val.get('mid_accuracy', float('nan')):.3f}, progress MAE {val.get('progress_mae', float('nan')):.3f}"
+    )
+    print(f"bundle: {Path(args.out) / 'gesture.json'}, gesture.safetensors, gesture.onnx")
+    return 0
+
+
+def run_evaluate(args) -> int:
+    from trainers.gesture_eval import evaluate_run, write_plots, write_report
+
+    compare = {}
+    for item in args.compare:
+        label, sep, run = item.partition("=")
+        if not sep or not label or not run:
+            raise ToucheError(f"--compare {item!r}: expected LABEL=RUN")
+        compare[label] = run
+    if not Path(args.data).is_file():
+        raise ToucheError(f"{args.data}: no such file")
+    report = evaluate_run(args.run, args.data, split=args.split, compare=compare)
+    out = Path(args.out) if args.out else Path(args.run) / "report.json"
+    write_report(report, out)
+    if args.plots:
+        write_plots(report, args.run, args.plots)
+    print(summary_line("model", report), file=sys.stdout)
+    for label, other in report["compare"].items():
+        print(summary_line(label, other))
+    print(f"report: {out}" + (f", plots: {args.plots}" if args.plots else ""))
+    return 0
+
+
+def summary_line(label: str, r: dict) -> str:
+    ev = r["events"]
+    return (
+        f"{label}: frame accuracy {r['frame_accuracy']:.3f}, mid accuracy {r['mid_accuracy']:.3f}, "
+        f"progress MAE {r['progress_mae']:.3f}; events P {ev['precision']:.3f} R {ev['recall']:.3f} "
+        f"F1 {ev['f1']:.3f}, latency {ev['median_latency_ms']:.0f} ms, {ev['false_per_minute']:.2f} false/min"
+    )
+
+
+def run_export(args) -> int:
+    from trainers.gesture_export import export_run
+
+    print(f"wrote {export_run(args.run)}")
+    return 0
