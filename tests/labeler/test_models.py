@@ -54,7 +54,7 @@ def test_mocap_browser(tmp_path: Path) -> None:
         b.set_filter(flag="", cls="right")
         assert [r.name for r in b.rows()] == ["clip1"]
         t = TimelineModel(s, "clip1")
-        x, lo, hi = t.envelope(0, 100)
+        _x, lo, _hi = t.envelope(0, 100)
         assert lo.shape[1] == 3 and np.allclose(lo[:, 1], 1.6)
 
 
@@ -122,7 +122,7 @@ def test_label_raster_and_progress_envelope(tmp_path: Path) -> None:
         a, z = int(seg["start"][3]), int(seg["stop"][3])
         s.edit_progress("long", a + 10, 0.9)
         m.set_view(a / 90, z / 90)
-        x, lo, hi = m.progress_envelope(1000)
+        _x, lo, hi = m.progress_envelope(1000)
         f0, _ = m.view_frames()
         assert lo[a + 10 - f0] == pytest.approx(0.9)
         cls, idx = m.label_raster(100)
