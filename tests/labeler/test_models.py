@@ -116,7 +116,7 @@ def test_label_raster_and_progress_envelope(tmp_path: Path) -> None:
         cls, idx = m.label_raster(300)  # 81920 frames, 273 frames per pixel: every pixel holds a segment
         seg = s.segments("long")
         assert (cls[1:-1] > 0).all() and np.array_equal(cls[idx >= 0], seg["label"][idx[idx >= 0]])
-        x, lo, hi = m.progress_envelope(300)
+        _, lo, hi = m.progress_envelope(300)
         assert (hi[1:-1] == 1).all() and (lo == 0).all()
         # zoomed in, progress is exact and follows the hand edit
         a, z = int(seg["start"][3]), int(seg["stop"][3])
