@@ -1,0 +1,370 @@
+"""A virtual player: answers a session's prompts with two-handed sword strikes, like a person.
+
+Notation (``touche.geometry``): p positions (..., 3), Q quaternions (x, y, z, w), a pose is
+p ‖ Q. The player stands in its *body frame* (origin on the floor between the feet, +Y up,
+facing -Z, its right is +X); the body frame drifts slowly in yaw and sways in the world.
+
+The sword is held with both hands on the hilt, ``grip_m`` (8-20 cm) apart along the blade; the
+upper hand (the right one for a right-handed player) carries the blade along its -Z axis
+(ARCHITECTURE.md). A strike is planned as a *tip target* T(t) and a *hand centre* P(t):
+
+    guard --wind-up--> S --strike (curved arc, maybe a hesitation)--> E --follow-through--> F
+          --recovery--> guard
+
+with S = C - A/2·d and E = C + A/2·d in the view plane for the class direction d (right, up)
+as the player sees it. The blade direction is D = normalise(T - upper hand), so the tip
+travels the way T does. Everything is a smooth function of time, evaluated on whole arrays of
+sample times, so generation at full speed is vectorised and the same code runs in real time.
+
+Randomness comes from one seeded generator; the same seed and the same prompts give the same
+motion.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from touche.data.schema import CLASS_DIRECTIONS, HANDEDNESS, SegmentFlag
+from touche.geometry import DEFAULT_BLADE_M, continuous_quaternions
+
+
+@dataclass(frozen=True)
+class PlayerStyle:
+    """How often and how much a player departs from the ideal strike (probabilities per take)."""
+
+    p_wrong_direction: float = 0.03
+    p_hesitation: float = 0.04
+    p_fumble: float = 0.015  # a short accidental tap on the button before the strike
+    p_hold_too_long: float = 0.008  # forgets to release the button for ~3 s
+    reaction_s: tuple[float, float] = (0.3, 1.0)
+
+
+@dataclass
+class Strike:
+    """One planned strike; times are absolute (seconds on the player's clock)."""
+
+    prompted: int
+    label: int  # the direction actually struck
+    t0: float  # wind-up starts
+    durations: tuple[float, float, float, float]  # wind-up, strike (with hesitation), follow, recovery
+    S: np.ndarray  # tip target at the start of the strike phase (body frame)
+    E: np.ndarray
+    PS: np.ndarray  # hand centre at S and at E
+    PE: np.ndarray
+    curvature: float  # sideways bulge of the arc, fraction of the amplitude
+    bulge: float  # forward bulge of the tip mid-strike (m)
+    roll: float  # wrist roll at the hit (rad)
+    hesitation: tuple[float, float] | None  # (progress where it stops, pause seconds)
+    press: float
+    release: float
+    tap: tuple[float, float] | None = None
+    flags: int = 0
+
+    @property
+    def t_strike(self) -> float:
+        return self.t0 + self.durations[0]
+
+    @property
+    def t_follow(self) -> float:
+        return self.t_strike + self.durations[1]
+
+    @property
+    def t_recover(self) -> float:
+        return self.t_follow + self.durations[2]
+
+    @property
+    def t_end(self) -> float:
+        return self.t_recover + self.durations[3]
+
+    @property
+    def first_event(self) -> float:
+        return min(self.t0, self.press, self.tap[0] if self.tap else self.press)
+
+    @property
+    def last_event(self) -> float:
+        return max(self.t_end, self.release)
+
+
+def _min_jerk(x: np.ndarray) -> np.ndarray:
+    x = np.clip(x, 0.0, 1.0)
+    return x * x * x * (10.0 - 15.0 * x + 6.0 * x * x)
+
+
+def _ease_out(x: np.ndarray) -> np.ndarray:
+    x = np.clip(x, 0.0, 1.0)
+    return 1.0 - (1.0 - x) ** 3
+
+
+class _Wobble:
+    """A smooth random signal: a sum of a few sinusoids (deterministic for its generator)."""
+
+    def __init__(self, rng: np.random.Generator, dims: int, amplitude, freq_hz: tuple[float, float], n: int = 3):
+        self.amp = np.broadcast_to(np.asarray(amplitude, dtype=np.float64), (dims,)) / math.sqrt(n)
+        self.f = rng.uniform(*freq_hz, size=(n, dims)) * 2.0 * math.pi
+        self.phase = rng.uniform(0.0, 2.0 * math.pi, size=(n, dims))
+
+    def __call__(self, t: np.ndarray) -> np.ndarray:  # (N,) -> (N, dims)
+        return (np.sin(t[:, None, None] * self.f + self.phase).sum(axis=1)) * self.amp
+
+
+class VirtualPlayer:
+    """A simulated person with a sword: call :meth:`prompt`, then :meth:`evaluate` at any times."""
+
+    def __init__(
+        self,
+        *,
+        height_m: float = 1.75,
+        handedness: str = "right",
+        arm_length_m: float | None = None,
+        blade_m: float = DEFAULT_BLADE_M,
+        seed: int = 0,
+        style: PlayerStyle | None = None,
+    ) -> None:
+        if handedness not in HANDEDNESS:
+            raise ValueError(f"handedness must be one of {HANDEDNESS}, not {handedness!r}")
+        if not 1.0 <= height_m <= 2.4:
+            raise ValueError(f"height_m {height_m} is outside 1.0..2.4 m")
+        self.height_m = float(height_m)
+        self.handedness = handedness
+        self.arm_m = float(arm_length_m) if arm_length_m else 0.44 * self.height_m
+        self.blade_m = float(blade_m)
+        self.style = style or PlayerStyle()
+        self.rng = np.random.default_rng(seed)
+        rng = self.rng
+        self.side = 1.0 if handedness == "right" else -1.0  # mirrors the body, not the classes
+        self.grip_m = float(rng.uniform(0.08, 0.20))
+        self.tempo = float(rng.uniform(0.85, 1.2))  # > 1: slower
+        self.reach = float(rng.uniform(0.9, 1.1)) * self.arm_m / 0.77
+        self.stance = np.array([rng.normal(0, 0.12), 0.0, rng.normal(0, 0.12)])
+        self.yaw0 = float(rng.normal(0.0, 0.08))
+        self.eye_h = 0.936 * self.height_m
+        h = self.height_m
+        s = self.side
+        self.guard_P = np.array([s * 0.07, 0.58 * h, -0.30 * self.reach])
+        self.guard_T = self.guard_P + np.array([-s * 0.12, 0.72, -0.68])
+        # slow yaw drift, sway, breathing, hand jitter, head look-around
+        self._yaw = _Wobble(rng, 1, 0.14, (0.004, 0.03))
+        self._sway = _Wobble(rng, 3, (0.015, 0.0, 0.012), (0.08, 0.35))
+        self.breath_hz = float(rng.uniform(0.2, 0.3))
+        self._hand = _Wobble(rng, 3, 0.012, (0.3, 1.2))
+        self._tip = _Wobble(rng, 3, 0.035, (0.15, 0.6))
+        self._look = _Wobble(rng, 2, (0.07, 0.04), (0.05, 0.4))
+        self._roll = _Wobble(rng, 2, 0.06, (0.1, 0.5))
+        self.strikes: list[Strike] = []
+        self._ends: list[float] = []  # last_event of each strike, for bisect
+
+    # --- answering prompts -----------------------------------------------------------------
+    def prompt(self, label: int, t: float) -> Strike | None:
+        """The player sees ``label`` prompted at time ``t`` and plans a strike (or keeps the one
+        it already planned for it). Returns the new strike, or None."""
+        label = int(label)
+        if label not in CLASS_DIRECTIONS:
+            return None
+        last = self.strikes[-1] if self.strikes else None
+        if last is not None and t < last.press:
+            if last.prompted == label:
+                return None  # already on its way
+            if t < last.first_event:  # changed its mind before moving: drop the old plan
+                self.strikes.pop()
+                self._ends.pop()
+                last = self.strikes[-1] if self.strikes else None
+        reaction = float(np.clip(self.rng.lognormal(math.log(0.55), 0.3), *self.style.reaction_s))
+        t0 = t + reaction
+        if last is not None:
+            t0 = max(t0, last.t_end + 0.15, last.release + 0.1)
+        strike = self._plan(label, t0)
+        self.strikes.append(strike)
+        self._ends.append(strike.last_event)
+        return strike
+
+    def _plan(self, prompted: int, t0: float) -> Strike:
+        rng, st, h, s = self.rng, self.style, self.height_m, self.side
+        label = prompted
+        flags = 0
+        if rng.random() < st.p_wrong_direction:
+            label = (prompted - 1 + int(rng.choice([-1, 1]))) % 8 + 1
+            flags |= SegmentFlag.WRONG_DIRECTION
+        hesitation = None
+        if rng.random() < st.p_hesitation:
+            hesitation = (float(rng.uniform(0.25, 0.5)), float(rng.uniform(0.15, 0.35)))
+            flags |= SegmentFlag.HESITATION
+        k = self.tempo * float(rng.uniform(0.85, 1.15))
+        wind = k * float(rng.uniform(0.22, 0.42))
+        strike = k * float(rng.uniform(0.24, 0.48))
+        follow = k * float(rng.uniform(0.12, 0.28))
+        recover = k * float(rng.uniform(0.45, 0.85))
+        if hesitation:
+            strike += hesitation[1]
+        dx, dy = CLASS_DIRECTIONS[label]
+        d = np.array([dx, dy, 0.0])
+        A = self.reach * float(rng.uniform(0.95, 1.45))
+        C = np.array([s * 0.03 + rng.normal(0, 0.05), 0.80 * h + rng.normal(0, 0.05), -0.85 * self.reach])
+        Pc = np.array([s * 0.04 + rng.normal(0, 0.03), 0.70 * h + rng.normal(0, 0.03), -0.40 * self.reach])
+        hand_gain = float(rng.uniform(0.38, 0.5))
+        S, E = C - 0.5 * A * d, C + 0.5 * A * d
+        PS, PE = Pc - 0.5 * hand_gain * A * d, Pc + 0.5 * hand_gain * A * d
+        t_strike = t0 + wind
+        t_hit_end = t_strike + strike
+        press = t_strike + float(np.clip(rng.normal(-0.03, 0.035), -0.1, 0.06))
+        release = t_hit_end + float(np.clip(rng.normal(0.03, 0.04), -0.05, 0.12))
+        if rng.random() < st.p_hold_too_long:
+            release += float(rng.uniform(2.6, 3.4))
+        tap = None
+        if rng.random() < st.p_fumble:
+            on = t0 - float(rng.uniform(0.15, 0.3))
+            tap = (on, on + float(rng.uniform(0.03, 0.08)))
+        return Strike(
+            prompted=prompted, label=label, t0=t0, durations=(wind, strike, follow, recover),
+            S=S, E=E, PS=PS, PE=PE, curvature=float(rng.uniform(-0.18, 0.18)),
+            bulge=float(rng.uniform(0.1, 0.3)), roll=float(rng.normal(0, 0.25)),
+            hesitation=hesitation, press=press, release=release, tap=tap, flags=int(flags),
+        )
+
+    def take_truth(self, t_start: float, t_stop: float) -> tuple[int, int] | None:
+        """(label actually struck, flags) of the strike whose press lies in [t_start, t_stop)."""
+        for strike in reversed(self.strikes):
+            if t_start - 0.02 <= strike.press < t_stop:
+                return strike.label, strike.flags
+            if strike.last_event < t_start:
+                break
+        return None
+
+    @property
+    def busy_until(self) -> float:
+        return self.strikes[-1].last_event if self.strikes else -math.inf
+
+    # --- evaluation ------------------------------------------------------------------------
+    def evaluate(self, t) -> tuple[np.ndarray, np.ndarray]:
+        """Poses (N, 3, 7) of head, left, right (world) and button (N,) at times ``t`` (N,)."""
+        t = np.atleast_1d(np.asarray(t, dtype=np.float64))
+        n = t.shape[0]
+        T = self.guard_T + self._tip(t)  # (N, 3) tip target, body frame
+        P = self.guard_P + self._hand(t)
+        breath = 0.004 * np.sin(2 * math.pi * self.breath_hz * t)
+        P[:, 1] += breath
+        roll = np.full(n, 0.15 * self.side) + self._roll(t)[:, 0]
+        lean = np.zeros(n)
+        button = np.zeros(n, dtype=bool)
+        lo = bisect.bisect_left(self._ends, float(t[0]))
+        for strike in self.strikes[lo:]:
+            if strike.first_event > t[-1]:
+                break
+            self._apply(strike, t, T, P, roll, lean, button)
+        # two hands on the hilt: the upper one carries the blade
+        D = T - P
+        D /= np.linalg.norm(D, axis=1, keepdims=True)
+        upper = P + 0.5 * self.grip_m * D
+        D = T - upper
+        D /= np.linalg.norm(D, axis=1, keepdims=True)
+        lower = upper - self.grip_m * D
+        el = np.arcsin(np.clip(D[:, 1], -1.0, 1.0))
+        az = np.arctan2(-D[:, 0], -D[:, 2])
+        r_upper = Rotation.from_euler("YXZ", np.column_stack([az, el, roll]))
+        tilt = self._roll(t)[:, 1]  # the lower hand is a little misaligned on the hilt
+        r_lower = Rotation.from_euler("YXZ", np.column_stack([az + 0.05 * tilt, el + 0.06, roll - 0.2 * self.side + tilt]))
+        # head: eyes above the feet, leaning into the strikes, looking ahead and at the blade
+        look = self._look(t)
+        head_p = np.column_stack([0.01 * self.side + 0.03 * lean * np.tanh(T[:, 0] - self.guard_T[0]),
+                                  self.eye_h + breath * 0.7 - 0.03 * lean, -0.03 - 0.05 * lean])
+        head_yaw = look[:, 0] + 0.06 * lean * np.tanh(-(T[:, 0] - self.guard_T[0]))
+        head_pitch = -0.12 + look[:, 1] + 0.08 * lean * np.tanh(T[:, 1] - self.eye_h)
+        r_head = Rotation.from_euler("YXZ", np.column_stack([head_yaw, head_pitch, 0.02 * look[:, 1]]))
+        # body frame -> world: slow yaw drift and sway
+        yaw = self.yaw0 + self._yaw(t)[:, 0]
+        r_body = Rotation.from_rotvec(np.outer(yaw, [0.0, 1.0, 0.0]))
+        origin = self.stance + self._sway(t)
+        poses = np.empty((n, 3, 7))
+        hand_r = (upper, r_upper), (lower, r_lower)
+        right, left = hand_r if self.side > 0 else hand_r[::-1]
+        for j, (p, r) in enumerate(((head_p, r_head), left, right)):
+            poses[:, j, :3] = origin + r_body.apply(p)
+            poses[:, j, 3:] = (r_body * r).as_quat()
+        return poses, button
+
+    def _apply(self, k: Strike, t, T, P, roll, lean, button) -> None:
+        wind, strike, follow, recover = k.durations
+        # wind-up: guard -> S
+        m = (t >= k.t0) & (t < k.t_strike)
+        if m.any():
+            a = _min_jerk((t[m] - k.t0) / wind)[:, None]
+            T[m] = (1 - a) * T[m] + a * k.S
+            P[m] = (1 - a) * P[m] + a * k.PS
+            roll[m] += a[:, 0] * 0.5 * k.roll
+        # strike: S -> E along a curved arc
+        m = (t >= k.t_strike) & (t < k.t_follow)
+        if m.any():
+            u = (t[m] - k.t_strike) / strike
+            sp = self._strike_progress(u, k)
+            T[m], P[m] = self._arc(k, sp)
+            roll[m] += k.roll * (0.5 + 0.5 * sp)
+        # follow-through beyond E, slowing down
+        m = (t >= k.t_follow) & (t < k.t_recover)
+        if m.any():
+            a = _ease_out((t[m] - k.t_follow) / follow)[:, None]
+            dT, dP = (k.E - k.S) * 0.15, (k.PE - k.PS) * 0.12
+            T[m] = k.E + a * dT
+            P[m] = k.PE + a * dP
+            roll[m] += k.roll
+        # recovery: back to the guard
+        m = (t >= k.t_recover) & (t < k.t_end)
+        if m.any():
+            a = _min_jerk((t[m] - k.t_recover) / recover)[:, None]
+            F, PF = k.E + (k.E - k.S) * 0.15, k.PE + (k.PE - k.PS) * 0.12
+            T[m] = (1 - a) * F + a * T[m]
+            P[m] = (1 - a) * PF + a * P[m]
+            roll[m] += (1 - a[:, 0]) * k.roll
+        m = (t >= k.t0) & (t < k.t_end)
+        if m.any():
+            x = (t[m] - k.t0) / (k.t_end - k.t0)
+            lean[m] = np.sin(math.pi * x)
+        button |= (t >= k.press) & (t < k.release)
+        if k.tap:
+            button |= (t >= k.tap[0]) & (t < k.tap[1])
+
+    @staticmethod
+    def _strike_progress(u: np.ndarray, k: Strike) -> np.ndarray:
+        """Progress 0..1 along the arc for normalised time u in [0, 1), with a pause if hesitant."""
+        if k.hesitation is None:
+            return _min_jerk(u)
+        stop_at, pause = k.hesitation
+        total = k.durations[1]
+        t1 = (total - pause) * stop_at / total  # normalised time of reaching the pause
+        t2 = t1 + pause / total
+        out = np.empty_like(u)
+        a, b, c = u < t1, (u >= t1) & (u < t2), u >= t2
+        out[a] = stop_at * _min_jerk(u[a] / t1)
+        out[b] = stop_at + 0.03 * (u[b] - t1) / (t2 - t1)
+        out[c] = stop_at + 0.03 + (1 - stop_at - 0.03) * _min_jerk((u[c] - t2) / (1 - t2))
+        return out
+
+    @staticmethod
+    def _arc(k: Strike, sp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        d = k.E - k.S
+        A = float(np.linalg.norm(d))
+        n = np.array([-d[1], d[0], 0.0]) / max(A, 1e-9)
+        bump = np.sin(math.pi * sp)[:, None]
+        T = k.S + sp[:, None] * d + bump * (k.curvature * A * n + np.array([0.0, 0.0, -k.bulge]))
+        P = k.PS + sp[:, None] * (k.PE - k.PS) + bump * (0.3 * k.curvature * A * n + np.array([0.0, 0.0, -0.12]))
+        return T, P
+
+
+class QuaternionContinuity:
+    """Keeps quaternion signs continuous across successive blocks of poses (as trackers do)."""
+
+    def __init__(self) -> None:
+        self.last: np.ndarray | None = None  # (3, 4)
+
+    def fix(self, poses: np.ndarray) -> np.ndarray:
+        """(N, 3, 7) poses, changed in place and returned."""
+        q = continuous_quaternions(poses[..., 3:])
+        prev = self.last if self.last is not None else np.where(q[0, :, 3:4] < 0, -q[0], q[0])
+        flip = np.einsum("jk,jk->j", q[0], prev) < 0
+        q[:, flip] *= -1.0
+        poses[..., 3:] = q
+        self.last = q[-1].copy()
+        return poses

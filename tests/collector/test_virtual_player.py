@@ -1,0 +1,85 @@
+"""The virtual player's strikes, judged from the recorded poses only."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from collector.sample import generate_stream
+from collector.virtual_player import PlayerStyle, VirtualPlayer
+from tests.collector.helpers import follows_schema, segment_directions
+from touche.data import SegmentFlag
+from touche.geometry import blade_from_controller
+
+
+@pytest.fixture(scope="module", params=[("right", 1.62, 11), ("left", 1.91, 12)], ids=["right", "left"])
+def stream(request):
+    hand, height, seed = request.param
+    return generate_stream("vp", subject="vp", height_m=height, handedness=hand, reps=3, seed=seed)
+
+
+def test_segments_are_balanced_and_follow_schema_v1(stream):
+    follows_schema(stream)
+    seg = stream.segments
+    good = seg[(seg["flags"].astype(np.int64) & ~int(SegmentFlag.HESITATION)) == 0]
+    assert np.bincount(good["label"], minlength=9)[1:].tolist() == [3] * 8
+    assert np.all(seg["prompted"] >= 1)
+
+
+def test_each_strike_moves_the_blade_in_its_class_direction(stream):
+    cos = segment_directions(stream)
+    taps = (stream.segments["flags"] & SegmentFlag.TOO_SHORT) != 0
+    assert np.all(cos[~taps] > 0.85), np.round(cos, 2)
+    assert np.mean(cos[~taps]) > 0.95
+
+
+def test_wrong_direction_takes_are_labelled_with_the_direction_struck():
+    s = generate_stream("vp", subject="vp", height_m=1.75, handedness="right", reps=4, seed=5,
+                        style=PlayerStyle(p_wrong_direction=0.3))
+    wrong = (s.segments["flags"] & SegmentFlag.WRONG_DIRECTION) != 0
+    assert wrong.sum() >= 3
+    assert np.all(s.segments["label"][wrong] != s.segments["prompted"][wrong])
+    assert np.all(segment_directions(s)[wrong] > 0.85)
+
+
+def test_grip_two_hands_on_the_hilt_and_plausible_heights(stream):
+    gap = np.linalg.norm(stream.right[:, :3] - stream.left[:, :3], axis=1)
+    assert 0.079 <= gap.min() and gap.max() <= 0.201
+    assert np.ptp(gap) < 1e-3  # the same grip all along
+    upper, lower = (stream.right, stream.left) if stream.handedness == "right" else (stream.left, stream.right)
+    blade = blade_from_controller(upper, 1.0)
+    # the lower hand sits on the hilt, behind the upper one (away from the tip)
+    towards_tip = np.einsum("ij,ij->i", lower[:, :3] - upper[:, :3], blade[:, 0] - blade[:, 1])
+    assert np.all(towards_tip < 0)
+    eye = stream.head[:, 1]
+    assert abs(np.median(eye) - 0.93 * stream.height_m) < 0.06
+    assert np.ptp(eye) > 0.01  # breathing, leaning
+
+
+def test_idle_motion_between_strikes_and_yaw_drift(stream):
+    idle = stream.label == 0
+    speed = np.linalg.norm(np.diff(stream.right[:, :3], axis=0), axis=1) * stream.fps
+    assert np.median(speed[idle[1:]]) > 0.005  # never frozen
+    assert np.percentile(speed[~idle[1:]], 90) > 1.0  # strikes are fast
+    presses = (stream.segments["stop"] - stream.segments["start"]) / stream.fps
+    assert presses.std() > 0.03  # durations vary
+
+
+def test_same_seed_same_motion_and_different_seed_differs():
+    a = VirtualPlayer(seed=3)
+    b = VirtualPlayer(seed=3)
+    c = VirtualPlayer(seed=4)
+    for p in (a, b, c):
+        p.prompt(3, 0.0)
+    t = np.linspace(0, 3, 271)
+    np.testing.assert_array_equal(a.evaluate(t)[0], b.evaluate(t)[0])
+    assert not np.allclose(a.evaluate(t)[0], c.evaluate(t)[0])
+    # evaluating one frame at a time gives the same as a block (real time == generation)
+    one = np.stack([a.evaluate([x])[0][0] for x in t[::30]])
+    np.testing.assert_allclose(one, a.evaluate(t[::30])[0], atol=1e-12)
+
+
+def test_quaternions_are_continuous(stream):
+    for pose in (stream.head, stream.left, stream.right):
+        q = pose[:, 3:].astype(np.float64)
+        assert np.all(np.einsum("ij,ij->i", q[1:], q[:-1]) > 0.9)
