@@ -6,6 +6,7 @@ One function per perturbation (``speed``, ``scale``, ``trajectory``, ``height``,
 """
 
 from augment.config import ORDER, AugmentConfigError, default_config, load_config
+from augment.describe import describe
 from augment.pipeline import apply_params, augment_file, augment_stream, copy_name, copy_rng, perturb
 from augment.spatial import (
     apply_height,
@@ -35,6 +36,7 @@ __all__ = [
     "copy_name",
     "copy_rng",
     "default_config",
+    "describe",
     "height",
     "load_config",
     "orientation",

@@ -36,20 +36,19 @@ def slerp_frames(q: np.ndarray, c: np.ndarray) -> np.ndarray:
     Spherical linear interpolation between frames ``floor(c)`` and ``floor(c) + 1`` along the
     shorter arc, as ``Slerp(np.arange(N), Rotation.from_quat(q))(c)`` (up to sign).
     """
-    q = np.asarray(q, np.float64)
-    q = q / np.linalg.norm(q, axis=1, keepdims=True)
+    q = np.asarray(q, np.float64)  # unit quaternions (the schema's tolerance is enough)
     c = np.asarray(c, np.float64)
-    i0 = np.clip(np.floor(c).astype(np.int64), 0, q.shape[0] - 2)
-    f = (c - i0)[:, None]
+    i0 = np.clip(c.astype(np.int64), 0, q.shape[0] - 2)  # floor: c >= 0
+    f = c - i0
     q0, q1 = q[i0], q[i0 + 1]
-    dot = np.sum(q0 * q1, axis=1, keepdims=True)
-    q1 = np.where(dot < 0.0, -q1, q1)
-    dot = np.minimum(np.abs(dot), 1.0)
-    theta = np.arccos(dot)
+    dot = np.einsum("ij,ij->i", q0, q1)
+    sign = np.where(dot < 0.0, -1.0, 1.0)  # the shorter arc
+    theta = np.arccos(np.minimum(np.abs(dot), 1.0))
     sin = np.sin(theta)
-    small = sin < 1e-6
-    safe = np.where(small, 1.0, sin)
-    w0 = np.where(small, 1.0 - f, np.sin((1.0 - f) * theta) / safe)
-    w1 = np.where(small, f, np.sin(f * theta) / safe)
-    out = w0 * q0 + w1 * q1
-    return out / np.linalg.norm(out, axis=1, keepdims=True)
+    small = sin < 1e-6  # (nearly) equal neighbours: linear weights
+    inv = 1.0 / np.where(small, 1.0, sin)
+    w0 = np.where(small, 1.0 - f, np.sin((1.0 - f) * theta) * inv)
+    w1 = np.where(small, f, np.sin(f * theta) * inv) * sign
+    out = w0[:, None] * q0 + w1[:, None] * q1
+    out /= np.sqrt(np.einsum("ij,ij->i", out, out))[:, None]
+    return out

@@ -223,3 +223,15 @@ def test_cli_errors_are_one_line(tmp_path, capsys):
     assert main(["augment", str(tmp_path / "junk.h5"), "--out", str(tmp_path / "o.h5")]) == 2
     assert "junk.h5: is not an HDF5 file" in capsys.readouterr().err
     assert not (tmp_path / "o.h5").exists()
+
+
+def test_describe_is_one_short_line():
+    from augment import describe
+
+    s = make_streams(1)[0]
+    c = augment_stream(s, 1, seed=0)
+    line = describe(c.augment)
+    assert line.startswith("speed x") and "height" in line and "yaw" in line and "\n" not in line
+    assert len(line) < 100
+    assert describe({"seed": 0, "copy": 1}) == "no perturbation"
+    assert describe({"height": {"offset_m": -0.031}}) == "height -3.1 cm"
