@@ -1,0 +1,121 @@
+"""``touche import-mocap FILES...``: read, clean and map Vicon C3D, Nexus CSV and BVH files.
+
+Without ``--mapping`` it reads and cleans the markers and prints (and with ``--report`` writes)
+the cleaning report only, which is how to check a file before mapping it. With ``--mapping``
+and ``--out`` every file becomes a clip of a mocap dataset (schema v1). ``--manifest`` lists
+many files with a kind, direction and name each. See docs/mocap-import.md.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+from touche import ToucheError
+
+
+def register(sub) -> None:
+    p = sub.add_parser("import-mocap", help="import Vicon C3D / Nexus CSV / BVH into a mocap dataset", description=__doc__)
+    p.add_argument("files", nargs="*", help=".c3d, .csv (Nexus trajectories export) or .bvh files")
+    p.add_argument("--mapping", help="mapping JSON (docs/mocap-import.md) or a shipped one: bandai_namco, cmu, mixamo, vicon_shogun, mocapbank")
+    p.add_argument("--manifest", help="JSON list of takes with kind, direction and name each (docs/mocap-import.md)")
+    p.add_argument("--fps", type=float, default=30.0, help="rate of the clips (default 30)")
+    p.add_argument("--kind", default="defence", help="clip kind for files without one: defence, attack, walk, idle")
+    p.add_argument("--direction", default="0", help="direction class (index or name such as up_left) for files without one")
+    p.add_argument("--out", help="the mocap dataset to write (.h5); needs --mapping")
+    p.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
+    p.add_argument("--report", help="write the report of every file as JSON here")
+    p.add_argument("--c3d-out", help="write the cleaned markers back as C3D at the source rate (a file, or a folder for many)")
+    p.add_argument("--height", type=float, help="height of the skeleton in metres (default: estimated from the first take)")
+    p.add_argument("--up", default=None, help="up axis of marker files without a mapping (default Z, as Vicon)")
+    p.add_argument("--clean", action="append", default=[], metavar="KEY=VALUE", help="a cleaning option (repeatable); VALUE is JSON")
+    p.add_argument("--quiet", action="store_true", help="print only errors and the last line")
+    p.set_defaults(func=run)
+
+
+def _parse_clean(items: list[str]) -> dict:
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise ToucheError(f"--clean {item!r}: expected KEY=VALUE")
+        try:
+            out[key.strip()] = json.loads(value)
+        except json.JSONDecodeError:
+            out[key.strip()] = value
+    return out
+
+
+def run(args) -> int:
+    from collector.mocap.importer import (
+        ImportOptions,
+        MocapImportError,
+        Take,
+        format_report,
+        import_takes,
+        load_manifest,
+        report_document,
+        write_dataset,
+    )
+    from collector.mocap.mapping import load_mapping
+
+    direction: int | str = int(args.direction) if str(args.direction).isdigit() else args.direction
+    takes = [Take(path=Path(f), kind=args.kind, direction=direction) for f in args.files]
+    opts = ImportOptions(fps=args.fps, height_m=args.height, up_axis=args.up, clean_options=_parse_clean(args.clean))
+    if args.manifest:
+        more, glob = load_manifest(args.manifest, {"kind": args.kind, "direction": direction})
+        takes += more
+        opts.mapping = glob.get("mapping")
+        if "fps" in glob and args.fps == 30.0:
+            opts.fps = glob["fps"]
+    if args.mapping:
+        opts.mapping = load_mapping(args.mapping)
+    if not takes:
+        raise MocapImportError("no files given (pass FILES or --manifest)")
+    any_mapping = opts.mapping is not None or any(t.mapping is not None for t in takes)
+    if args.out and not any_mapping:
+        raise MocapImportError("--out needs --mapping (without it, import-mocap only reads, cleans and reports)")
+    if args.out and Path(args.out).exists() and not args.overwrite:
+        raise MocapImportError(f"{args.out}: already exists (pass --overwrite to replace it)")
+    if args.c3d_out:
+        c3d_out = Path(args.c3d_out)
+        if len(takes) > 1 and c3d_out.suffix.lower() == ".c3d":
+            raise MocapImportError(f"--c3d-out {c3d_out}: give a folder when importing several files")
+        if c3d_out.suffix.lower() != ".c3d":
+            c3d_out.mkdir(parents=True, exist_ok=True)
+        opts.c3d_out = c3d_out
+
+    results = import_takes(takes, opts)
+    for r in results:
+        if r.error:
+            print(f"touche import-mocap: error: {r.error}", file=sys.stderr)
+            continue
+        if args.quiet:
+            continue
+        raw = r.raw
+        what = (
+            f"{raw.n_markers} markers, {raw.n_frames} frames at {raw.rate:g} Hz, {raw.units}, read by {raw.meta.get('reader', '?')}"
+            if hasattr(raw, "n_markers")
+            else f"BVH, {raw.n_joints} joints, {raw.n_frames} frames at {raw.rate:.4g} Hz"
+        )
+        print(f"{r.take.path}  ({what})")
+        print(format_report(r.report))
+        if r.clip is not None:
+            print(f"  -> clip {r.clip.name!r}: {r.clip.kind}, direction {r.clip.direction}, {r.clip.n_frames} frames at {r.clip.fps:g} fps")
+        if r.c3d_out:
+            print(f"  -> cleaned markers written to {r.c3d_out}")
+    if args.report:
+        Path(args.report).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.report).write_text(json.dumps(report_document(results), indent=2) + "\n", encoding="utf-8")
+    n_ok = sum(r.ok for r in results)
+    written = 0
+    if args.out and any(r.clip is not None for r in results):
+        written = write_dataset(results, args.out, overwrite=True)
+    tail = f"{n_ok} of {len(results)} files imported"
+    if args.out:
+        tail += f", {written} clips written to {args.out}"
+    if args.report:
+        tail += f", report in {args.report}"
+    print(tail)
+    return 0 if n_ok == len(results) else 2
