@@ -25,7 +25,8 @@ def vectors(lo: float, hi: float, n: int = 3):
     return st.lists(floats(lo, hi), min_size=n, max_size=n)
 
 
-def wobbles(max_amp: float = 0.3, max_components: int = 3):
+def wobbles(max_amp: float = 0.2, max_components: int = 3):
+    """Log-rate sinusoids; with factors up to 2 the rate stays below 2 e^0.6 = 3.6."""
     return st.lists(st.tuples(floats(0.0, max_amp), floats(0.0, 3.0), floats(0.0, 6.3)), max_size=max_components)
 
 

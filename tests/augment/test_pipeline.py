@@ -235,3 +235,35 @@ def test_describe_is_one_short_line():
     assert len(line) < 100
     assert describe({"seed": 0, "copy": 1}) == "no perturbation"
     assert describe({"height": {"offset_m": -0.031}}) == "height -3.1 cm"
+
+
+@st.composite
+def configs(draw):
+    """Configs with ranges well beyond the defaults, some perturbations switched off."""
+    cfg = default_config()
+
+    def rng_(lo, hi):
+        a, b = sorted(draw(st.tuples(st.floats(lo, hi), st.floats(lo, hi))))
+        return [a, b]
+
+    # rates stay below 2 e^0.6 = 3.6, so a stream keeps a frame for each of its gestures (n / 4 at most)
+    cfg["speed"].update(factor=rng_(0.5, 2.0), wobble=rng_(0.0, 0.2), wobble_hz=rng_(0.0, 3.0), components=draw(st.integers(0, 3)))
+    cfg["scale"].update(factor=rng_(0.6, 1.4))
+    cfg["trajectory"].update(amplitude_m=rng_(0.0, 0.2), frequency_hz=rng_(0.0, 3.0), components=draw(st.integers(0, 4)))
+    cfg["height"].update(offset_m=rng_(-0.5, 0.5))
+    cfg["orientation"].update(yaw_deg=rng_(-180, 180), hand_tilt_deg=rng_(-45, 45))
+    for key in cfg:
+        cfg[key]["enabled"] = draw(st.booleans())
+    return cfg
+
+
+@settings(max_examples=30, deadline=None)
+@given(streams(), configs(), st.integers(0, 2**31))
+def test_any_config_keeps_streams_valid_and_labels_true(s, cfg, seed):
+    out, params = perturb(s, np.random.default_rng(seed), cfg)
+    assert out.problems() == []
+    assert set(params) == {k for k, v in cfg.items() if v["enabled"]}
+    assert list(out.segments["label"]) == list(s.segments["label"])
+    for key in ("head", "left", "right"):
+        assert np.allclose(np.linalg.norm(getattr(out, key)[:, 3:].astype(np.float64), axis=1), 1.0, atol=1e-5)
+    assert all(np.array_equal(getattr(apply_params(s, params), k), getattr(out, k)) for k in ARRAYS)
