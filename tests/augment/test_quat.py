@@ -15,7 +15,7 @@ def _same_rotation(a, b, atol=1e-9):
 
 
 @settings(max_examples=30, deadline=None)
-@given(st.integers(0, 2**32 - 1), st.integers(1, 50))
+@given(st.integers(0, 2**32 - 2), st.integers(1, 50))
 def test_multiply_matches_scipy(seed, n):
     a = Rotation.random(n, random_state=seed)
     b = Rotation.random(n, random_state=seed + 1)
