@@ -211,6 +211,10 @@ class EditSession:
         flags, trim, history or saved."""
         self._listeners.append(listener)
 
+    def unsubscribe(self, listener: Listener) -> None:
+        if listener in self._listeners:
+            self._listeners.remove(listener)
+
     def _emit(self, what: str, stream: str | None) -> None:
         for fn in list(self._listeners):
             fn(what, stream)
@@ -354,6 +358,8 @@ class EditSession:
         for op in edit.ops if forward else reversed(edit.ops):
             op.apply(st, forward)
         self._dirty.add(edit.stream)
+
+    def _announce(self, edit: Edit) -> None:
         self._emit(edit.kind, edit.stream)
         self._emit("history", edit.stream)
 
@@ -362,6 +368,7 @@ class EditSession:
         self._undo.append(edit)
         self._redo.clear()
         self._record("do", edit)
+        self._announce(edit)
         return edit
 
     def undo(self) -> Edit | None:
@@ -371,6 +378,7 @@ class EditSession:
         self._run(edit, False)
         self._redo.append(edit)
         self._record("undo", edit)
+        self._announce(edit)
         return edit
 
     def redo(self) -> Edit | None:
@@ -380,6 +388,7 @@ class EditSession:
         self._run(edit, True)
         self._undo.append(edit)
         self._record("redo", edit)
+        self._announce(edit)
         return edit
 
     # --- helpers for commands ---------------------------------------------------------

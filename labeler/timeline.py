@@ -169,6 +169,11 @@ class TimelineModel:
         """``listener(what)``: view, playhead, selection, data, playback."""
         self._listeners.append(listener)
 
+    def close(self) -> None:
+        """Stop listening to the session (the page calls it when it shows another stream)."""
+        self.session.unsubscribe(self._on_session)
+        self._listeners.clear()
+
     def _emit(self, what: str) -> None:
         for fn in list(self._listeners):
             fn(what)
@@ -359,6 +364,11 @@ class TimelineModel:
         seg = self.session.segments(self.stream)
         f0, f1 = self.view_frames()
         return int(np.searchsorted(seg["stop"], f0, side="right")), int(np.searchsorted(seg["start"], f1, side="left"))
+
+    def segment_rows(self) -> np.ndarray:
+        """(M, 4) start, stop, label, flags of the stream's segments."""
+        seg = self.session.segments(self.stream)
+        return np.column_stack([seg["start"], seg["stop"], seg["label"], seg["flags"]]).astype(np.int64)
 
     def progress_envelope(self, n_bins: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """x, lo, hi of the progress curve over the view (exact when zoomed in).

@@ -1,0 +1,188 @@
+"""The Labeler window (offscreen, no 3D): browse, mouse edits on the label track, keys, QA, video."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PySide6 import QtCore, QtGui
+
+from labeler.ui.window import LabelerWindow
+from tests.labeler.synth import gesture_stream, mocap_file, planted_stream, write_gestures
+from touche.data import Dataset
+from touche.ui.timeline import AXIS_W
+
+# the offscreen platform cannot resize docks to their size hints; harmless
+pytestmark = pytest.mark.qt_log_ignore("This plugin does not support propagateSizeHints")
+
+
+@pytest.fixture
+def gfile(tmp_path: Path) -> Path:
+    path = tmp_path / "g.h5"
+    planted, _ = planted_stream()
+    write_gestures(path, [gesture_stream("a"), planted])
+    return path
+
+
+def px_of(track, frame: int) -> int:
+    src = track.source
+    w = track.width() - AXIS_W
+    return int(round(AXIS_W + (frame / src.fps - src.x0) / (src.x1 - src.x0) * w))
+
+
+def open_window(qtbot, path: Path) -> LabelerWindow:
+    w = LabelerWindow(path, with_3d=False, ask_on_close=False)
+    qtbot.addWidget(w)
+    w.resize(1200, 800)
+    w.show()
+    qtbot.waitExposed(w)
+    w.activateWindow()
+    qtbot.waitUntil(w.isActiveWindow, timeout=3000)
+    return w
+
+
+def test_drag_a_boundary_then_undo_and_redo(qtbot, gfile: Path) -> None:
+    w = open_window(qtbot, gfile)
+    s, track = w.session, w.timeline.labels
+    stop0 = int(s.segments("a")["stop"][0])
+    y = track.height() // 2
+    x0 = px_of(track, stop0)
+    qtbot.mousePress(track, QtCore.Qt.MouseButton.LeftButton, pos=QtCore.QPoint(x0, y))
+    qtbot.mouseMove(track, QtCore.QPoint(x0 + 30, y))
+    qtbot.mouseRelease(track, QtCore.Qt.MouseButton.LeftButton, pos=QtCore.QPoint(x0 + 30, y))
+    moved = int(s.segments("a")["stop"][0])
+    assert moved > stop0 + 5 and s.history == ["move boundary (a)"]
+    assert moved == track.frame_at_px(x0 + 30)
+    qtbot.keyClick(w, QtCore.Qt.Key.Key_Z, QtCore.Qt.KeyboardModifier.ControlModifier)
+    assert int(s.segments("a")["stop"][0]) == stop0
+    qtbot.keyClick(w, QtCore.Qt.Key.Key_Y, QtCore.Qt.KeyboardModifier.ControlModifier)
+    assert int(s.segments("a")["stop"][0]) == moved
+
+
+def test_draw_a_segment_select_and_edit_with_keys(qtbot, gfile: Path) -> None:
+    w = open_window(qtbot, gfile)
+    s, track = w.session, w.timeline.labels
+    n0 = len(s.segments("a"))
+    y = track.height() // 2
+    a = px_of(track, 5)
+    z = px_of(track, 35)
+    qtbot.keyClick(w, QtCore.Qt.Key.Key_4)  # the class new segments get
+    qtbot.mousePress(track, QtCore.Qt.MouseButton.LeftButton, pos=QtCore.QPoint(a, y))
+    qtbot.mouseMove(track, QtCore.QPoint(z, y))
+    qtbot.mouseRelease(track, QtCore.Qt.MouseButton.LeftButton, pos=QtCore.QPoint(z, y))
+    seg = s.segments("a")
+    assert len(seg) == n0 + 1 and int(seg["label"][0]) == 4 and int(seg["start"][0]) == track.frame_at_px(a)
+    # click inside the second segment selects it; then keys edit it
+    mid = (int(seg["start"][1]) + int(seg["stop"][1])) // 2
+    qtbot.mouseClick(track, QtCore.Qt.MouseButton.LeftButton, pos=QtCore.QPoint(px_of(track, mid), y))
+    assert w.model.selected == 1
+    qtbot.keyClick(w, QtCore.Qt.Key.Key_7)
+    assert int(s.segments("a")["label"][1]) == 7
+    qtbot.keyClick(w, QtCore.Qt.Key.Key_B)
+    assert int(s.segments("a")["flags"][1]) & 16
+    w.model.set_playhead(mid)
+    qtbot.keyClick(w, QtCore.Qt.Key.Key_S)
+    assert len(s.segments("a")) == n0 + 2
+    qtbot.keyClick(w, QtCore.Qt.Key.Key_M)
+    assert len(s.segments("a")) == n0 + 1
+    qtbot.keyClick(w, QtCore.Qt.Key.Key_Delete)
+    assert len(s.segments("a")) == n0
+    qtbot.keyClick(w, QtCore.Qt.Key.Key_B, QtCore.Qt.KeyboardModifier.ShiftModifier)
+    assert s.state("a").flags == ("bad",)
+    w.save()
+    with Dataset.open(gfile) as ds:
+        ds.check()
+        assert ds.info("a")["flags"] == ["bad"]
+
+
+def test_progress_drag_keeps_a_monotonic_curve(qtbot, gfile: Path) -> None:
+    w = open_window(qtbot, gfile)
+    s, pc = w.session, w.timeline.progress
+    seg = s.segments("a")
+    f = int(seg["start"][1]) + 10
+    x = px_of(pc, f)
+    y = int(pc.height() * 0.2)
+    qtbot.mousePress(pc, QtCore.Qt.MouseButton.LeftButton, pos=QtCore.QPoint(x, y))
+    qtbot.mouseRelease(pc, QtCore.Qt.MouseButton.LeftButton, pos=QtCore.QPoint(x, y))
+    c = s.curve("a", 1)
+    k = pc._at(QtGui.QMouseEvent(QtCore.QEvent.Type.MouseButtonPress, QtCore.QPointF(x, y), QtCore.QPointF(x, y),
+                                 QtCore.Qt.MouseButton.LeftButton, QtCore.Qt.MouseButton.LeftButton,
+                                 QtCore.Qt.KeyboardModifier.NoModifier))[0] - int(seg["start"][1])
+    assert c[k] > 0.7 and np.all(np.diff(c) >= 0) and c[-1] == 1
+
+
+def test_playback_transport_and_help(qtbot, gfile: Path) -> None:
+    w = open_window(qtbot, gfile)
+    m = w.model
+    qtbot.keyClick(w, QtCore.Qt.Key.Key_Right)
+    qtbot.keyClick(w, QtCore.Qt.Key.Key_Right)
+    assert m.playhead == 2
+    qtbot.keyClick(w, QtCore.Qt.Key.Key_Right, QtCore.Qt.KeyboardModifier.ShiftModifier)
+    assert m.playhead == 92
+    qtbot.keyClick(w, QtCore.Qt.Key.Key_BracketRight)
+    assert m.speed == 2.0
+    qtbot.keyClick(w, QtCore.Qt.Key.Key_Space)
+    assert m.playing
+    qtbot.waitUntil(lambda: m.playhead > 120, timeout=3000)
+    qtbot.keyClick(w, QtCore.Qt.Key.Key_Space)
+    assert not m.playing
+    qtbot.keyClick(w, QtCore.Qt.Key.Key_F1)
+    assert w.help.isVisible()
+    qtbot.keyClick(w, QtCore.Qt.Key.Key_F1)
+    assert not w.help.isVisible()
+    span = m.x1 - m.x0
+    qtbot.keyClick(w, QtCore.Qt.Key.Key_Plus)
+    assert m.x1 - m.x0 == pytest.approx(span / 1.5)
+    qtbot.keyClick(w, QtCore.Qt.Key.Key_Minus)
+    assert m.x1 - m.x0 == pytest.approx(span)
+
+
+def test_browser_filter_and_qa_jump(qtbot, gfile: Path) -> None:
+    w = open_window(qtbot, gfile)
+    view = w.browser_view
+    assert view.names() == ["a", "planted"]
+    view.subject.setCurrentText("s01")
+    assert view.names() == ["a", "planted"]
+    w.run_qa()
+    assert len(w.qa.entries) == 3
+    qtbot.keyClick(w, QtCore.Qt.Key.Key_Q)
+    e = w.qa.entries[0]
+    assert w.stream == "planted" and w.model.selected == e["details"]["segment"]
+    assert w.model.x0 <= e["start"] / 90 and e["stop"] / 90 <= w.model.x1
+
+
+def test_mocap_file_opens(qtbot, tmp_path: Path) -> None:
+    path = tmp_path / "m.h5"
+    mocap_file(path)
+    w = open_window(qtbot, path)
+    assert w.browser_view.names() == ["clip0", "clip1"] and w.timeline.progress is None
+    w.browser_view.streamActivated.emit("clip1")
+    assert w.stream == "clip1" and len(w.timeline.plots) == 3
+
+
+def test_reference_video_follows_the_playhead(qtbot, tmp_path: Path) -> None:
+    import cv2
+    import h5py
+
+    path = tmp_path / "v.h5"
+    write_gestures(path, [gesture_stream("a")])
+    n_video = 40
+    writer = cv2.VideoWriter(str(tmp_path / "a.mp4"), cv2.VideoWriter_fourcc(*"mp4v"), 30.0, (64, 48))
+    for k in range(n_video):
+        frame = np.zeros((48, 64, 3), np.uint8)
+        frame[:, :, 2] = 6 * k  # red rises with the frame index (BGR)
+        writer.write(frame)
+    writer.release()
+    video_t = 0.25 + np.arange(n_video) / 30.0  # the webcam started 0.25 s after the stream
+    with h5py.File(path, "r+") as f:
+        f["streams/a"].create_dataset("video_t", data=video_t)
+        f["streams/a"].attrs["video"] = "a.mp4"
+    w = open_window(qtbot, path)
+    assert w.video.shown == -1  # at t = 0 the video has not started
+    w.model.set_playhead(int(round((video_t[10] + 0.01) * 90)))
+    assert w.video.shown == 10
+    red = int(w.video.frame_rgb[..., 0].mean())
+    assert abs(red - 60) <= 6
+    w.model.set_playhead(w.model.playhead + 3)  # 1/30 s later: the next video frame
+    assert w.video.shown == 11

@@ -1,0 +1,373 @@
+"""Timeline widgets shared by the pages: signal plots, a label track, a progress curve, a playhead.
+
+The widgets draw what a *timeline source* gives them and hold no data of their own. A source
+is any object with (duck-typed; ``labeler.timeline.TimelineModel`` is one):
+
+- ``x0``, ``x1`` (the view, seconds), ``fps``, ``playhead`` (frame), ``selected`` (segment or -1),
+  ``set_view(x0, x1)``, ``subscribe(listener)`` (``listener(what)``);
+- ``signals`` (objects with ``name`` and ``channel_names``) and ``envelope(row, n_bins)``
+  returning ``x (B,), lo (B, C), hi (B, C)`` for the visible slice only;
+- ``label_raster(n_px)`` -> per-pixel class and segment index, ``visible_segments()`` and
+  ``segment_rows()`` (start, stop, label, flags of the segments);
+- ``progress_envelope(n_bins)`` -> ``x, lo, hi``.
+
+Envelopes are drawn as pyqtgraph's ``peak`` downsampling draws them: one vertical stroke per bin
+from min to max, so an hour of data costs as much to draw as a second of it.
+Mouse on the label track: drag a boundary to move it, drag on empty ground to draw a new
+segment, click to select; the track emits signals and the page turns them into edits.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pyqtgraph as pg
+from PySide6 import QtCore, QtGui, QtWidgets
+
+AXIS_W = 56  # left margin shared by every row so that their time axes line up
+CLASS_COLORS = (
+    (60, 60, 66),  # none
+    (230, 85, 80),  # up
+    (240, 150, 60),  # up_right
+    (230, 210, 70),  # right
+    (120, 200, 90),  # down_right
+    (70, 190, 180),  # down
+    (80, 140, 230),  # down_left
+    (150, 100, 220),  # left
+    (220, 100, 180),  # up_left
+)
+CHANNEL_COLORS = ((235, 90, 90), (100, 210, 110), (90, 150, 250))
+PLAYHEAD_COLOR = (255, 255, 255)
+GRAB_PX = 5  # how close to a boundary a press grabs it
+
+
+def envelope_path(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """x, y of a polyline stroking each bin from lo to hi (exact samples when lo == hi)."""
+    if lo.shape[0] == 0 or np.array_equal(lo, hi):
+        return x, lo
+    xx = np.repeat(x, 2)
+    yy = np.empty(2 * lo.shape[0], dtype=np.float64)
+    yy[0::2], yy[1::2] = lo, hi
+    return xx, yy
+
+
+class _TimeRow:
+    """Shared x mapping of custom rows: seconds <-> pixels within the area right of AXIS_W."""
+
+    def _x_to_px(self, x: np.ndarray | float, width: int) -> np.ndarray | float:
+        src = self.source
+        w = max(1, width - AXIS_W)
+        return AXIS_W + (np.asarray(x) - src.x0) / max(src.x1 - src.x0, 1e-9) * w
+
+    def _px_to_x(self, px: float, width: int) -> float:
+        src = self.source
+        w = max(1, width - AXIS_W)
+        return src.x0 + (px - AXIS_W) / w * (src.x1 - src.x0)
+
+
+class SignalPlot(pg.PlotWidget):
+    """One row of signals (for example a hand's x, y, z) drawn from the visible slice."""
+
+    def __init__(self, source, row: int, parent: QtWidgets.QWidget | None = None) -> None:
+        super().__init__(parent)
+        self.source, self.row = source, row
+        sig = source.signals[row]
+        self.setBackground((24, 26, 32))
+        self.setMenuEnabled(False)
+        self.hideButtons()
+        item = self.getPlotItem()
+        item.setMouseEnabled(x=True, y=False)
+        item.getAxis("left").setWidth(AXIS_W)
+        item.getAxis("left").setLabel(sig.name)
+        item.getAxis("bottom").setStyle(showValues=False)
+        item.setContentsMargins(0, 0, 0, 0)
+        item.showGrid(x=True, y=False, alpha=0.15)
+        self.curves = []
+        for k, _ in enumerate(sig.channel_names):
+            c = pg.PlotCurveItem(pen=pg.mkPen(CHANNEL_COLORS[k % len(CHANNEL_COLORS)], width=1))
+            item.addItem(c)
+            self.curves.append(c)
+        self.playhead = pg.InfiniteLine(angle=90, pen=pg.mkPen(PLAYHEAD_COLOR, width=1))
+        item.addItem(self.playhead)
+        self._updating = False
+        item.getViewBox().sigXRangeChanged.connect(self._on_range)
+
+    def redraw(self) -> None:
+        src = self.source
+        n_bins = max(16, self.width() - AXIS_W)
+        x, lo, hi = src.envelope(self.row, n_bins)
+        for k, c in enumerate(self.curves):
+            xx, yy = envelope_path(x, lo[:, k], hi[:, k]) if lo.shape[0] else (x, lo[:, k] if lo.ndim == 2 else lo)
+            finite = np.isfinite(yy)
+            c.setData(xx, np.where(finite, yy, 0.0), connect=finite if not finite.all() else "all")
+        self._updating = True
+        self.getPlotItem().setXRange(src.x0, src.x1, padding=0)
+        self._updating = False
+        self.move_playhead()
+
+    def move_playhead(self) -> None:
+        self.playhead.setValue(self.source.playhead / self.source.fps)
+
+    def _on_range(self, _vb, rng) -> None:
+        if not self._updating:
+            self.source.set_view(float(rng[0]), float(rng[1]))
+
+
+class LabelTrack(QtWidgets.QWidget, _TimeRow):
+    """Segments as coloured regions with their class; boundaries can be dragged with the mouse."""
+
+    boundaryMoved = QtCore.Signal(int, str, int)  # segment, "start" or "stop", new frame
+    segmentDrawn = QtCore.Signal(int, int)  # start, stop frames of a new segment
+    segmentClicked = QtCore.Signal(int)  # segment index, or -1 for empty ground
+    playheadMoved = QtCore.Signal(int)
+
+    def __init__(self, source, class_names: tuple[str, ...], parent: QtWidgets.QWidget | None = None) -> None:
+        super().__init__(parent)
+        self.source = source
+        self.class_names = class_names
+        self.setMinimumHeight(34)
+        self.setMouseTracking(True)
+        self.setFocusPolicy(QtCore.Qt.FocusPolicy.ClickFocus)
+        self._drag: tuple[str, int, str, int] | None = None  # (mode, segment, side, frame)
+        self._press_frame = 0
+        self._colors = [QtGui.QColor(*c) for c in CLASS_COLORS]
+
+    def sizeHint(self) -> QtCore.QSize:
+        return QtCore.QSize(800, 40)
+
+    # --- drawing ---------------------------------------------------------------------
+    def paintEvent(self, _ev) -> None:
+        src = self.source
+        p = QtGui.QPainter(self)
+        w, h = self.width(), self.height()
+        p.fillRect(0, 0, w, h, QtGui.QColor(24, 26, 32))
+        p.setPen(QtGui.QColor(200, 200, 210))
+        p.drawText(QtCore.QRect(4, 0, AXIS_W - 6, h), QtCore.Qt.AlignmentFlag.AlignVCenter, "labels")
+        n_px = max(1, w - AXIS_W)
+        cls, _idx = src.label_raster(n_px)
+        # runs of equal class -> one rectangle each
+        change = np.flatnonzero(np.diff(cls.astype(np.int16))) + 1
+        starts = np.concatenate([[0], change])
+        stops = np.concatenate([change, [n_px]])
+        for a, z in zip(starts, stops):
+            c = int(cls[a])
+            if c:
+                p.fillRect(AXIS_W + int(a), 3, int(z - a), h - 6, self._colors[c])
+        i0, i1 = src.visible_segments()
+        rows = src.segment_rows()
+        if i1 - i0 <= 400:
+            font = p.font()
+            font.setPointSizeF(8)
+            p.setFont(font)
+            for i in range(i0, i1):
+                start, stop, label, flags = (int(v) for v in rows[i])
+                xa = float(self._x_to_px(start / src.fps, w))
+                xz = float(self._x_to_px(stop / src.fps, w))
+                pen = QtGui.QPen(QtGui.QColor(255, 255, 255, 200))
+                pen.setWidth(2 if i == src.selected else 1)
+                p.setPen(pen)
+                if i == src.selected:
+                    p.drawRect(QtCore.QRectF(xa, 2, xz - xa, h - 4))
+                p.drawLine(QtCore.QPointF(xa, 3), QtCore.QPointF(xa, h - 3))
+                p.drawLine(QtCore.QPointF(xz, 3), QtCore.QPointF(xz, h - 3))
+                if flags & 16:  # BAD: hatched
+                    p.fillRect(QtCore.QRectF(xa, 3, xz - xa, h - 6),
+                               QtGui.QBrush(QtGui.QColor(0, 0, 0, 150), QtCore.Qt.BrushStyle.BDiagPattern))
+                if xz - xa > 30:
+                    p.setPen(QtGui.QColor(15, 15, 20))
+                    p.drawText(QtCore.QRectF(xa + 2, 0, xz - xa - 4, h), QtCore.Qt.AlignmentFlag.AlignCenter,
+                               self.class_names[label] if 0 <= label < len(self.class_names) else str(label))
+        if self._drag is not None and self._drag[0] in ("draw", "move"):
+            mode, _, _, frame = self._drag
+            xa = float(self._x_to_px(self._press_frame / src.fps, w)) if mode == "draw" else None
+            xf = float(self._x_to_px(frame / src.fps, w))
+            p.setPen(QtGui.QPen(QtGui.QColor(255, 255, 0), 2))
+            if xa is not None:
+                p.drawRect(QtCore.QRectF(min(xa, xf), 2, abs(xf - xa), h - 4))
+            else:
+                p.drawLine(QtCore.QPointF(xf, 0), QtCore.QPointF(xf, h))
+        xp = float(self._x_to_px(src.playhead / src.fps, w))
+        p.setPen(QtGui.QPen(QtGui.QColor(*PLAYHEAD_COLOR), 1))
+        p.drawLine(QtCore.QPointF(xp, 0), QtCore.QPointF(xp, h))
+        p.end()
+
+    # --- mouse -----------------------------------------------------------------------
+    def frame_at_px(self, px: float) -> int:
+        return int(round(self._px_to_x(px, self.width()) * self.source.fps))
+
+    def boundary_at_px(self, px: float) -> tuple[int, str] | None:
+        src = self.source
+        i0, i1 = src.visible_segments()
+        rows = src.segment_rows()
+        best, best_d = None, GRAB_PX + 1e-9
+        for i in range(i0, min(i1, i0 + 400)):
+            for side, frame in (("start", int(rows[i][0])), ("stop", int(rows[i][1]))):
+                d = abs(float(self._x_to_px(frame / src.fps, self.width())) - px)
+                if d <= best_d:
+                    best, best_d = (i, side), d
+        return best
+
+    def mousePressEvent(self, ev: QtGui.QMouseEvent) -> None:
+        if ev.button() != QtCore.Qt.MouseButton.LeftButton:
+            return
+        px = ev.position().x()
+        frame = self.frame_at_px(px)
+        hit = self.boundary_at_px(px)
+        self._press_frame = frame
+        if hit is not None:
+            self._drag = ("move", hit[0], hit[1], frame)
+        else:
+            _, idx = self.source.label_raster(max(1, self.width() - AXIS_W))
+            k = int(np.clip(px - AXIS_W, 0, len(idx) - 1))
+            self._drag = ("click", int(idx[k]), "", frame)
+        self.update()
+
+    def mouseMoveEvent(self, ev: QtGui.QMouseEvent) -> None:
+        px = ev.position().x()
+        if self._drag is None:
+            shape = QtCore.Qt.CursorShape.SizeHorCursor if self.boundary_at_px(px) else QtCore.Qt.CursorShape.ArrowCursor
+            self.setCursor(shape)
+            return
+        mode, seg, side, _ = self._drag
+        frame = self.frame_at_px(px)
+        if mode == "click" and seg < 0 and abs(frame - self._press_frame) >= 2:
+            mode = "draw"
+        self._drag = (mode, seg, side, frame)
+        self.update()
+
+    def mouseReleaseEvent(self, ev: QtGui.QMouseEvent) -> None:
+        if self._drag is None:
+            return
+        mode, seg, side, _ = self._drag
+        frame = self.frame_at_px(ev.position().x())
+        self._drag = None
+        if mode == "move" and frame != self._press_frame:
+            self.boundaryMoved.emit(seg, side, frame)
+        elif mode == "draw":
+            a, z = sorted((self._press_frame, frame))
+            if z > a:
+                self.segmentDrawn.emit(a, z)
+        else:
+            self.segmentClicked.emit(seg)
+            self.playheadMoved.emit(frame)
+        self.update()
+
+
+class ProgressCurve(QtWidgets.QWidget, _TimeRow):
+    """The progress curve (0..1) over the view; a drag sets its value at a frame."""
+
+    progressDragged = QtCore.Signal(int, float)  # frame, value
+
+    def __init__(self, source, parent: QtWidgets.QWidget | None = None) -> None:
+        super().__init__(parent)
+        self.source = source
+        self.setMinimumHeight(48)
+        self._drag: tuple[int, float] | None = None
+
+    def sizeHint(self) -> QtCore.QSize:
+        return QtCore.QSize(800, 60)
+
+    def _y(self, v: np.ndarray | float) -> np.ndarray | float:
+        h = self.height()
+        return (h - 4) - np.asarray(v) * (h - 8)
+
+    def paintEvent(self, _ev) -> None:
+        src = self.source
+        p = QtGui.QPainter(self)
+        w, h = self.width(), self.height()
+        p.fillRect(0, 0, w, h, QtGui.QColor(24, 26, 32))
+        p.setPen(QtGui.QColor(200, 200, 210))
+        p.drawText(QtCore.QRect(4, 0, AXIS_W - 6, h), QtCore.Qt.AlignmentFlag.AlignVCenter, "progress")
+        p.setPen(QtGui.QPen(QtGui.QColor(70, 72, 80), 1, QtCore.Qt.PenStyle.DotLine))
+        for v in (0.0, 0.5, 1.0):
+            y = float(self._y(v))
+            p.drawLine(QtCore.QPointF(AXIS_W, y), QtCore.QPointF(w, y))
+        x, lo, hi = src.progress_envelope(max(16, w - AXIS_W))
+        xx, yy = envelope_path(x, lo, hi)
+        if len(xx):
+            path = pg.arrayToQPath(np.asarray(self._x_to_px(xx, w), np.float64), np.asarray(self._y(yy), np.float64))
+            p.setPen(QtGui.QPen(QtGui.QColor(120, 200, 255), 1.5))
+            p.drawPath(path)
+        if self._drag is not None:
+            f, v = self._drag
+            p.setPen(QtGui.QPen(QtGui.QColor(255, 255, 0), 2))
+            p.drawEllipse(QtCore.QPointF(float(self._x_to_px(f / src.fps, w)), float(self._y(v))), 4, 4)
+        xp = float(self._x_to_px(src.playhead / src.fps, w))
+        p.setPen(QtGui.QPen(QtGui.QColor(*PLAYHEAD_COLOR), 1))
+        p.drawLine(QtCore.QPointF(xp, 0), QtCore.QPointF(xp, h))
+        p.end()
+
+    def _at(self, ev: QtGui.QMouseEvent) -> tuple[int, float]:
+        pos = ev.position()
+        frame = int(round(self._px_to_x(pos.x(), self.width()) * self.source.fps))
+        value = float(np.clip(((self.height() - 4) - pos.y()) / max(1, self.height() - 8), 0, 1))
+        return frame, value
+
+    def mousePressEvent(self, ev: QtGui.QMouseEvent) -> None:
+        if ev.button() == QtCore.Qt.MouseButton.LeftButton:
+            self._drag = self._at(ev)
+            self.update()
+
+    def mouseMoveEvent(self, ev: QtGui.QMouseEvent) -> None:
+        if self._drag is not None:
+            self._drag = self._at(ev)
+            self.update()
+
+    def mouseReleaseEvent(self, ev: QtGui.QMouseEvent) -> None:
+        if self._drag is not None:
+            frame, value = self._at(ev)
+            self._drag = None
+            self.progressDragged.emit(frame, value)
+            self.update()
+
+
+class TimelineView(QtWidgets.QWidget):
+    """Signal plots, label track and progress curve stacked on one time axis, with a playhead.
+
+    The wheel scrolls; Ctrl + wheel zooms around the pointer.
+    """
+
+    def __init__(self, source, class_names: tuple[str, ...], parent: QtWidgets.QWidget | None = None,
+                 show_progress: bool = True) -> None:
+        super().__init__(parent)
+        self.source = source
+        layout = QtWidgets.QVBoxLayout(self)
+        layout.setContentsMargins(0, 0, 0, 0)
+        layout.setSpacing(1)
+        self.plots = [SignalPlot(source, k) for k in range(len(source.signals))]
+        for p in self.plots:
+            p.setMinimumHeight(60)
+            layout.addWidget(p, 2)
+        self.labels = LabelTrack(source, class_names)
+        layout.addWidget(self.labels, 1)
+        self.progress = ProgressCurve(source) if show_progress else None
+        if self.progress is not None:
+            layout.addWidget(self.progress, 1)
+        source.subscribe(self._on_source)
+
+    def _on_source(self, what: str) -> None:
+        if what in ("view", "data"):
+            self.redraw()
+        elif what in ("playhead", "selection"):
+            for p in self.plots:
+                p.move_playhead()
+            self.labels.update()
+            if self.progress is not None:
+                self.progress.update()
+
+    def redraw(self) -> None:
+        for p in self.plots:
+            p.redraw()
+        self.labels.update()
+        if self.progress is not None:
+            self.progress.update()
+
+    def wheelEvent(self, ev: QtGui.QWheelEvent) -> None:
+        steps = ev.angleDelta().y() / 120.0
+        src = self.source
+        if ev.modifiers() & QtCore.Qt.KeyboardModifier.ControlModifier:
+            w = max(1, self.width() - AXIS_W)
+            centre = src.x0 + (ev.position().x() - AXIS_W) / w * (src.x1 - src.x0)
+            src.zoom(1.25 ** steps, centre)
+        else:
+            src.scroll(-0.1 * steps)
+        ev.accept()
