@@ -83,6 +83,47 @@ def _decode_float(raw: bytes, proc: str, count: int = 1) -> np.ndarray | float:
     return float(out[0]) if count == 1 and out.size == 1 else out
 
 
+def _parameter_section_problem(path: Path) -> str:
+    """Walk the parameter records (cheap) and describe the first inconsistency, or ''.
+
+    ezc3d takes many seconds to give up on some corrupt sections; this check fails fast.
+    """
+    data = path.read_bytes()
+    start = (data[0] - 1) * 512
+    end = min(len(data), start + data[start + 2] * 512)
+    endian = ">" if data[start + 3] == 86 else "<"
+
+    def s8(x: int) -> int:
+        return x - 256 if x > 127 else x
+
+    i = start + 4
+    for _ in range(100_000):
+        if i + 2 > end:
+            return f"a record runs past the end of the section (byte {i})"
+        n = abs(s8(data[i]))
+        if n == 0:
+            return ""
+        name = data[i + 2:i + 2 + n]
+        if not all(32 < c < 127 for c in name):
+            return f"unreadable parameter name at byte {i}"
+        j = i + 2 + n
+        nxt = int(np.frombuffer(data[j:j + 2], endian + "i2")[0])
+        if s8(data[i + 1]) > 0:  # a parameter: type, dimensions, data
+            typ = s8(data[j + 2])
+            if typ not in (-1, 1, 2, 4):
+                return f"parameter {name.decode()} has type {typ}"
+            nd = data[j + 3]
+            size = abs(typ) * int(np.prod(list(data[j + 4:j + 4 + nd]))) if nd else abs(typ)
+            if nxt and j + 4 + nd + size > j + nxt:
+                return f"parameter {name.decode()} overruns the next record"
+        if nxt == 0:
+            return ""
+        if nxt < 0 or j + nxt > end:
+            return f"record {name.decode()} points outside the section"
+        i = j + nxt
+    return "too many records"
+
+
 # --- parameters, one interface over both libraries ------------------------------------------
 class _Params:
     def __init__(self, get) -> None:
@@ -248,7 +289,10 @@ def read_c3d(path: str | os.PathLike) -> Markers:
     hdr = _raw_header(path)
     errors = []
     result = None
-    if hdr["processor"] != "mips":
+    problem = _parameter_section_problem(path) if hdr["processor"] != "mips" else ""
+    if problem:
+        errors.append(f"corrupt parameter section: {problem}")
+    elif hdr["processor"] != "mips":
         try:
             result = _via_ezc3d(path)
         except (RuntimeError, OSError, ValueError, IndexError, MemoryError) as e:
