@@ -172,7 +172,8 @@ class Recorder:
         i = 0
         t_origin = self.t_origin = self.clock()
         try:
-            while not self.session.done and not stop() and (limit is None or i < limit):
+            while (not self.session.done and not stop() and (limit is None or i < limit)
+                   and not getattr(self.device, "finished", False)):
                 self._apply_commands(i)
                 if self.realtime:
                     i = self._tick_realtime(i, t_origin)

@@ -74,6 +74,12 @@ def build_device(args):
         if args.udp_port:
             kw["port"] = args.udp_port
         dev = open_device("udp", **kw)
+    elif source == "hid":
+        from collector.devices.hid import HidButton, parse_button_spec
+
+        if not args.hid_button:
+            raise ToucheError("--source hid needs --hid-button VID:PID[:BYTE.BIT]")
+        return HidButton(None, **parse_button_spec(args.hid_button))
     else:
         dev = open_device(source)
     if args.hid_button:
