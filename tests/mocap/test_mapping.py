@@ -1,0 +1,209 @@
+"""Skeleton mapping: known answers from a posed rest skeleton, the file format, BVH name maps."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from collector.mocap.bvh import read_bvh, write_bvh
+from collector.mocap.mapping import (
+    MappingError,
+    builtin_mappings,
+    frame_from_axes,
+    load_mapping,
+    map_bvh,
+    map_markers,
+    mapping_from_dict,
+    swing,
+)
+from collector.mocap.markers import Markers
+from touche.skeleton import JOINTS, PARENTS, default_skeleton
+
+SK = default_skeleton()
+REST = SK.rest_positions()
+J = {n: i for i, n in enumerate(JOINTS)}
+
+
+def _subtree(j: int) -> list[int]:
+    out = [j]
+    for i, p in enumerate(PARENTS):
+        if p in out and i not in out:
+            out.append(i)
+    return out
+
+
+def _posed_frames() -> tuple[np.ndarray, Rotation, np.ndarray]:
+    """(3, J, 3) world poses: rest; rest 0.5 m forward; left forearm pointing up."""
+    f0 = REST.copy()
+    f1 = REST + [0.0, 0.0, 0.5]
+    f2 = REST.copy()
+    elbow = REST[J["left_forearm"]]
+    for i in _subtree(J["left_forearm"]):
+        f2[i] = elbow + Rotation.from_euler("z", 90, degrees=True).apply(REST[i] - elbow)
+    world = Rotation.from_euler("y", 40, degrees=True)
+    move = np.array([2.0, 0.0, -1.0])
+    frames = np.stack([f0, f1, f2])
+    return world.apply(frames.reshape(-1, 3)).reshape(frames.shape) + move, world, move
+
+
+def _markers_and_mapping():
+    poses, world, _ = _posed_frames()
+    names = [f"J_{n}" for n in JOINTS[1:]]
+    hipf = poses[:, J["hips"]] + world.apply([0.0, 0.0, 0.1])
+    tip = poses[:, J["right_hand"]] + world.apply([0.0, 0.0, 0.9])
+    hilt = poses[:, J["right_hand"]]
+    pos = np.concatenate([poses[:, 1:], hipf[:, None], tip[:, None], hilt[:, None]], axis=1)
+    markers = Markers(pos, tuple(f"actor:{n}" for n in names) + ("actor:HIPF", "actor:SW_TIP", "actor:SW_HILT"), rate=30.0, units="m")
+    joints = {n: {"markers": [f"J_{n}"]} for n in JOINTS[1:] if n != "head_end"}
+    joints["hips"]["axes"] = {"x": [["J_right_upleg"], ["J_left_upleg"]], "z": [["J_hips"], ["HIPF"]]}
+    joints["head_end"] = {"derive": "rest"}
+    doc = {
+        "format": "touche-mapping", "version": 1, "source": "markers", "joints": joints,
+        "sword": {"tip": ["SW_TIP"], "hilt": {"markers": ["SW_HILT"], "along": 0.1}},
+        "opponent_sword": None,
+    }
+    return markers, mapping_from_dict(doc, "test.json"), doc
+
+
+def test_known_answer_from_markers():
+    markers, mapping, _ = _markers_and_mapping()
+    out = map_markers(markers, mapping)
+    pos, rot, sword, opp = out
+    assert pos.shape == (3, 24, 3) and rot.shape == (3, 24, 4)
+    assert out.skeleton.rest_positions()[:, 1].max() == pytest.approx(1.75, abs=1e-6)
+    # frame 0: the rest pose in character space, every rotation the identity
+    np.testing.assert_allclose(pos[0], REST, atol=1e-9)
+    assert Rotation.from_quat(rot[0]).magnitude().max() < 1e-6  # float32 skeleton offsets
+    # frame 1: 0.5 m forward (+Z in character space), still at rest
+    np.testing.assert_allclose(pos[1], REST + [0, 0, 0.5], atol=1e-9)
+    np.testing.assert_allclose(pos[1, 0], [0, 0, 0.5], atol=1e-9)
+    # frame 2: the left forearm (and the hand, which has no child) turned 90 deg about +Z
+    for name in ("left_forearm", "left_hand"):
+        r = Rotation.from_quat(rot[2, J[name]])
+        assert (r * Rotation.from_euler("z", 90, degrees=True).inv()).magnitude() < 1e-6, name
+    assert Rotation.from_quat(rot[2, J["left_arm"]]).magnitude() < 1e-6
+    # blade from markers, the hilt moved 0.1 m towards the tip; no opponent
+    np.testing.assert_allclose(sword[0, 0], REST[J["right_hand"]] + [0, 0, 0.9], atol=1e-9)
+    np.testing.assert_allclose(sword[0, 1], REST[J["right_hand"]] + [0, 0, 0.1], atol=1e-9)
+    assert np.all(opp == 0) and out.info["absent"] == ["opponent_sword"]
+    assert out.info["derived_from_rest"] == ["head_end"]
+
+
+def test_gaps_are_interpolated_and_reported():
+    markers, mapping, _ = _markers_and_mapping()
+    pos = markers.positions.copy()
+    pos[1, markers.index("J_spine")] = np.nan
+    out = map_markers(markers.replace(positions=pos), mapping)
+    assert out.info["frames_interpolated"] == {"J_spine": 1}
+    assert np.isfinite(out.joint_pos).all()
+    pos[:, markers.index("J_spine")] = np.nan
+    with pytest.raises(MappingError, match="J_spine"):
+        map_markers(markers.replace(positions=pos), mapping)
+
+
+def test_offsets_in_the_frame_of_the_nearest_axes():
+    markers, _, doc = _markers_and_mapping()
+    doc = json.loads(json.dumps(doc))
+    # the left hip joint given by the hips' centroid plus an offset in the pelvis frame
+    doc["joints"]["left_upleg"] = {"markers": ["J_hips"], "offset": list(SK.offsets[J["left_upleg"]].astype(float))}
+    out = map_markers(markers, mapping_from_dict(doc, "x.json"))
+    np.testing.assert_allclose(out.joint_pos[:, J["left_upleg"]], REST[J["left_upleg"]] + [[0, 0, 0], [0, 0, 0.5], [0, 0, 0]], atol=1e-6)
+
+
+def test_blade_from_a_hand_joint():
+    markers, _, doc = _markers_and_mapping()
+    doc["sword"] = {"from_joint": "right_hand", "blade_m": 0.8, "direction": [0, 0, 2], "hilt_offset": [-0.08, 0, 0]}
+    out = map_markers(markers, mapping_from_dict(doc, "x.json"))
+    hand = REST[J["right_hand"]]
+    np.testing.assert_allclose(out.sword[0], [hand + [-0.08, 0, 0.8], hand + [-0.08, 0, 0]], atol=1e-9)
+
+
+def test_missing_markers_are_named():
+    markers, mapping, _ = _markers_and_mapping()
+    keep = [i for i, s in enumerate(markers.short_labels) if s not in ("J_neck", "SW_TIP")]
+    sub = markers.replace(positions=markers.positions[:, keep], labels=[markers.labels[i] for i in keep], residuals=None, subjects=None)
+    with pytest.raises(MappingError, match="J_neck, SW_TIP"):
+        map_markers(sub, mapping)
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        ({"format": "other"}, "not a mapping file"),
+        ({"version": 2}, "version"),
+        ({"source": "video"}, "source"),
+        ({"joints": {"elbow": ["A"]}}, "unknown joint 'elbow'"),
+        ({"joints": {"hips": {"markers": ["A"], "axes": {"x": [["A"], ["B"]]}}}}, "exactly two"),
+        ({"sword": {"tip": ["A"]}}, "tip and hilt"),
+        ({"sword": {"from_joint": "sword_hand"}}, "from_joint"),
+    ],
+)
+def test_bad_mapping_files(change, message):
+    doc = {"format": "touche-mapping", "version": 1, "source": "markers", "joints": {"hips": ["A"]}}
+    doc.update(change)
+    with pytest.raises(MappingError, match=message):
+        mapping_from_dict(doc, "m.json")
+
+
+def test_load_mapping_errors(tmp_path):
+    p = tmp_path / "bad.json"
+    p.write_text("{not json")
+    with pytest.raises(MappingError, match="not valid JSON"):
+        load_mapping(p)
+    with pytest.raises(MappingError, match="no such mapping file"):
+        load_mapping(tmp_path / "absent.json")
+
+
+def test_frame_helpers():
+    R = frame_from_axes("x", np.array([[0.0, 0, 1]]), "y", np.array([[0.0, 1, 0.3]]))[0]
+    assert np.linalg.det(R) == pytest.approx(1.0)
+    np.testing.assert_allclose(R[:, 0], [0, 0, 1])
+    np.testing.assert_allclose(R[:, 2], [-1, 0, 0], atol=1e-12)  # x cross y
+    S = swing(np.array([[1.0, 0, 0], [1.0, 0, 0]]), np.array([[-1.0, 0, 0], [0, 2.0, 0]]))
+    np.testing.assert_allclose(S[0] @ [1, 0, 0], [-1, 0, 0], atol=1e-12)
+    np.testing.assert_allclose(S[1] @ [1, 0, 0], [0, 1, 0], atol=1e-12)
+
+
+def test_bvh_of_our_own_skeleton_maps_back(tmp_path):
+    T = 4
+    q = np.zeros((T, 24, 4))
+    q[..., 3] = 1.0
+    root = np.zeros((T, 3))
+    root[:, 2] = np.linspace(0, 30, T)  # walks 30 cm forward, centimetres
+    write_bvh(tmp_path / "ours.bvh", JOINTS, PARENTS, SK.offsets * 100, q, root, 1 / 30)
+    clip = read_bvh(tmp_path / "ours.bvh")
+    doc = {"format": "touche-mapping", "version": 1, "source": "bvh", "units": "cm",
+           "joints": {n: n for n in JOINTS[1:]}, "root": {"floor": 0.0}, "sword": None}
+    out = map_bvh(clip, mapping_from_dict(doc, "ours.json"))
+    np.testing.assert_allclose(out.joint_pos[0], REST, atol=1e-5)
+    np.testing.assert_allclose(out.joint_pos[-1, 0], [0, 0, 0.3], atol=1e-5)
+    assert Rotation.from_quat(out.joint_rot.reshape(-1, 4)).magnitude().max() < 1e-5
+
+
+def test_shipped_mappings_load():
+    names = builtin_mappings()
+    assert {"bandai_namco", "cmu", "mixamo", "vicon_shogun"} <= set(names)
+    for n in names:
+        m = load_mapping(n)
+        assert m.source == "bvh" and m.sword is not None and m.sword.from_hand
+
+
+@pytest.mark.parametrize("name, mapping", [("dataset-1_slash_normal_001.bvh", "bandai_namco"), ("test_freebvh.bvh", "mixamo"), ("test_mocapbank.bvh", "mocapbank")])
+def test_real_bvh_maps_onto_the_24_joints(shared_data, name, mapping):
+    clip = read_bvh(shared_data / "bvh" / name)
+    out = map_bvh(clip, load_mapping(mapping))
+    pos, rot, sword, _ = out
+    assert pos.shape == (clip.n_frames, 24, 3) and np.isfinite(pos).all()
+    np.testing.assert_allclose(np.linalg.norm(rot, axis=-1), 1.0, atol=1e-9)
+    assert 1.3 < out.skeleton.rest_positions()[:, 1].max() < 2.0
+    np.testing.assert_allclose(pos[0, 0], 0.0, atol=1e-9)  # character space of the first frame
+    head, hips = pos[:, J["head"], 1], pos[:, J["hips"], 1]
+    assert np.all(head > hips) and np.median(head - hips) > 0.3 and np.median(hips) > 0.6
+    feet = pos[:, [J["left_foot"], J["right_foot"]], 1]
+    assert feet.min() > -0.05 and np.median(feet) < 0.25
+    np.testing.assert_allclose(np.linalg.norm(sword[:, 0] - sword[:, 1], axis=-1), 0.95, atol=1e-6)
+    # the character faces +Z at the start: its left (+X) is where the left hip is
+    assert pos[0, J["left_upleg"], 0] > pos[0, J["right_upleg"], 0]
