@@ -98,6 +98,8 @@ def augment_file(
     src, dst = Path(src), Path(dst)
     if factor < 0:
         raise ToucheError(f"--factor must be 0 or more, not {factor}")
+    if seed < 0:
+        raise ToucheError(f"--seed must be 0 or more, not {seed}")
     if src.resolve() == dst.resolve():
         raise DatasetError(dst, "is the input file; write the augmented dataset to another file")
     cfg = config if isinstance(config, dict) else load_config(config)

@@ -50,12 +50,18 @@ def find_input(tmp: Path) -> tuple[Path, str]:
     return path, f"SYNTHETIC stream of {PAPER_FRAMES:,} frames (`touche sample` failed: {why})"
 
 
+CPU: dict[int, float] = {}  # id(fn) -> best CPU seconds of the same runs
+
+
 def timed(fn, repeat: int) -> float:
-    best = float("inf")
+    """Best wall time of ``repeat`` runs (its CPU time is kept in ``CPU``: the machine is shared)."""
+    best, best_cpu = float("inf"), float("inf")
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         fn()
         best = min(best, time.perf_counter() - t0)
+        best_cpu = min(best_cpu, time.process_time() - c0)
+    CPU[id(fn)] = best_cpu
     return best
 
 
@@ -76,8 +82,14 @@ def main() -> int:
         k = args.factor
         out = tmp / "out.h5"
 
-        base = timed(lambda: augment_file(src, out, factor=0, overwrite=True), args.repeat)
-        full = timed(lambda: augment_file(src, out, factor=k, seed=0, config=cfg, overwrite=True), args.repeat)
+        def run_base():
+            augment_file(src, out, factor=0, overwrite=True)
+
+        def run_full():
+            augment_file(src, out, factor=k, seed=0, config=cfg, overwrite=True)
+
+        base, full = timed(run_base, args.repeat), timed(run_full, args.repeat)
+        base_cpu, full_cpu = CPU[id(run_base)], CPU[id(run_full)]
         with Dataset.open(out) as ds:
             n_out = sum(ds.n_frames(n) for n in ds.names())
         n_copies = n_out - n_in
@@ -102,15 +114,16 @@ def main() -> int:
         raw = timed(lambda: h5_write(False), args.repeat)
 
     print(f"factor {k}: {n_copies:,} copy frames ({n_copies / n_in:.2f}x the input; the speed warp changes lengths)")
-    print(f"  baseline  factor 0 (read, check, write originals)   {base:7.3f} s")
-    print(f"  augment   factor {k} (end to end, best of {args.repeat})          {full:7.3f} s   "
+    print(f"  baseline  factor 0 (read, check, write originals)   {base:7.3f} s wall  {base_cpu:7.3f} s CPU")
+    print(f"  augment   factor {k} (end to end, best of {args.repeat})          {full:7.3f} s wall  {full_cpu:7.3f} s CPU   "
           f"{k * n_in / full:,.0f} input-frames x{k}/s, {n_out / full:,.0f} written frames/s")
     print(f"    of which perturbing in memory                   {comp:7.3f} s   {k * n_in / comp:,.0f} frames/s")
     print(f"    h5py writing the copies, gzip 1 + shuffle       {gz:7.3f} s   (uncompressed {raw:.3f} s, x{gz / max(raw, 1e-9):.1f})")
-    print(f"  ratio augment / baseline                          {full / base:7.2f}")
-    scaled = full * (k * PAPER_FRAMES) / max(k * n_in, 1)
+    print(f"  ratio augment / baseline                          {full / base:7.2f} wall, {full_cpu / base_cpu:.2f} CPU")
+    scaled, scaled_cpu = (x * PAPER_FRAMES / max(n_in, 1) for x in (full, full_cpu))
     verdict = "meets" if scaled <= 3.0 else "misses"
-    print(f"  6x of {PAPER_FRAMES:,} frames: {scaled:.2f} s (scaled to the paper's size) -> {verdict} the 3 s target")
+    print(f"  {k}x of {PAPER_FRAMES:,} frames (scaled to the paper's size): {scaled:.2f} s wall, {scaled_cpu:.2f} s CPU "
+          f"-> {verdict} the 3 s target (wall)")
     return 0
 
 

@@ -222,6 +222,9 @@ def test_cli_errors_are_one_line(tmp_path, capsys):
     (tmp_path / "junk.h5").write_bytes(b"not hdf5")
     assert main(["augment", str(tmp_path / "junk.h5"), "--out", str(tmp_path / "o.h5")]) == 2
     assert "junk.h5: is not an HDF5 file" in capsys.readouterr().err
+    for flag, value in (("--seed", "-1"), ("--factor", "-2")):
+        assert main(["augment", str(src), "--out", str(tmp_path / "o.h5"), flag, value]) == 2
+        assert f"{flag} must be 0 or more" in capsys.readouterr().err
     assert not (tmp_path / "o.h5").exists()
 
 
