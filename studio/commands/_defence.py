@@ -1,0 +1,119 @@
+"""The defence model's commands: ``touche train|evaluate|export defence ...``.
+
+Dispatched by ``studio/commands/train.py``, ``evaluate.py`` and ``export.py``. torch is
+imported inside the command functions only (evaluation needs none: it runs the numpy runtime).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from pathlib import Path
+
+from touche import ToucheError
+
+
+def register_train(sub) -> None:
+    p = sub.add_parser(
+        "defence",
+        help="train the defence animation model (grid-blended network)",
+        description="Train the defence model on the defence clips of a mocap file (80/20 by clip: "
+        "the file's splits, or computed). Running again on the same RUN resumes from its last "
+        "checkpoint. Writes RUN/defence.safetensors, defence.json and defence.onnx.",
+    )
+    p.add_argument("mocap", help="mocap .h5 (schema v1)")
+    p.add_argument("--out", required=True, help="run folder: checkpoints, log.jsonl, the model bundle")
+    p.add_argument("--preset", default="quick", choices=["quick", "paper", "smoke"], help="training preset (default: quick)")
+    p.add_argument("--steps", type=int, help="override the preset's number of steps")
+    p.add_argument("--seed", type=int, help="override the seed (split, batches, initialisation)")
+    p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override any config field (JSON value), repeatable")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run_train)
+
+
+def register_evaluate(sub) -> None:
+    p = sub.add_parser(
+        "defence",
+        help="evaluate a defence model: pose difference (Figure 5), blade contact, stability",
+        description="Roll RUN's model out (numpy runtime) on the held-out defence clips of MOCAP, "
+        "fed only the opponent's blade, and compare with the clips.",
+    )
+    p.add_argument("run", help="run folder with defence.safetensors + defence.json")
+    p.add_argument("mocap", help="mocap .h5 to evaluate on (its held-out defence clips)")
+    p.add_argument("--out", default=None, help="report.json path (default: RUN/report.json)")
+    p.add_argument("--plots", default=None, metavar="DIR", help="write pose_difference.png and training_curves.png here")
+    p.set_defaults(func=run_evaluate)
+
+
+def register_export(sub) -> None:
+    p = sub.add_parser("defence", help="write RUN/defence.onnx from the run's bundle (checked with onnxruntime)")
+    p.add_argument("run", help="run folder with defence.safetensors + defence.json")
+    p.set_defaults(func=run_export)
+
+
+def _parse_sets(items: list[str]) -> dict:
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise ToucheError(f"--set {item!r}: expected KEY=VALUE")
+        try:
+            out[key] = json.loads(value)
+        except ValueError:
+            out[key] = value
+    return out
+
+
+def run_train(args) -> int:
+    import torch
+
+    from trainers.defence import PRESETS, DefenceConfig, summary_line, train
+
+    if not Path(args.mocap).is_file():
+        raise ToucheError(f"{args.mocap}: no such file")
+    torch.set_num_threads(max(1, int(args.threads)))
+    d = dataclasses.asdict(PRESETS[args.preset])
+    d.update(_parse_sets(args.set))
+    for key in ("steps", "seed"):
+        if getattr(args, key) is not None:
+            d[key] = getattr(args, key)
+    try:
+        cfg = DefenceConfig.from_dict(d)
+    except TypeError as e:
+        raise ToucheError(f"bad defence config: {e}") from None
+    t0 = time.perf_counter()
+    result = train(args.mocap, args.out, cfg, progress=not args.no_progress)
+    print(summary_line(result))
+    print(f"defence model written to {args.out} in {time.perf_counter() - t0:.0f} s")
+    return 0
+
+
+def run_evaluate(args) -> int:
+    from trainers.defence_eval import evaluate_run
+
+    out = args.out or str(Path(args.run) / "report.json")
+    r = evaluate_run(args.run, args.mocap, out, args.plots)
+    pd, st = r["pose_difference"], r["stability"]
+    print(
+        f"pose difference mean {pd['mean']:.3f} m² (paper 0.427), median {pd['median']:.3f}, std {pd['std']:.3f} "
+        f"over {pd['n_frames']} frames of {r['n_clips']} held-out clips"
+    )
+    print(f"sword share {r['per_bone_share'].get('sword', 0.0):.0%} (paper 28%), MPJPE {r['mpjpe_m'] * 100:.1f} cm")
+    print(
+        f"blade contact {r['blade_contact_rate']:.0%} of {r['n_attacks']} held-out attacks "
+        f"(clips themselves {r['blade_contact_rate_ground_truth']:.0%})"
+    )
+    print(f"{st['seconds']:.0f} s rollout {'stable' if st['stable'] else 'NOT stable'}: lowest joint "
+          f"{st['lowest_joint_m']['min']:.3f}..{st['lowest_joint_m']['max']:.3f} m, root drift {st['root_drift_m']:.3f} m, "
+          f"bone length error {st['bone_length_error']:.1%}")
+    print(f"report written to {out}")
+    return 0
+
+
+def run_export(args) -> int:
+    from trainers.defence_export import export_run
+
+    print(f"wrote {export_run(args.run)}")
+    return 0

@@ -1,0 +1,188 @@
+"""Features of the defence model: the one definition used by training and by the runtime.
+
+Paper ("Animation Synthesis"): the input of frame ``t`` is exactly these five groups, in order:
+
+1. every joint's position relative to the root (character space: the root is the origin on the
+   floor between the feet) and its orientation as two unit vectors, the rotated X and Y axes
+   (J × 9);
+2. both blades' tip position and blade direction (hilt to tip; the roll is ignored), the
+   character's first (2 × 6);
+3. the same for both blades 3 and 6 frames earlier (2 × 2 × 6: character t-3, t-6, opponent
+   t-3, t-6); before a clip's first frame the first frame is repeated;
+4. the closest points between the two blades (character's, then opponent's) and their
+   distance (7);
+5. yaw and pitch of the opponent's tip seen from the character's centre of gravity (the mean
+   of the joint positions), in character space, yaw 0 straight ahead (+Z) (2).
+
+The output is the next frame's pose: joint positions (J × 3, character space), orientations
+as rotated X and Y axes (J × 6) and the character's blade as tip and hilt (6).
+
+Glossary: ``p`` (..., J, 3) joint positions, ``Q`` (..., J, 4) global joint rotations (x, y, z,
+w), ``blade`` (..., 2, 3) as [tip, hilt]; ``hist`` (..., 2, 2, 3) the blade 3 and 6 frames
+earlier. Everything is vectorised over leading axes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from touche.geometry import blade_direction, closest_points_segments, yaw_pitch_towards
+
+FEATURES_VERSION = 1
+HISTORY = (3, 6)  # frames back of group 3
+_EPS = 1e-9
+
+
+def n_inputs(n_joints: int) -> int:
+    return n_joints * 9 + 12 + 24 + 7 + 2
+
+
+def n_outputs(n_joints: int) -> int:
+    return n_joints * 9 + 6
+
+
+def input_groups(n_joints: int) -> dict[str, tuple[int, int]]:
+    """Column ranges [start, stop) of the five input groups."""
+    sizes = {"pose": n_joints * 9, "blades": 12, "trajectory": 24, "closest": 7, "view": 2}
+    out, i = {}, 0
+    for k, n in sizes.items():
+        out[k] = (i, i + n)
+        i += n
+    return out
+
+
+# --- pieces ---------------------------------------------------------------------------------
+def rotation_axes(Q: np.ndarray) -> np.ndarray:
+    """(..., 6) rotated X and Y axes of quaternions (..., 4)."""
+    Q = np.asarray(Q, dtype=np.float64)
+    m = Rotation.from_quat(Q.reshape(-1, 4)).as_matrix()  # (M, 3, 3), columns = rotated axes
+    return np.concatenate([m[:, :, 0], m[:, :, 1]], axis=-1).reshape(Q.shape[:-1] + (6,))
+
+
+def orthonormal_axes(axes: np.ndarray) -> np.ndarray:
+    """(..., 6) X and Y axes made unit and orthogonal (Gram-Schmidt, X kept)."""
+    axes = np.asarray(axes, dtype=np.float64)
+    x = axes[..., 0:3]
+    x = x / np.maximum(np.sqrt(np.sum(x * x, axis=-1, keepdims=True)), _EPS)
+    y = axes[..., 3:6]
+    y = y - np.sum(x * y, axis=-1, keepdims=True) * x
+    y = y / np.maximum(np.sqrt(np.sum(y * y, axis=-1, keepdims=True)), _EPS)
+    return np.concatenate([x, y], axis=-1)
+
+
+def axes_to_quaternions(axes: np.ndarray) -> np.ndarray:
+    """(..., 4) quaternions from (..., 6) approximate X and Y axes (Gram-Schmidt)."""
+    axes = orthonormal_axes(axes)
+    x, y = axes[..., 0:3], axes[..., 3:6]
+    m = np.stack([x, y, np.cross(x, y)], axis=-1)  # columns
+    q = Rotation.from_matrix(m.reshape(-1, 3, 3)).as_quat()
+    return q.reshape(axes.shape[:-1] + (4,))
+
+
+def blade_features(blade: np.ndarray) -> np.ndarray:
+    """(..., 6) tip position and unit direction of (..., 2, 3) [tip, hilt] blades."""
+    blade = np.asarray(blade, dtype=np.float64)
+    return np.concatenate([blade[..., 0, :], blade_direction(blade)], axis=-1)
+
+
+def centre_of_gravity(p: np.ndarray) -> np.ndarray:
+    """(..., 3) the character's centre of gravity, taken as the mean of its joint positions."""
+    return np.asarray(p, dtype=np.float64).mean(axis=-2)
+
+
+def input_features(
+    p: np.ndarray,
+    Q: np.ndarray,
+    sword: np.ndarray,
+    sword_hist: np.ndarray,
+    opp: np.ndarray,
+    opp_hist: np.ndarray,
+) -> np.ndarray:
+    """(..., F) input features (the five groups) of a frame; see the module docstring."""
+    return input_features_axes(p, rotation_axes(Q), sword, sword_hist, opp, opp_hist)
+
+
+def input_features_axes(p, axes, sword, sword_hist, opp, opp_hist) -> np.ndarray:
+    """:func:`input_features` with the orientations given as (..., J, 6) X and Y axes."""
+    p = np.asarray(p, dtype=np.float64)
+    lead = p.shape[:-2]
+    pose = np.concatenate([p, np.asarray(axes, dtype=np.float64)], axis=-1).reshape(lead + (-1,))
+    blades = np.concatenate([blade_features(sword), blade_features(opp)], axis=-1)
+    traj = np.concatenate(
+        [blade_features(sword_hist).reshape(lead + (-1,)), blade_features(opp_hist).reshape(lead + (-1,))], axis=-1
+    )
+    sword, opp = np.asarray(sword, dtype=np.float64), np.asarray(opp, dtype=np.float64)
+    c1, c2, dist = closest_points_segments(sword[..., 0, :], sword[..., 1, :], opp[..., 0, :], opp[..., 1, :])
+    closest = np.concatenate([c1, c2, dist[..., None]], axis=-1)
+    view = yaw_pitch_towards(centre_of_gravity(p), opp[..., 0, :])
+    return np.concatenate([pose, blades, traj, closest, view], axis=-1)
+
+
+def output_vector(p: np.ndarray, Q: np.ndarray, sword: np.ndarray) -> np.ndarray:
+    """(..., J·9 + 6) target encoding of a pose: positions, X/Y axes, blade tip and hilt."""
+    p = np.asarray(p, dtype=np.float64)
+    lead = p.shape[:-2]
+    pose = np.concatenate([p, rotation_axes(Q)], axis=-1).reshape(lead + (-1,))
+    return np.concatenate([pose, np.asarray(sword, dtype=np.float64).reshape(lead + (6,))], axis=-1)
+
+
+def decode_output(y: np.ndarray, n_joints: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Pose (p (..., J, 3), Q (..., J, 4), sword (..., 2, 3)) of output vectors (..., J·9 + 6)."""
+    p, axes, sword = decode_output_axes(y, n_joints)
+    return p, axes_to_quaternions(axes), sword
+
+
+def decode_output_axes(y: np.ndarray, n_joints: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`decode_output` with orientations as orthonormal (..., J, 6) X and Y axes."""
+    y = np.asarray(y, dtype=np.float64)
+    lead = y.shape[:-1]
+    joints = y[..., : n_joints * 9].reshape(lead + (n_joints, 9))
+    return joints[..., 0:3], orthonormal_axes(joints[..., 3:9]), y[..., n_joints * 9 :].reshape(lead + (2, 3))
+
+
+def history_indices(n: int, back: tuple[int, ...] = HISTORY) -> np.ndarray:
+    """(n, len(back)) frame indices ``t - b`` clamped to the first frame."""
+    t = np.arange(n)[:, None]
+    return np.maximum(t - np.asarray(back)[None, :], 0)
+
+
+def clip_features(joint_pos, joint_rot, sword, opponent_sword) -> np.ndarray:
+    """(N, F) input features of every frame of a clip, from its own (ground-truth) pose."""
+    n = len(joint_pos)
+    h = history_indices(n)
+    sword = np.asarray(sword, dtype=np.float64)
+    opp = np.asarray(opponent_sword, dtype=np.float64)
+    return input_features(joint_pos, joint_rot, sword, sword[h], opp, opp[h])
+
+
+# --- normalisation --------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Normalisation:
+    """Per-column mean and standard deviation, stored with the model (``*_mean``, ``*_std``)."""
+
+    mean: np.ndarray
+    std: np.ndarray
+
+    @classmethod
+    def fit(cls, x: np.ndarray, min_std: float = 0.01) -> Normalisation:
+        x = np.asarray(x, dtype=np.float64)
+        # a floor (1 cm, 0.01 of a unit vector or radian) keeps near-constant columns, such as
+        # the root's position, from turning small noise into huge normalised values
+        std = np.maximum(x.std(axis=0), min_std)
+        return cls(x.mean(axis=0).astype(np.float32), std.astype(np.float32))
+
+    def apply(self, x: np.ndarray) -> np.ndarray:
+        return (np.asarray(x) - self.mean) / self.std
+
+    def invert(self, z: np.ndarray) -> np.ndarray:
+        return np.asarray(z) * self.std + self.mean
+
+    def tensors(self, prefix: str) -> dict[str, np.ndarray]:
+        return {f"{prefix}_mean": np.asarray(self.mean, np.float32), f"{prefix}_std": np.asarray(self.std, np.float32)}
+
+    @classmethod
+    def from_tensors(cls, tensors: dict[str, np.ndarray], prefix: str) -> Normalisation:
+        return cls(np.asarray(tensors[f"{prefix}_mean"], np.float32), np.asarray(tensors[f"{prefix}_std"], np.float32))

@@ -1,0 +1,239 @@
+"""Defence animation synthesis at run time: the grid-blended network in numpy, frame by frame.
+
+The bundle (``defence.safetensors`` + ``defence.json``, written by ``trainers/defence.py``)
+holds, for each of the L layers, weights ``W{l}`` (K, in, out) and biases ``b{l}`` (K, out),
+one set per grid point, and the feature normalisation (``x_mean``, ``x_std``, ``y_mean``,
+``y_std``) and the envelope of the training targets (``y_lo``, ``y_hi``: outputs are clamped
+to it, a guard against a rare excursion leaving the body's range). For a frame with blending weights ``w`` (K,) at the player's blade tip
+(:mod:`touche.runtime.catmull_rom`), layer l computes ``Σ_k w_k (h W_k + b_k)``, which equals
+``h (Σ_k w_k W_k) + Σ_k w_k b_k`` (blending the weights) because the layer is linear before its
+ReLU; the last layer has no activation.
+
+:class:`DefenceSynthesizer` runs the autonomous loop: each predicted pose is fed back as the
+input of the next frame, with the player's blade as the only outside input. The frame
+convention is the training one: the pose of frame t and both blades at t, t-3 and t-6 give
+the pose of frame t+1.
+
+:func:`blend_poses` mixes the model's pose with an animation clip's (positions crossfaded,
+rotations slerped), which the loop uses to switch between defending and attack clips.
+
+Glossary: ``p`` (J, 3) joint positions, ``Q`` (J, 4) global rotations (x, y, z, w), blades
+(2, 3) as [tip, hilt], all in character space.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from touche import ToucheError
+from touche.features import defence as F
+from touche.runtime.bundle import BundleError, load_model
+from touche.runtime.catmull_rom import grid_weights, grid_weights_one
+from touche.skeleton import Skeleton
+
+MODEL_NAME = "defence"
+MODEL_KIND = "defence-grid-mlp"
+
+
+class CharacterPose:
+    """One frame of the character: joint positions, global rotations and blade [tip, hilt].
+
+    Rotations are held as quaternions ``joint_rot`` (J, 4) or as rotated X and Y axes
+    ``axes`` (J, 6) (the network's encoding); the other form is computed when first asked for.
+    """
+
+    __slots__ = ("_axes", "_rot", "joint_pos", "sword")
+
+    def __init__(self, joint_pos: np.ndarray, joint_rot: np.ndarray | None, sword: np.ndarray, *, axes: np.ndarray | None = None) -> None:
+        if joint_rot is None and axes is None:
+            raise ValueError("a pose needs joint_rot or axes")
+        self.joint_pos = np.asarray(joint_pos, np.float64)
+        self.sword = np.asarray(sword, np.float64)
+        self._rot = None if joint_rot is None else np.asarray(joint_rot, np.float64)
+        self._axes = None if axes is None else np.asarray(axes, np.float64)
+
+    @property
+    def joint_rot(self) -> np.ndarray:
+        if self._rot is None:
+            self._rot = F.axes_to_quaternions(self._axes)
+        return self._rot
+
+    @property
+    def axes(self) -> np.ndarray:
+        if self._axes is None:
+            self._axes = F.rotation_axes(self._rot)
+        return self._axes
+
+    @classmethod
+    def of_clip(cls, clip: Any, frame: int) -> CharacterPose:
+        return cls(clip.joint_pos[frame], clip.joint_rot[frame], clip.sword[frame])
+
+
+class DefenceNetwork:
+    """The trained network in numpy: normalise, blend L layers over the grid, de-normalise."""
+
+    def __init__(self, tensors: dict[str, np.ndarray], meta: dict[str, Any], source: str = "bundle") -> None:
+        try:
+            self.meta = meta
+            self.n_joints = int(meta["n_joints"])
+            grid = meta["grid"]
+            self.grid_shape = tuple(int(n) for n in grid["shape"])
+            self.region_lo = np.asarray(grid["lo"], np.float64)
+            self.region_size = np.asarray(grid["size"], np.float64)
+            n_layers = int(meta["n_layers"])
+            self.x_norm = F.Normalisation.from_tensors(tensors, "x")
+            self.y_norm = F.Normalisation.from_tensors(tensors, "y")
+            n_out_meta = int(meta.get("n_outputs", F.n_outputs(self.n_joints)))
+            self._y_lo = np.asarray(tensors.get("y_lo", np.full(n_out_meta, -np.inf)), np.float64)
+            self._y_hi = np.asarray(tensors.get("y_hi", np.full(n_out_meta, np.inf)), np.float64)
+            layers = [(np.asarray(tensors[f"W{i}"], np.float32), np.asarray(tensors[f"b{i}"], np.float32)) for i in range(n_layers)]
+        except (KeyError, TypeError, ValueError) as e:
+            raise BundleError(source, f"not a defence model description ({e!r} missing or malformed)") from None
+        k = int(np.prod(self.grid_shape))
+        n_in, n_out = F.n_inputs(self.n_joints), F.n_outputs(self.n_joints)
+        if layers[0][0].shape[:2] != (k, n_in) or layers[-1][0].shape[2] != n_out:
+            raise BundleError(
+                source, f"weights {layers[0][0].shape}..{layers[-1][0].shape} do not fit {k} grid points, {n_in} inputs, {n_out} outputs"
+            )
+        self.n_grid = k
+        # (in, K·out): one matrix product gives every grid point's layer output at once
+        self._cat = [np.ascontiguousarray(W.transpose(1, 0, 2).reshape(W.shape[1], -1)) for W, _ in layers]
+        self._bias = [b for _, b in layers]
+        self._out = [W.shape[2] for W, _ in layers]
+        self._x_mean, self._x_inv = self.x_norm.mean, (1.0 / self.x_norm.std).astype(np.float32)
+
+    @classmethod
+    def load(cls, run_dir: str | os.PathLike) -> DefenceNetwork:
+        tensors, meta = load_model(run_dir, MODEL_NAME)
+        if meta.get("model") != MODEL_KIND:
+            raise BundleError(os.path.join(str(run_dir), f"{MODEL_NAME}.json"), f"model is {meta.get('model')!r}, not {MODEL_KIND!r}")
+        if int(meta.get("features_version", -1)) != F.FEATURES_VERSION:
+            raise BundleError(
+                os.path.join(str(run_dir), f"{MODEL_NAME}.json"),
+                f"features version {meta.get('features_version')} is not {F.FEATURES_VERSION}: retrain the model",
+            )
+        return cls(tensors, meta, source=os.path.join(str(run_dir), f"{MODEL_NAME}.json"))
+
+    @property
+    def skeleton(self) -> Skeleton:
+        s = self.meta["skeleton"]
+        return Skeleton(s["joints"], s["parents"], np.asarray(s["offsets"]))
+
+    def grid_weights(self, tip: np.ndarray) -> np.ndarray:
+        """(..., K) blending weights at the player's blade tip (..., 3)."""
+        return grid_weights(tip, self.region_lo, self.region_size, self.grid_shape).astype(np.float32)
+
+    def forward_normalised(self, z: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """(B, out) normalised outputs of normalised inputs z (B, in) with grid weights w (B, K)."""
+        h = np.asarray(z, np.float32)
+        w = np.asarray(w, np.float32)
+        last = len(self._cat) - 1
+        for i, (cat, b, n_out) in enumerate(zip(self._cat, self._bias, self._out)):
+            y = (h @ cat).reshape(h.shape[0], self.n_grid, n_out)  # (B, K, out): every grid point
+            h = np.matmul(w[:, None, :], y)[:, 0] + w @ b  # (B, out): blended
+            if i < last:
+                np.maximum(h, 0.0, out=h)
+        return h
+
+    def predict(self, x: np.ndarray, tip: np.ndarray) -> np.ndarray:
+        """(B, out) outputs of raw features x (B, in) with the player's tip (B, 3)."""
+        z = (np.asarray(x, np.float32) - self._x_mean) * self._x_inv
+        y = self.y_norm.invert(self.forward_normalised(z, self.grid_weights(tip)))
+        return np.clip(y, self._y_lo, self._y_hi)
+
+    def predict_one(self, x: np.ndarray, tip: np.ndarray) -> np.ndarray:
+        """(out,) outputs of one frame's raw features (in,): the runtime's fast path."""
+        z = ((np.asarray(x, np.float32) - self._x_mean) * self._x_inv)[None]
+        w = grid_weights_one(tip, self.region_lo, self.region_size, self.grid_shape).astype(np.float32)[None]
+        y = self.y_norm.invert(self.forward_normalised(z, w)[0])
+        return np.clip(y, self._y_lo, self._y_hi)
+
+    def next_poses(self, p, axes, sword, sword_hist, opp, opp_hist) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Batched next poses (p, axes, sword) from the state of frame t, orientations as X/Y axes.
+
+        See :func:`touche.features.defence.input_features_axes` for the arguments.
+        """
+        x = F.input_features_axes(p, axes, sword, sword_hist, opp, opp_hist)
+        y = self.predict(x, np.asarray(opp)[:, 0, :])
+        return F.decode_output_axes(y, self.n_joints)
+
+
+class DefenceSynthesizer:
+    """The autonomous loop: ``step(player_blade)`` returns the character's next pose."""
+
+    def __init__(self, network: DefenceNetwork, pose: CharacterPose) -> None:
+        self.network = network
+        self._depth = max(F.HISTORY) + 1
+        self.reset(pose)
+
+    def reset(self, pose: CharacterPose) -> None:
+        """Start again from ``pose``; the blades' history repeats the first frame."""
+        self.pose = pose
+        self._sword = [np.asarray(pose.sword, np.float64)] * self._depth  # newest last
+        self._opp: list[np.ndarray] = []
+
+    def set_pose(self, pose: CharacterPose) -> None:
+        """Replace the current pose (the pose shown, e.g. blended with a clip) without losing history."""
+        self.pose = pose
+        self._sword[-1] = np.asarray(pose.sword, np.float64)
+
+    def step(self, player_blade: np.ndarray) -> CharacterPose:
+        """Feed the player's blade (2, 3) of the current frame; returns the pose of the next frame."""
+        opp = np.asarray(player_blade, np.float64).reshape(2, 3)
+        if not self._opp:
+            self._opp = [opp] * self._depth
+        else:
+            self._opp = self._opp[1:] + [opp]
+        back = [self._depth - 1 - b for b in F.HISTORY]
+        sword_hist = np.stack([self._sword[i] for i in back])
+        opp_hist = np.stack([self._opp[i] for i in back])
+        pose = self.pose
+        x = F.input_features_axes(pose.joint_pos, pose.axes, pose.sword, sword_hist, opp, opp_hist)
+        p, axes, sword = F.decode_output_axes(self.network.predict_one(x, opp[0]), self.network.n_joints)
+        self.pose = CharacterPose(p, None, sword, axes=axes)
+        self._sword = self._sword[1:] + [self.pose.sword]
+        return self.pose
+
+
+def rollout(network: DefenceNetwork, first: CharacterPose, player_blades: np.ndarray) -> dict[str, np.ndarray]:
+    """Roll the model out from ``first`` fed only the player's blades (N, 2, 3).
+
+    Returns ``joint_pos`` (N, J, 3), ``joint_rot`` (N, J, 4), ``sword`` (N, 2, 3); frame 0 is
+    ``first``, frame t+1 the model's answer to the state of frame t.
+    """
+    player_blades = np.asarray(player_blades, np.float64)
+    n, j = len(player_blades), network.n_joints
+    out = {"joint_pos": np.zeros((n, j, 3)), "joint_rot": np.zeros((n, j, 4)), "sword": np.zeros((n, 2, 3))}
+    if n == 0:
+        return out
+    synth = DefenceSynthesizer(network, first)
+    out["joint_pos"][0], out["joint_rot"][0], out["sword"][0] = first.joint_pos, first.joint_rot, first.sword
+    for t in range(n - 1):
+        pose = synth.step(player_blades[t])
+        out["joint_pos"][t + 1], out["joint_rot"][t + 1], out["sword"][t + 1] = pose.joint_pos, pose.joint_rot, pose.sword
+    return out
+
+
+# --- blending with animation clips ----------------------------------------------------------
+def blend_poses(a: CharacterPose, b: CharacterPose, weight: float) -> CharacterPose:
+    """``a`` at weight 0, ``b`` at weight 1: positions crossfaded, rotations slerped per joint."""
+    w = float(np.clip(weight, 0.0, 1.0))
+    if a.joint_pos.shape != b.joint_pos.shape:
+        raise ToucheError(f"cannot blend poses of {a.joint_pos.shape[0]} and {b.joint_pos.shape[0]} joints")
+    ra, rb = Rotation.from_quat(np.asarray(a.joint_rot)), Rotation.from_quat(np.asarray(b.joint_rot))
+    rel = (rb * ra.inv()).as_rotvec()  # the shortest arc from a to b, per joint
+    q = (Rotation.from_rotvec(w * rel) * ra).as_quat()
+    lerp = lambda x, y: (1.0 - w) * np.asarray(x, np.float64) + w * np.asarray(y, np.float64)  # noqa: E731
+    return CharacterPose(lerp(a.joint_pos, b.joint_pos), q, lerp(a.sword, b.sword))
+
+
+def fade_weight(elapsed_s: float, duration_s: float) -> float:
+    """Smooth 0 → 1 ramp (smoothstep) over ``duration_s``: the weight of the incoming motion."""
+    if duration_s <= 0:
+        return 1.0
+    x = float(np.clip(elapsed_s / duration_s, 0.0, 1.0))
+    return x * x * (3.0 - 2.0 * x)

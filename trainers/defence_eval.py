@@ -1,0 +1,242 @@
+"""Evaluation of a trained defence model on held-out clips (paper: "Technical Evaluation").
+
+For each held-out defence clip the model is rolled out autoregressively from the clip's first
+pose, fed only the opponent's blade from the clip, as at run time (the numpy runtime of
+``touche.runtime.synthesis``, no torch), and every frame is compared with the clip by the pose
+difference D (Equation 1, bones plus the blade). ``report.json``:
+
+* ``pose_difference`` {mean, median, std, n_frames} in m², beside the paper's
+  (``paper``: mean 0.427, median 0.361, std 0.267, sword share 0.28);
+* ``per_bone_share``: the fraction of D that each bone carries (the blade is ``sword``);
+* ``mpjpe_m``: mean per-joint position error;
+* ``blade_contact_rate``: the share of held-out attacks (the strikes of the held-out clips) in
+  which the character's blade comes within 5 cm of the attacker's blade, with the same figure
+  for the clips themselves (``blade_contact_rate_ground_truth``);
+* ``stability``: a 60 s rollout fed the held-out clips' opponent blades one after another:
+  finite, near the floor, bones of the right length, no drift.
+
+Plots: ``pose_difference.png`` (normalised histogram and kernel density estimate, Figure 5)
+and ``training_curves.png``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from touche import ToucheError
+from touche.data import Dataset, MocapClip
+from touche.geometry import closest_points_segments
+from touche.runtime.bundle import read_json, write_json
+from touche.runtime.pose_difference import bone_names, pose_difference
+from touche.runtime.synthesis import CharacterPose, DefenceNetwork, rollout
+from touche.skeleton import Skeleton
+
+PAPER = {"mean": 0.427, "median": 0.361, "std": 0.267, "sword_share": 0.28, "unit": "m^2"}
+CONTACT_M = 0.05
+FLOOR_TOLERANCE_M = 0.10
+BONE_TOLERANCE = 0.10  # mean relative bone-length error
+
+
+def held_out_clips(net: DefenceNetwork, mocap: str | Path) -> tuple[list[MocapClip], str]:
+    """The run's test clips when the file holds them, else the file's own 80/20 split."""
+    from trainers.defence import defence_split
+
+    with Dataset.open(mocap, kind="mocap") as ds:
+        names = list(net.meta.get("split", {}).get("test", []))
+        source = "run"
+        if not names or any(n not in ds for n in names):
+            names, source = defence_split(ds)["test"], "file"
+        if ds.skeleton.n_joints != net.n_joints:
+            raise ToucheError(f"{mocap}: its skeleton has {ds.skeleton.n_joints} joints, the model {net.n_joints}")
+        return [ds.read_clip(n) for n in names], source
+
+
+def blade_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(N,) closest distance between blades (N, 2, 3) and (N, 2, 3)."""
+    return closest_points_segments(a[:, 0], a[:, 1], b[:, 0], b[:, 1])[2]
+
+
+def attack_windows(clip: MocapClip) -> list[tuple[int, int]]:
+    """[start, stop) frames of each attack of a defence clip (its ``strikes``, else the whole clip)."""
+    strikes = clip.attrs.get("strikes")
+    if isinstance(strikes, list) and strikes:
+        return [(int(s["start"]), min(int(s["end"]) + 1, clip.n_frames)) for s in strikes]
+    return [(0, clip.n_frames)]
+
+
+def evaluate_clip(net: DefenceNetwork, skeleton: Skeleton, clip: MocapClip) -> dict[str, Any]:
+    r = rollout(net, CharacterPose.of_clip(clip, 0), clip.opponent_sword)
+    gt_pos, gt_sword = clip.joint_pos.astype(np.float64), clip.sword.astype(np.float64)
+    per_bone = pose_difference(skeleton, r["joint_pos"][1:], r["sword"][1:], gt_pos[1:], gt_sword[1:], per_bone=True)
+    mpjpe = np.linalg.norm(r["joint_pos"][1:] - gt_pos[1:], axis=-1).mean(axis=-1)
+    d_pred = blade_distance(r["sword"], clip.opponent_sword.astype(np.float64))
+    d_gt = blade_distance(gt_sword, clip.opponent_sword.astype(np.float64))
+    wins = attack_windows(clip)
+    return {
+        "per_bone": per_bone,
+        "mpjpe": mpjpe,
+        "contact": [bool(d_pred[a:b].min() <= CONTACT_M) for a, b in wins],
+        "contact_gt": [bool(d_gt[a:b].min() <= CONTACT_M) for a, b in wins],
+        "closest": [float(d_pred[a:b].min()) for a, b in wins],
+        "rollout": r,
+    }
+
+
+def stability(net: DefenceNetwork, skeleton: Skeleton, clips: list[MocapClip], seconds: float = 60.0) -> dict[str, Any]:
+    """A long rollout fed the clips' opponent blades in turn (looped): does it stay sane?"""
+    n = int(round(seconds * float(net.meta.get("fps", 30.0))))
+    blades = np.concatenate([c.opponent_sword for c in clips]).astype(np.float64)
+    blades = np.concatenate([blades] * int(np.ceil(n / len(blades))))[:n]
+    r = rollout(net, CharacterPose.of_clip(clips[0], 0), blades)
+    p = r["joint_pos"]
+    finite = bool(np.all(np.isfinite(p)) and np.all(np.isfinite(r["sword"])))
+    lowest = p[..., 1].min(axis=1)  # (N,) the lowest joint of each frame
+    bones = np.asarray(skeleton.bones())
+    rest = np.linalg.norm(skeleton.offsets[bones[:, 1]], axis=-1)
+    length = np.linalg.norm(p[:, bones[:, 1]] - p[:, bones[:, 0]], axis=-1)
+    bone_err = float(np.mean(np.abs(length - rest) / np.maximum(rest, 1e-6))) if finite else float("inf")
+    drift = float(np.max(np.linalg.norm(p[:, 0, [0, 2]] - p[0, 0, [0, 2]], axis=-1))) if finite else float("inf")
+    first = clips[0]
+    floor0 = float(first.joint_pos[..., 1].min(axis=1).mean())
+    out = {
+        "seconds": seconds,
+        "frames": n,
+        "finite": finite,
+        "max_abs_position_m": float(np.max(np.abs(p))) if finite else float("inf"),
+        "lowest_joint_m": {"min": float(lowest.min()), "max": float(lowest.max()), "clip_mean": floor0},
+        "root_drift_m": drift,
+        "bone_length_error": bone_err,
+        "blade_length_m": {
+            "min": float(np.linalg.norm(r["sword"][:, 0] - r["sword"][:, 1], axis=-1).min()),
+            "max": float(np.linalg.norm(r["sword"][:, 0] - r["sword"][:, 1], axis=-1).max()),
+        },
+    }
+    out["stable"] = bool(
+        finite
+        and abs(out["lowest_joint_m"]["min"] - floor0) <= FLOOR_TOLERANCE_M
+        and abs(out["lowest_joint_m"]["max"] - floor0) <= FLOOR_TOLERANCE_M
+        and bone_err <= BONE_TOLERANCE
+        and drift <= 0.5
+        and out["max_abs_position_m"] < 3.0
+    )
+    return out
+
+
+def evaluate_run(run_dir: str | Path, mocap: str | Path, out: str | Path | None = None, plots: str | Path | None = None) -> dict[str, Any]:
+    net = DefenceNetwork.load(run_dir)
+    skeleton = net.skeleton
+    clips, split_source = held_out_clips(net, mocap)
+    if not clips:
+        raise ToucheError(f"{mocap}: no held-out defence clips to evaluate on")
+    results = [evaluate_clip(net, skeleton, c) for c in clips]
+    per_bone = np.concatenate([r["per_bone"] for r in results])  # (frames, bones)
+    d = per_bone.sum(axis=1)
+    names = bone_names(skeleton)
+    share = per_bone.sum(axis=0) / max(float(per_bone.sum()), 1e-12)
+    contact = [x for r in results for x in r["contact"]]
+    contact_gt = [x for r in results for x in r["contact_gt"]]
+    report: dict[str, Any] = {
+        "model": str(Path(run_dir)),
+        "mocap": str(mocap),
+        "split": split_source,
+        "n_clips": len(clips),
+        "pose_difference": {"mean": float(d.mean()), "median": float(np.median(d)), "std": float(d.std()), "n_frames": int(d.size), "unit": "m^2"},
+        "paper": PAPER,
+        "per_bone_share": {n: float(s) for n, s in zip(names, share)},
+        "mpjpe_m": float(np.concatenate([r["mpjpe"] for r in results]).mean()),
+        "blade_contact_rate": float(np.mean(contact)),
+        "blade_contact_rate_ground_truth": float(np.mean(contact_gt)),
+        "contact_threshold_m": CONTACT_M,
+        "n_attacks": len(contact),
+        "clips": [
+            {
+                "name": c.name,
+                "frames": c.n_frames,
+                "pose_difference_mean": float(r["per_bone"].sum(axis=1).mean()) if len(r["per_bone"]) else 0.0,
+                "mpjpe_m": float(r["mpjpe"].mean()) if len(r["mpjpe"]) else 0.0,
+                "attacks": len(r["contact"]),
+                "contacts": int(np.sum(r["contact"])),
+                "median_closest_m": float(np.median(r["closest"])),
+            }
+            for c, r in zip(clips, results)
+        ],
+        "stability": stability(net, skeleton, clips),
+    }
+    if out is not None:
+        Path(out).parent.mkdir(parents=True, exist_ok=True)
+        write_json(out, report)
+    if plots is not None:
+        plot_pose_difference(d, Path(plots) / "pose_difference.png")
+        plot_training_curves(Path(run_dir), Path(plots) / "training_curves.png")
+    return report
+
+
+# --- plots (matplotlib's Agg canvas; no global backend change) ------------------------------
+def _figure(w: float, h: float):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(w, h), dpi=100)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def plot_pose_difference(d: np.ndarray, path: Path) -> Path:
+    """Figure 5: normalised histogram and kernel density estimate of the per-frame D."""
+    from scipy.stats import gaussian_kde
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig = _figure(6.4, 4.0)
+    ax = fig.add_subplot()
+    hi = float(np.percentile(d, 99.5)) if d.size else 1.0
+    ax.hist(d, bins=50, range=(0.0, hi), density=True, alpha=0.5, color="tab:blue", label="histogram")
+    if d.size > 2 and np.std(d) > 0:
+        xs = np.linspace(0.0, hi, 300)
+        ax.plot(xs, gaussian_kde(d)(xs), color="tab:blue", label="kernel density")
+    ax.axvline(float(np.mean(d)), color="tab:blue", ls="--", label=f"mean {np.mean(d):.3f} m²")
+    ax.axvline(PAPER["mean"], color="tab:red", ls=":", label=f"paper mean {PAPER['mean']} m²")
+    ax.set_xlabel("pose difference D (m²)")
+    ax.set_ylabel("density")
+    ax.set_title("Pose difference, model rollout vs held-out clips")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path)
+    return path
+
+
+def plot_training_curves(run_dir: Path, path: Path) -> Path | None:
+    log = run_dir / "log.jsonl"
+    if not log.exists():
+        return None
+    from trainers.loop import RunDir
+
+    records = RunDir(run_dir).read_log()
+    train = [r for r in records if "loss" in r]
+    val = [r for r in records if "val" in r]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig = _figure(9.0, 3.6)
+    ax1, ax2 = fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2)
+    if train:
+        steps = [r["step"] for r in train]
+        ax1.plot(steps, [r.get("sse", r["loss"]) for r in train], label="train SSE (noisy input)")
+    if val:
+        ax1.plot([r["step"] for r in val], [r["val"].get("sse", np.nan) for r in val], "o-", label="held-out SSE (one step)")
+        ax2.plot([r["step"] for r in val], [r["val"].get("rollout_pose_difference", np.nan) for r in val], "o-", color="tab:green")
+    ax1.set_yscale("log")
+    ax1.set_xlabel("step")
+    ax1.set_ylabel("sum of squared differences (normalised)")
+    ax1.legend()
+    ax2.axhline(PAPER["mean"], color="tab:red", ls=":", label="paper mean D")
+    ax2.set_xlabel("step")
+    ax2.set_ylabel("3 s rollout pose difference (m²)")
+    ax2.legend()
+    fig.tight_layout()
+    fig.savefig(path)
+    return path
+
+
+def read_report(path: str | Path) -> dict[str, Any]:
+    return read_json(path)
