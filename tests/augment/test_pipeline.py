@@ -97,7 +97,7 @@ def test_augment_file_writes_originals_and_copies_in_their_splits(tmp_path):
         summary = ds.summary()
     assert summary["provenance"] == {"originals": 4, "augmented": 12}
     text = format_summary(summary)
-    assert "take2_aug03" in text and "<- take2" in text and '"speed"' in text
+    assert "take2_aug03" in text and "<- take2" in text and "speed" in text  # JSON or a digest
 
 
 def test_splits_are_made_when_the_input_has_none(tmp_path):
