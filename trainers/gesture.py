@@ -61,9 +61,9 @@ class GestureConfig:
     head_time_constant_s: float = 0.5
     # training
     preset: str = "quick"
-    steps: int = 1200
+    steps: int = 800
     batch_size: int = 16
-    window: int = 512
+    window: int = 256
     lr: float = 3e-3
     lr_min_frac: float = 0.1  # cosine decay to this fraction of lr
     weight_decay: float = 0.0
@@ -72,9 +72,10 @@ class GestureConfig:
     skip_flags: int = DEFAULT_SKIP_FLAGS
     grad_clip: float = 1.0
     seed: int = 0
-    eval_every: int = 200
+    eval_every: int = 100
     checkpoint_every: int = 200
-    threads: int = 2
+    threads: int = 1
+    tune_events: bool = True  # choose the event debounce / confidence on the validation split
     splits: dict[str, float] = field(default_factory=lambda: {"train": 0.7, "val": 0.15, "test": 0.15})
 
     @property
@@ -104,7 +105,8 @@ class GestureConfig:
 
 PRESETS: dict[str, dict[str, Any]] = {
     # reaches the issue's quality on the embedded sample (x6 augmented) in minutes on 2 cores
-    "quick": {"preset": "quick", "steps": 1200, "batch_size": 16, "window": 512, "lr": 3e-3},
+    # (one thread: on a shared 2-core machine two torch threads contend and run ~5x slower)
+    "quick": {"preset": "quick", "steps": 800, "batch_size": 16, "window": 256, "lr": 3e-3, "eval_every": 100, "threads": 1},
     # the paper: batches of 175 sequences of 2000 frames, 6200 epochs (~one batch per epoch
     # on the paper's 7x augmented 11 minutes)
     "paper": {"preset": "paper", "steps": 6200, "batch_size": 175, "window": 2000, "lr": 1e-3, "eval_every": 200, "checkpoint_every": 100},
@@ -318,6 +320,34 @@ def quick_metrics(model: GestureNet, streams: list[StreamData]) -> dict[str, flo
     }
 
 
+EVENT_GRID = {"hold_frames": (1, 2, 4, 6, 8, 10, 12), "min_confidence": (0.0, 0.5, 0.7, 0.8, 0.9, 0.95)}
+
+
+def tune_events(model: GestureNet, streams: list[StreamData]) -> dict[str, Any]:
+    """The event settings with the best begin-event F1 on ``streams`` (ties: lower latency).
+
+    Virtual players (and people) show the direction in the wind-up, a few frames before the
+    button marks the onset; an undebounced detector then begins just before the segment, which
+    the paper's matching rule (a begin inside its segment) counts as false.
+    """
+    from touche.runtime.recognizer import detect_events
+    from trainers.gesture_eval import event_metrics
+
+    preds = [predict(model, s.x) for s in streams]
+    best: tuple[tuple[float, float], dict[str, Any], dict[str, Any]] | None = None
+    for hold in EVENT_GRID["hold_frames"]:
+        for conf in EVENT_GRID["min_confidence"]:
+            ec = EventConfig(hold_frames=hold, min_confidence=conf)
+            m = event_metrics([(s, detect_events(pr, pg, ec)) for s, (pr, pg) in zip(streams, preds)])
+            f1 = m["f1"] if np.isfinite(m["f1"]) else -1.0
+            lat = m["median_latency_ms"] if np.isfinite(m["median_latency_ms"]) else 1e9
+            key = (f1, -lat)
+            if best is None or key > best[0]:
+                best = (key, asdict(ec), {k: m[k] for k in ("precision", "recall", "f1", "median_latency_ms", "false_per_minute")})
+    assert best is not None
+    return {"config": best[1], "metrics": best[2]}
+
+
 # --- training -----------------------------------------------------------------------------
 def resolve_config(run_dir: str | os.PathLike, cfg: GestureConfig) -> tuple[GestureConfig, bool]:
     """The config to train with: a run with a checkpoint resumes with the config it started."""
@@ -373,6 +403,7 @@ def train_gesture(
         grad_clip=cfg.grad_clip,
         on_step=set_lr,
     )
+    events = tune_events(model, val) if cfg.tune_events else {"config": asdict(EventConfig())}
     train_s = time.perf_counter() - t_start
     summary = {
         "data": str(data.resolve()),
@@ -382,9 +413,12 @@ def train_gesture(
         "steps": int(result["step"]),
         "resumed": resumed,
         "val": result["val"],
+        "val_events": events.get("metrics"),
         "seconds": round(train_s, 1),
     }
-    save_model(run.path, MODEL_NAME, bundle_tensors(model), bundle_meta(model, {"training": summary}))
+    meta = bundle_meta(model, {"training": summary})
+    meta["events"] = events["config"]
+    save_model(run.path, MODEL_NAME, bundle_tensors(model), meta)
     if export_onnx:
         from trainers.gesture_export import export_onnx as _export
 

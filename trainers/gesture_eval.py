@@ -37,6 +37,7 @@ from trainers.gesture import GestureConfig, StreamData, dataset_splits, prepare_
 
 N_BINS = 10
 MID = (0.25, 0.75)
+EARLY_S = 0.15
 HEADLINE = ("frame_accuracy", "mid_accuracy", "accuracy_by_progress", "progress_mae", "progress_envelopes", "confusion", "events")
 
 
@@ -95,7 +96,7 @@ def frame_metrics(items: list[tuple[StreamData, np.ndarray, np.ndarray]]) -> dic
 
 def event_metrics(items: list[tuple[StreamData, list[GestureEvent]]]) -> dict[str, Any]:
     """The paper's begin events scored against the true segments."""
-    n_begin = tp = false = duplicates = n_seg = ends = ends_complete = 0
+    n_begin = tp = false = early = duplicates = n_seg = ends = ends_complete = 0
     latencies: list[float] = []
     end_progress: list[float] = []
     minutes = 0.0
@@ -120,6 +121,8 @@ def event_metrics(items: list[tuple[StreamData, list[GestureEvent]]]) -> dict[st
             i = np.flatnonzero((starts <= ev.frame) & (ev.frame < stops) & (seg["label"].astype(int) == ev.label))
             if not i.size:
                 false += 1
+                ahead = (starts - ev.frame > 0) & (starts - ev.frame <= EARLY_S * s.fps) & (seg["label"].astype(int) == ev.label)
+                early += int(ahead.any())
             elif matched[i[0]]:
                 duplicates += 1
             else:
@@ -139,6 +142,7 @@ def event_metrics(items: list[tuple[StreamData, list[GestureEvent]]]) -> dict[st
         "matched": tp,
         "duplicates": duplicates,
         "false": false,
+        "false_early": early,  # of the false: begins up to EARLY_S before the onset of their class
         "ends": ends,
         "ends_complete": ends_complete,
         "median_true_progress_at_end": float(np.median(end_progress)) if end_progress else float("nan"),

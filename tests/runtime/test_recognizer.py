@@ -1,0 +1,172 @@
+"""The numpy recogniser: streaming == batch, the 16-frame causal window, events, bundles."""
+
+import json
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from touche import ToucheError
+from touche.data import CLASSES, GestureStream
+from touche.features.gesture import N_FEATURES, FeatureNormalizer, FeatureSpec, stream_features
+from touche.runtime.bundle import BundleError, save_model
+from touche.runtime.recognizer import (
+    ConvNet,
+    EventConfig,
+    EventDetector,
+    GestureRecognizer,
+    StreamingConvNet,
+    detect_events,
+    softmax,
+)
+
+C = 12  # small channels keep the tests fast; the maths is the same for 100
+
+
+def _tensors(seed=0, channels=C, dilations=(4, 1), kernel=4):
+    rng = np.random.default_rng(seed)
+    t, c_in = {}, N_FEATURES
+    for i, _ in enumerate(dilations):
+        t[f"convs.{i}.weight"] = rng.normal(0, 0.4, (channels, c_in, kernel)).astype(np.float32)
+        t[f"convs.{i}.bias"] = rng.normal(0, 0.1, channels).astype(np.float32)
+        c_in = channels
+    t["class_head.weight"] = rng.normal(0, 0.4, (len(CLASSES), channels)).astype(np.float32)
+    t["class_head.bias"] = rng.normal(0, 0.1, len(CLASSES)).astype(np.float32)
+    t["progress_head.weight"] = rng.normal(0, 0.4, (1, channels)).astype(np.float32)
+    t["progress_head.bias"] = np.zeros(1, np.float32)
+    return t
+
+
+def _meta(dilations=(4, 1), mean=0.0, std=1.0):
+    norm = FeatureNormalizer(np.full(N_FEATURES, mean), np.full(N_FEATURES, std))
+    return {
+        "model": "gesture-conv1d",
+        "architecture": {"dilations": list(dilations), "channels": C, "kernel_size": 4},
+        "classes": list(CLASSES),
+        "features": FeatureSpec().to_dict(),
+        "normalization": norm.to_dict(),
+        "events": {"hold_frames": 1},
+        "config": {},
+    }
+
+
+def test_streaming_equals_batch_and_reset_restarts():
+    net = ConvNet.from_tensors(_tensors(), _meta(mean=0.3, std=2.0))
+    x = np.random.default_rng(1).normal(0, 1, (200, N_FEATURES))
+    logits, prog = net.forward(x)
+    st = StreamingConvNet(net)
+    out = [st.step(x[i]) for i in range(len(x))]
+    np.testing.assert_allclose(np.array([o[0] for o in out]), logits, atol=1e-10)
+    np.testing.assert_allclose(np.array([o[1] for o in out]), prog, atol=1e-10)
+    assert np.all((prog > 0) & (prog < 1))
+    st.reset()
+    np.testing.assert_allclose(st.step(x[0])[0], logits[0], atol=1e-12)
+
+
+def test_the_window_is_16_causal_frames():
+    net = ConvNet.from_tensors(_tensors(), _meta())
+    assert net.receptive_field == 16
+    x = np.random.default_rng(2).normal(0, 1, (80, N_FEATURES))
+    base, _ = net.forward(x)
+    x2 = x.copy()
+    x2[30] += 5.0
+    moved = np.any(np.abs(net.forward(x2)[0] - base) > 1e-12, axis=1)
+    assert not moved[:30].any()  # causal: the past does not see the future
+    assert not moved[46:].any()  # 16 frames: frame 30 is out of the window from frame 46 on
+    assert moved[30] and moved[45]
+
+
+def test_layers_that_do_not_chain_are_refused():
+    t = _tensors()
+    t["convs.1.weight"] = t["convs.1.weight"][:, :5]
+    with pytest.raises(ToucheError, match="layer 1"):
+        ConvNet.from_tensors(t, _meta())
+    t = _tensors()
+    del t["class_head.bias"]
+    with pytest.raises(ToucheError, match=r"class_head\.bias"):
+        ConvNet.from_tensors(t, _meta())
+
+
+def _feed(det, frames):
+    out = []
+    for lab, p in frames:
+        out += det.update(lab, 1.0, p)
+    return [(e.kind, e.label, e.frame, e.complete) for e in out]
+
+
+def test_events_begin_under_half_and_end_over_half():
+    det = EventDetector(EventConfig(hold_frames=1))
+    frames = [(0, 0.0)] * 3 + [(3, 0.1 * i) for i in range(10)] + [(0, 0.0)] * 3
+    assert _feed(det, frames) == [("begin", 3, 3, True), ("end", 3, 9, True)]
+
+
+def test_events_debounce_lost_gestures_and_late_detections():
+    det = EventDetector(EventConfig(hold_frames=2))
+    frames = [(2, 0.1), (0, 0.0), (2, 0.1), (2, 0.2), (2, 0.3), (0, 0.0), (0, 0.0)]
+    # a one-frame blip is ignored; the gesture is lost before 50 %: an incomplete end
+    assert _feed(det, frames) == [("begin", 2, 3, True), ("end", 2, 6, False)]
+    det.reset()
+    # first seen already past 50 %: no begin and no end
+    assert _feed(det, [(4, 0.7), (4, 0.8), (4, 0.9), (0, 0), (0, 0)]) == []
+    det.reset()
+    # another class takes over before the end: the first ends incomplete, the second begins
+    frames = [(1, 0.1), (1, 0.2), (5, 0.25), (5, 0.3), (5, 0.6)]
+    assert _feed(det, frames) == [("begin", 1, 1, True), ("end", 1, 3, False), ("begin", 5, 3, True), ("end", 5, 4, True)]
+
+
+def test_low_confidence_counts_as_none():
+    det = EventDetector(EventConfig(hold_frames=1, min_confidence=0.6))
+    assert det.update(3, 0.5, 0.1) == []
+    assert [e.kind for e in det.update(3, 0.7, 0.1)] == ["begin"]
+
+
+def _stream(n=300):
+    t = np.arange(n) / 90.0
+    head = np.column_stack([np.zeros(n), np.full(n, 1.65), np.zeros(n), Rotation.from_euler("y", (0.2 * np.sin(t))[:, None]).as_quat()])
+    p = np.column_stack([0.3 * np.sin(4 * t), 1.2 + 0.3 * np.cos(3 * t), np.full(n, -0.4)])
+    q = Rotation.from_rotvec(np.column_stack([np.sin(2 * t), 0.3 * t, np.zeros(n)])).as_quat()
+    hand = np.column_stack([p, q])
+    return GestureStream.from_segments("s", t, head, hand, hand, [(100, 150, 2)])
+
+
+def test_recogniser_from_a_bundle_frame_by_frame_equals_the_whole_stream(tmp_path):
+    stream = _stream()
+    x = stream_features(stream, FeatureSpec())
+    norm = FeatureNormalizer.fit([x])
+    meta = {**_meta(), "normalization": norm.to_dict()}
+    save_model(tmp_path, "gesture", _tensors(3), meta)
+    rec = GestureRecognizer.load(tmp_path)
+    assert rec.events.config.hold_frames == 1
+    whole = rec.run(stream)
+    probs, prog, events = [], [], []
+    for i in range(stream.n_frames):
+        r = rec.update(stream.head[i], stream.left[i], stream.right[i])
+        probs.append(r.probs)
+        prog.append(r.progress)
+        events += r.events
+    np.testing.assert_allclose(np.array(probs), whole["probs"], atol=1e-6)
+    np.testing.assert_allclose(np.array(prog), whole["progress"], atol=1e-6)
+    assert [(e.kind, e.label, e.frame) for e in events] == [(e.kind, e.label, e.frame) for e in whole["events"]]
+    np.testing.assert_allclose(whole["probs"].sum(1), 1.0)
+
+
+def test_bundles_of_another_model_are_refused(tmp_path):
+    save_model(tmp_path, "gesture", _tensors(), {**_meta(), "model": "defence-pfnn"})
+    with pytest.raises(BundleError, match="not a gesture recogniser"):
+        GestureRecognizer.load(tmp_path)
+    meta = json.loads((tmp_path / "gesture.json").read_text())
+    meta.update(model="gesture-conv1d", classes=["none", "left"])
+    (tmp_path / "gesture.json").write_text(json.dumps(meta))
+    with pytest.raises(BundleError, match="classes"):
+        GestureRecognizer.load(tmp_path)
+    with pytest.raises(BundleError, match="no such run"):
+        GestureRecognizer.load(tmp_path / "nope")
+
+
+def test_detect_events_over_probabilities():
+    probs = np.zeros((20, len(CLASSES)))
+    probs[:, 0] = 1.0
+    probs[5:15, 0], probs[5:15, 7] = 0.0, 1.0
+    prog = np.r_[np.zeros(5), np.linspace(0, 1, 10), np.zeros(5)]
+    ev = detect_events(softmax(np.log(probs + 1e-9)), prog, EventConfig(hold_frames=1))
+    assert [(e.kind, e.name, e.frame) for e in ev] == [("begin", "left", 5), ("end", "left", 10)]
