@@ -27,6 +27,16 @@ def run(args) -> int:
     return 0
 
 
+def _describe_augment(params: dict) -> str:
+    """One short line for a copy's drawn parameters (``--json`` keeps the full record)."""
+    try:
+        from augment.describe import describe
+
+        return describe(params)
+    except (ImportError, KeyError, TypeError, ValueError):
+        return json.dumps(params, sort_keys=True)
+
+
 def _fmt_seconds(s: float) -> str:
     m, sec = divmod(float(s), 60.0)
     return f"{int(m)} min {sec:04.1f} s" if m else f"{sec:.1f} s"
@@ -50,7 +60,7 @@ def format_summary(s: dict) -> str:
                 f"{st['segments']} seg{flag}  [{st['source']}]{prov}"
             )
             if st.get("augment"):
-                lines.append(f"      augment {json.dumps(st['augment'], sort_keys=True)}")
+                lines.append(f"      augment {_describe_augment(st['augment'])}")
     else:
         kinds = ", ".join(f"{k} {v}" for k, v in sorted(s["clip_kinds"].items()))
         joints = s.get("skeleton", {}).get("joints", "?")
