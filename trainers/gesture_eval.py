@@ -14,7 +14,8 @@ so what is measured is what ships. ``report.json`` holds these top-level keys:
   ``recall``, ``f1`` (a begin matches a true segment of its class that it falls inside, each
   segment at most once), ``median_latency_ms`` (true onset to begin), ``false_per_minute``
   (begins inside no segment of their class, per minute of stream);
-- added: ``data`` (what was evaluated), ``model`` (which run), ``compare`` (the same figures of
+- added: ``data`` (what was evaluated), ``model`` (which run), ``by_stream`` (frame figures of
+  each stream, with its player's height and handedness), ``compare`` (the same figures of
   other runs on the same streams, e.g. a model trained without augmentation).
 
 Frames inside segments flagged BAD / REDO / INCOMPLETE are not scored; begins inside them are
@@ -158,7 +159,15 @@ def run_metrics(recognizer: GestureRecognizer, streams: list[StreamData], raw) -
         out = recognizer.run(stream)
         frames.append((s, out["probs"], out["progress"]))
         events.append((s, out["events"]))
-    return {**frame_metrics(frames), "events": event_metrics(events)}
+    by_stream = []
+    for item, stream in zip(frames, raw):
+        fm = frame_metrics([item])
+        by_stream.append({
+            "name": stream.name, "subject": stream.subject, "height_m": stream.height_m,
+            "handedness": stream.handedness, "augmented_from": stream.augmented_from,
+            **{k: fm[k] for k in ("frame_accuracy", "mid_accuracy", "progress_mae")},
+        })
+    return {**frame_metrics(frames), "events": event_metrics(events), "by_stream": by_stream}
 
 
 def resolve_split(run_dir: str | os.PathLike, data: str | os.PathLike, split: str) -> str:
