@@ -12,7 +12,10 @@ is any object with (duck-typed; ``labeler.timeline.TimelineModel`` is one):
 - ``progress_envelope(n_bins)`` -> ``x, lo, hi``.
 
 Envelopes are drawn as pyqtgraph's ``peak`` downsampling draws them: one vertical stroke per bin
-from min to max, so an hour of data costs as much to draw as a second of it.
+from min to max, so an hour of data costs as much to draw as a second of it. Rows paint with
+QPainter (paths from ``pg.arrayToQPath``) and pull their data at paint time: a redraw is one
+envelope read and one path per channel, without a scene graph to update.
+Mouse: drag a plot to pan; the wheel scrolls and Ctrl + wheel zooms (``TimelineView``).
 Mouse on the label track: drag a boundary to move it, drag on empty ground to draw a new
 segment, click to select; the track emits signals and the page turns them into edits.
 """
@@ -64,52 +67,135 @@ class _TimeRow:
         return src.x0 + (px - AXIS_W) / w * (src.x1 - src.x0)
 
 
-class SignalPlot(pg.PlotWidget):
-    """One row of signals (for example a hand's x, y, z) drawn from the visible slice."""
+def nice_ticks(x0: float, x1: float, max_ticks: int) -> np.ndarray:
+    """Round tick positions (1, 2, 5 x 10^k) between x0 and x1."""
+    span = max(x1 - x0, 1e-9)
+    raw = span / max(1, max_ticks)
+    mag = 10.0 ** np.floor(np.log10(raw))
+    step = next(m * mag for m in (1, 2, 5, 10) if m * mag >= raw)
+    return np.arange(np.ceil(x0 / step) * step, x1 + 1e-9, step)
 
-    def __init__(self, source, row: int, parent: QtWidgets.QWidget | None = None) -> None:
+
+def format_time(t: float, step: float) -> str:
+    if step >= 60:
+        h, rem = divmod(int(round(t)), 3600)
+        return f"{h}:{rem // 60:02d}:{rem % 60:02d}" if h else f"{rem // 60}:{rem % 60:02d}"
+    return f"{t:.{max(0, int(-np.floor(np.log10(step))))}f}"
+
+
+class SignalPlot(QtWidgets.QWidget, _TimeRow):
+    """One row of signals (for example a hand's x, y, z) drawn from the visible slice.
+
+    Painted with QPainter from the source's envelope at paint time: one path per channel,
+    gaps (NaN) left open; the y range follows the data but changes only when it must.
+    """
+
+    def __init__(self, source, row: int, parent: QtWidgets.QWidget | None = None, *,
+                 time_axis: bool = False) -> None:
         super().__init__(parent)
         self.source, self.row = source, row
-        sig = source.signals[row]
-        self.setBackground((24, 26, 32))
-        self.setMenuEnabled(False)
-        self.hideButtons()
-        item = self.getPlotItem()
-        item.setMouseEnabled(x=True, y=False)
-        item.getAxis("left").setWidth(AXIS_W)
-        item.getAxis("left").setLabel(sig.name)
-        item.getAxis("bottom").setStyle(showValues=False)
-        item.setContentsMargins(0, 0, 0, 0)
-        item.showGrid(x=True, y=False, alpha=0.15)
-        self.curves = []
-        for k, _ in enumerate(sig.channel_names):
-            c = pg.PlotCurveItem(pen=pg.mkPen(CHANNEL_COLORS[k % len(CHANNEL_COLORS)], width=1))
-            item.addItem(c)
-            self.curves.append(c)
-        self.playhead = pg.InfiniteLine(angle=90, pen=pg.mkPen(PLAYHEAD_COLOR, width=1))
-        item.addItem(self.playhead)
-        self._updating = False
-        item.getViewBox().sigXRangeChanged.connect(self._on_range)
+        self.signal = source.signals[row]
+        self.time_axis = time_axis
+        self.setMinimumHeight(50)
+        self._y: tuple[float, float] | None = None
+        self._pens = [QtGui.QPen(QtGui.QColor(*CHANNEL_COLORS[k % len(CHANNEL_COLORS)]), 0)
+                      for k in range(len(self.signal.channel_names))]
+        self.last_envelope: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+
+    def sizeHint(self) -> QtCore.QSize:
+        return QtCore.QSize(800, 90)
 
     def redraw(self) -> None:
-        src = self.source
-        n_bins = max(16, self.width() - AXIS_W)
-        x, lo, hi = src.envelope(self.row, n_bins)
-        for k, c in enumerate(self.curves):
-            xx, yy = envelope_path(x, lo[:, k], hi[:, k]) if lo.shape[0] else (x, lo[:, k] if lo.ndim == 2 else lo)
-            finite = np.isfinite(yy)
-            c.setData(xx, np.where(finite, yy, 0.0), connect=finite if not finite.all() else "all")
-        self._updating = True
-        self.getPlotItem().setXRange(src.x0, src.x1, padding=0)
-        self._updating = False
-        self.move_playhead()
+        self.update()
 
     def move_playhead(self) -> None:
-        self.playhead.setValue(self.source.playhead / self.source.fps)
+        self.update()
 
-    def _on_range(self, _vb, rng) -> None:
-        if not self._updating:
-            self.source.set_view(float(rng[0]), float(rng[1]))
+    def _fit_y(self, lo: np.ndarray, hi: np.ndarray) -> tuple[float, float]:
+        """Follow the data's range, but only when it changes by more than a little."""
+        if lo.size and np.isfinite(lo).any():
+            y0, y1 = float(np.nanmin(lo)), float(np.nanmax(hi))
+            pad = max(0.08 * (y1 - y0), 0.02)
+            y0, y1 = y0 - pad, y1 + pad
+            cur = self._y
+            if cur is None or y0 < cur[0] or y1 > cur[1] or (y1 - y0) < 0.6 * (cur[1] - cur[0]):
+                self._y = (y0, y1)
+        return self._y or (0.0, 1.0)
+
+    def paintEvent(self, _ev) -> None:
+        src = self.source
+        w, h = self.width(), self.height()
+        bottom = 16 if self.time_axis else 0
+        ph = max(1, h - bottom - 4)
+        p = QtGui.QPainter(self)
+        p.fillRect(0, 0, w, h, QtGui.QColor(24, 26, 32))
+        x, lo, hi = src.envelope(self.row, max(16, w - AXIS_W))
+        self.last_envelope = (x, lo, hi)
+        y0, y1 = self._fit_y(lo, hi)
+
+        def ypx(v):
+            return 2 + (y1 - np.asarray(v, dtype=np.float64)) / (y1 - y0) * ph
+
+        # y ticks and the row's name
+        p.setPen(QtGui.QColor(150, 152, 165))
+        font = p.font()
+        font.setPointSizeF(7.5)
+        p.setFont(font)
+        ticks = nice_ticks(y0, y1, max(2, ph // 28))
+        tick_step = float(ticks[1] - ticks[0]) if len(ticks) > 1 else 1.0
+        for v in ticks:
+            yy = float(ypx(v))
+            v = 0.0 if abs(v) < 1e-6 * tick_step else float(v)
+            p.drawText(QtCore.QRectF(0, yy - 7, AXIS_W - 4, 14), QtCore.Qt.AlignmentFlag.AlignRight
+                       | QtCore.Qt.AlignmentFlag.AlignVCenter, f"{v:g}")
+            p.setPen(QtGui.QColor(45, 47, 56))
+            p.drawLine(QtCore.QPointF(AXIS_W, yy), QtCore.QPointF(w, yy))
+            p.setPen(QtGui.QColor(150, 152, 165))
+        p.setPen(QtGui.QColor(210, 210, 220))
+        metrics = QtGui.QFontMetrics(font)
+        xt = AXIS_W + 4
+        p.drawText(QtCore.QPointF(xt, 11), self.signal.name)
+        xt += metrics.horizontalAdvance(self.signal.name) + 8
+        for k, name in enumerate(self.signal.channel_names):  # the legend, in the channels' colours
+            p.setPen(self._pens[k].color())
+            p.drawText(QtCore.QPointF(xt, 11), name)
+            xt += metrics.horizontalAdvance(name) + 6
+        if len(x):
+            px = np.asarray(self._x_to_px(x, w), dtype=np.float64)
+            p.setClipRect(AXIS_W, 0, w - AXIS_W, h - bottom)
+            for k, pen in enumerate(self._pens):
+                xx, yy = envelope_path(px, lo[:, k], hi[:, k])
+                p.setPen(pen)
+                p.drawPath(pg.arrayToQPath(xx, ypx(yy), connect="finite"))
+            p.setClipping(False)
+        if self.time_axis:
+            step_ticks = nice_ticks(src.x0, src.x1, max(2, (w - AXIS_W) // 90))
+            step = float(step_ticks[1] - step_ticks[0]) if len(step_ticks) > 1 else 1.0
+            p.setPen(QtGui.QColor(150, 152, 165))
+            for t in step_ticks:
+                xx = float(self._x_to_px(t, w))
+                p.drawLine(QtCore.QPointF(xx, h - bottom), QtCore.QPointF(xx, h - bottom + 4))
+                p.drawText(QtCore.QRectF(xx - 40, h - bottom + 2, 80, 14), QtCore.Qt.AlignmentFlag.AlignCenter,
+                           format_time(float(t), step))
+            p.drawText(QtCore.QRectF(0, h - bottom, AXIS_W - 4, 14), QtCore.Qt.AlignmentFlag.AlignRight, "s")
+        xp = float(self._x_to_px(src.playhead / src.fps, w))
+        p.setPen(QtGui.QPen(QtGui.QColor(*PLAYHEAD_COLOR), 1))
+        p.drawLine(QtCore.QPointF(xp, 0), QtCore.QPointF(xp, h - bottom))
+        p.end()
+
+    def mousePressEvent(self, ev: QtGui.QMouseEvent) -> None:
+        if ev.button() == QtCore.Qt.MouseButton.LeftButton:
+            self._pan = (ev.position().x(), self.source.x0, self.source.x1)
+
+    def mouseMoveEvent(self, ev: QtGui.QMouseEvent) -> None:
+        pan = getattr(self, "_pan", None)
+        if pan is not None:
+            px0, x0, x1 = pan
+            dx = (ev.position().x() - px0) / max(1, self.width() - AXIS_W) * (x1 - x0)
+            self.source.set_view(x0 - dx, x1 - dx)
+
+    def mouseReleaseEvent(self, ev: QtGui.QMouseEvent) -> None:
+        self._pan = None
 
 
 class LabelTrack(QtWidgets.QWidget, _TimeRow):
@@ -129,7 +215,8 @@ class LabelTrack(QtWidgets.QWidget, _TimeRow):
         self.setFocusPolicy(QtCore.Qt.FocusPolicy.ClickFocus)
         self._drag: tuple[str, int, str, int] | None = None  # (mode, segment, side, frame)
         self._press_frame = 0
-        self._colors = [QtGui.QColor(*c) for c in CLASS_COLORS]
+        self._lut = np.array([(*c, 255) for c in CLASS_COLORS], np.uint8)
+        self._lut[0] = (24, 26, 32, 255)  # "none" is the background
 
     def sizeHint(self) -> QtCore.QSize:
         return QtCore.QSize(800, 40)
@@ -144,14 +231,9 @@ class LabelTrack(QtWidgets.QWidget, _TimeRow):
         p.drawText(QtCore.QRect(4, 0, AXIS_W - 6, h), QtCore.Qt.AlignmentFlag.AlignVCenter, "labels")
         n_px = max(1, w - AXIS_W)
         cls, _idx = src.label_raster(n_px)
-        # runs of equal class -> one rectangle each
-        change = np.flatnonzero(np.diff(cls.astype(np.int16))) + 1
-        starts = np.concatenate([[0], change])
-        stops = np.concatenate([change, [n_px]])
-        for a, z in zip(starts, stops):
-            c = int(cls[a])
-            if c:
-                p.fillRect(AXIS_W + int(a), 3, int(z - a), h - 6, self._colors[c])
+        rgba = self._lut[np.clip(cls.astype(np.int64), 0, len(self._lut) - 1)][None]  # (1, n_px, 4)
+        img = QtGui.QImage(rgba.data, n_px, 1, 4 * n_px, QtGui.QImage.Format.Format_RGBA8888)
+        p.drawImage(QtCore.QRectF(AXIS_W, 3, n_px, h - 6), img)
         i0, i1 = src.visible_segments()
         rows = src.segment_rows()
         if i1 - i0 <= 400:
@@ -285,7 +367,7 @@ class ProgressCurve(QtWidgets.QWidget, _TimeRow):
         xx, yy = envelope_path(x, lo, hi)
         if len(xx):
             path = pg.arrayToQPath(np.asarray(self._x_to_px(xx, w), np.float64), np.asarray(self._y(yy), np.float64))
-            p.setPen(QtGui.QPen(QtGui.QColor(120, 200, 255), 1.5))
+            p.setPen(QtGui.QPen(QtGui.QColor(120, 200, 255), 0))  # cosmetic: strokes fast
             p.drawPath(path)
         if self._drag is not None:
             f, v = self._drag
@@ -333,9 +415,9 @@ class TimelineView(QtWidgets.QWidget):
         layout = QtWidgets.QVBoxLayout(self)
         layout.setContentsMargins(0, 0, 0, 0)
         layout.setSpacing(1)
-        self.plots = [SignalPlot(source, k) for k in range(len(source.signals))]
+        n = len(source.signals)
+        self.plots = [SignalPlot(source, k, time_axis=k == n - 1) for k in range(n)]  # one time axis, at the bottom
         for p in self.plots:
-            p.setMinimumHeight(60)
             layout.addWidget(p, 2)
         self.labels = LabelTrack(source, class_names)
         layout.addWidget(self.labels, 1)
