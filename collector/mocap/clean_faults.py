@@ -1,0 +1,255 @@
+"""Fault detection in marker trajectories: spikes, marker clusters and label swaps.
+
+Glossary: ``P`` positions (T, M, 3) in metres, NaN where missing; ``rate`` in Hz; a cluster is
+a list of marker indices that move as one rigid body (the markers of one segment).
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+
+
+# --- spikes ---------------------------------------------------------------------------------
+def _trend_weights(offsets: tuple[int, ...]) -> np.ndarray:
+    """Weights predicting x[t] from x[t + k] (k in offsets) by a least-squares quadratic."""
+    k = np.asarray(offsets, dtype=np.float64)
+    X = np.column_stack([np.ones_like(k), k, k * k])
+    return np.linalg.pinv(X)[0]
+
+
+_WIDE = (-3, -2, -1, 1, 2, 3)
+_NARROW = (-2, -1, 1, 2)
+
+
+def _shifted(X: np.ndarray, k: int) -> np.ndarray:
+    out = np.full_like(X, np.nan)
+    if k > 0:
+        out[:-k] = X[k:]
+    else:
+        out[-k:] = X[: X.shape[0] + k]
+    return out
+
+
+def _trend(X: np.ndarray, offsets: tuple[int, ...]) -> np.ndarray:
+    w = _trend_weights(offsets)
+    return sum(wi * _shifted(X, k) for wi, k in zip(w, offsets))
+
+
+def find_spikes(
+    P: np.ndarray, rate: float, max_speed: float, max_accel: float, max_iter: int = 4
+) -> dict[int, list[int]]:
+    """Samples whose acceleration or speed is implausible, per marker: {marker: [frames]}.
+
+    Acceleration: a sample is compared with the quadratic trend of its six neighbours (four
+    near a gap); leaving that trend by ``d`` takes a second difference of ``2 d rate^2``, the
+    acceleration of a one-frame excursion, and above ``max_accel`` the sample is a suspect; it
+    is a spike when it also leaves the median of its 7-frame window by as much (so that its
+    neighbours, whose trend it bends, are spared, and spikes of up to three frames are found).
+    Speed: both one-frame speeds above ``max_speed`` in opposite directions (out and back),
+    or, beside a gap, the one speed to the one neighbour. Found samples are removed and the
+    search repeats (``max_iter`` times), peeling spikes of two or three frames frame by frame.
+    """
+    X = P.copy()
+    out: dict[int, list[int]] = {}
+    T, M = X.shape[:2]
+    if T < 3:
+        return out
+    for _ in range(max_iter):
+        valid = ~np.isnan(X[..., 0])
+        pred = _trend(X, _WIDE)
+        near = _trend(X, _NARROW)
+        pred = np.where(np.isnan(pred), near, pred)
+        dev = np.linalg.norm(X - pred, axis=-1)
+        acc = np.nan_to_num(2.0 * dev * rate * rate, nan=0.0)
+        by_acc = acc > max_accel
+        if by_acc.any():
+            # which of the suspects left the trend themselves, and which were bent by one:
+            # a spike also leaves the median of its 7-frame window (robust to 3 bad frames)
+            ts, ms = np.nonzero(by_acc)
+            win = np.arange(-3, 4)
+            rows = np.clip(ts[:, None] + win[None], 0, T - 1)
+            w = X[rows, ms[:, None]]  # (n, 7, 3)
+            w[(ts[:, None] + win[None] < 0) | (ts[:, None] + win[None] >= T)] = np.nan
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                med = np.nanmedian(w, axis=1)
+            hampel = 2.0 * np.linalg.norm(X[ts, ms] - med, axis=-1) * rate * rate
+            by_acc[ts, ms] = np.nan_to_num(hampel, nan=0.0) > max_accel
+        v = (X[1:] - X[:-1]) * rate  # velocity from t to t+1
+        sp = np.nan_to_num(np.linalg.norm(v, axis=-1), nan=0.0)
+        sp_in = np.vstack([np.zeros((1, M)), sp])
+        sp_out = np.vstack([sp, np.zeros((1, M))])
+        dot = np.zeros((T, M))
+        dot[1:-1] = np.nan_to_num(np.einsum("tmi,tmi->tm", v[:-1], v[1:]), nan=0.0)
+        by_speed = (sp_in > max_speed) & (sp_out > max_speed) & (dot < 0)
+        prev_missing = np.vstack([np.ones((1, M), bool), ~valid[:-1]])
+        next_missing = np.vstack([~valid[1:], np.ones((1, M), bool)])
+        edge = (prev_missing & ~next_missing & (sp_out > max_speed)) | (
+            next_missing & ~prev_missing & (sp_in > max_speed)
+        )
+        found = valid & (by_acc | by_speed | edge)
+        if not found.any():
+            break
+        t_idx, m_idx = np.nonzero(found)
+        for t, m in zip(t_idx.tolist(), m_idx.tolist()):
+            out.setdefault(m, []).append(t)
+        X[found] = np.nan
+    return {m: sorted(v) for m, v in out.items()}
+
+
+# --- clusters -------------------------------------------------------------------------------
+def pair_distances(P: np.ndarray) -> np.ndarray:
+    """(T, M, M) distances between every pair of markers (NaN where either is missing)."""
+    return np.linalg.norm(P[:, :, None, :] - P[:, None, :, :], axis=-1)
+
+
+def find_clusters(
+    P: np.ndarray,
+    tolerance: float,
+    max_size_m: float = 0.6,
+    share: float = 0.9,
+    max_frames: int = 3000,
+    min_frames: int = 10,
+) -> list[list[int]]:
+    """Groups of markers whose pairwise distances stay constant (within ``tolerance``).
+
+    Two markers are rigid partners when, over the frames where both are present (at least half
+    the clip), their distance stays within ``tolerance`` of its median in ``share`` of those
+    frames and the median is below ``max_size_m``. Clusters are grown greedily as cliques of
+    partners (every pair rigid, so no chaining across joints); markers without partners are
+    left out. Fewer than ``min_frames`` together says nothing. Long clips are subsampled.
+    """
+    T, M = P.shape[:2]
+    step = max(1, T // max_frames)
+    D = pair_distances(P[::step])
+    both = ~np.isnan(D)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # pairs never seen together
+        med = np.nanmedian(D, axis=0)
+    close = np.abs(D - med[None]) <= tolerance
+    n_both = both.sum(axis=0)
+    frac = np.where(n_both > 0, (close & both).sum(axis=0) / np.maximum(n_both, 1), 0.0)
+    rigid = (
+        (frac >= share) & (n_both >= max(min_frames, 0.5 * D.shape[0])) & (np.nan_to_num(med, nan=np.inf) < max_size_m)
+    )
+    np.fill_diagonal(rigid, False)
+    # greedy cliques: every pair inside a cluster is rigid (no chaining across joints)
+    degree = rigid.sum(axis=1)
+    free = np.ones(M, dtype=bool)
+    clusters: list[list[int]] = []
+    for i in np.argsort(-degree, kind="stable"):
+        if not free[i] or degree[i] == 0:
+            continue
+        comp = [int(i)]
+        cand = [int(j) for j in np.argsort(-degree, kind="stable") if free[j] and rigid[i, j]]
+        for j in cand:
+            if all(rigid[j, k] for k in comp):
+                comp.append(j)
+        if len(comp) >= 2:
+            clusters.append(sorted(comp))
+            free[comp] = False
+    return clusters
+
+
+# --- label swaps -----------------------------------------------------------------------------
+def _reference(P: np.ndarray, cluster: list[int], max_frames: int = 3000) -> np.ndarray:
+    step = max(1, P.shape[0] // max_frames)
+    D = pair_distances(P[::step][:, cluster])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return np.nanmedian(D, axis=0)
+
+
+def _covered_by(V: np.ndarray, members: list[int]) -> bool:
+    """Every violated pair of the (k, k) matrix V involves one of ``members``."""
+    W = V.copy()
+    W[members, :] = False
+    W[:, members] = False
+    return not W.any()
+
+
+def _fits(frame: np.ndarray, cluster: list[int], ref: np.ndarray, tolerance: float) -> bool:
+    q = frame[cluster]
+    d = np.linalg.norm(q[:, None] - q[None], axis=-1)
+    return not bool(np.nan_to_num(np.abs(d - ref) > tolerance, nan=False).any())
+
+
+def find_swaps(P: np.ndarray, clusters: list[list[int]], tolerance: float, min_frames: int = 1) -> list[dict]:
+    """Label swaps: runs of frames where exchanging two markers restores their clusters' shape.
+
+    Only clusters of three or more markers can be judged. In a frame where some rigid distance
+    of a cluster is off by more than ``tolerance``: if every broken distance involves one of two
+    members and exchanging those two makes the whole cluster fit, they are swapped; if a
+    cluster's broken distances all involve one member, and another cluster has such a member in
+    the same frame, and exchanging the two makes both clusters fit, those are swapped (a swap
+    between segments, such as the two wrists). Returns ``[{"a": i, "b": j, "start": t0,
+    "stop": t1}]`` (marker indices, stop exclusive), sorted by start.
+    """
+    clusters = [c for c in clusters if len(c) >= 3]
+    if not clusters:
+        return []
+    refs = [_reference(P, c) for c in clusters]
+    broken = []
+    for c, ref in zip(clusters, refs):
+        D = pair_distances(P[:, c])
+        broken.append(np.nan_to_num(np.abs(D - ref[None]) > tolerance, nan=False))
+    frames = np.flatnonzero(np.any([b.any(axis=(1, 2)) for b in broken], axis=0))
+    swapped_at: dict[tuple[int, int], list[int]] = {}
+    for t in frames.tolist():
+        singles: list[tuple[int, int]] = []  # (cluster, marker) that alone explain a cluster's breaks
+        for ci, c in enumerate(clusters):
+            V = broken[ci][t]
+            if not V.any():
+                continue
+            k = len(c)
+            if V.sum() // 2 > 2 * k - 3:
+                continue  # more broken than any one swap can break
+            involved = np.flatnonzero(V.any(axis=1)).tolist()
+            lone = [a for a in involved if _covered_by(V, [a])]
+            if len(lone) == 1 or (len(lone) == 2 and V.sum() // 2 == 1):
+                singles.append((ci, c[lone[0]]))
+            done = False
+            for x in range(len(involved)):
+                for y in range(x + 1, len(involved)):
+                    a, b = involved[x], involved[y]
+                    if not _covered_by(V, [a, b]):
+                        continue
+                    frame = P[t].copy()
+                    frame[[c[a], c[b]]] = P[t, [c[b], c[a]]]
+                    if _fits(frame, c, refs[ci], tolerance):
+                        i, j = sorted((c[a], c[b]))
+                        swapped_at.setdefault((i, j), []).append(t)
+                        done = True
+                        break
+                if done:
+                    break
+            if done:
+                singles = [s for s in singles if s[0] != ci]
+        for x in range(len(singles)):
+            for y in range(x + 1, len(singles)):
+                (ci, i), (cj, j) = singles[x], singles[y]
+                frame = P[t].copy()
+                frame[[i, j]] = P[t, [j, i]]
+                if _fits(frame, clusters[ci], refs[ci], tolerance) and _fits(frame, clusters[cj], refs[cj], tolerance):
+                    a, b = sorted((i, j))
+                    swapped_at.setdefault((a, b), []).append(t)
+    out = []
+    for (i, j), fr in swapped_at.items():
+        f = np.array(sorted(set(fr)))
+        breaks = np.flatnonzero(np.diff(f) > 1)
+        starts = np.concatenate([[0], breaks + 1])
+        stops = np.concatenate([breaks + 1, [len(f)]])
+        for a, b in zip(starts, stops):
+            if b - a >= min_frames:
+                out.append({"a": int(i), "b": int(j), "start": int(f[a]), "stop": int(f[b - 1] + 1)})
+    return sorted(out, key=lambda s: (s["start"], s["a"]))
+
+
+def apply_swaps(P: np.ndarray, residuals: np.ndarray, swaps: list[dict]) -> None:
+    """Exchange the two markers of each swap over its frames (in place)."""
+    for s in swaps:
+        i, j, a, b = s["a"], s["b"], s["start"], s["stop"]
+        P[a:b, [i, j]] = P[a:b, [j, i]]
+        residuals[a:b, [i, j]] = residuals[a:b, [j, i]]

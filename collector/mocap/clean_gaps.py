@@ -1,0 +1,167 @@
+"""Gap filling of marker trajectories: spline, pattern (donor) and rigid-body (Kabsch).
+
+Glossary: ``P`` positions (T, M, 3) in metres with NaN gaps; a gap is a run of missing frames
+``[start, stop)`` of one marker. Every function fills in place and returns what it filled, so
+the pipeline (``clean.py``) can report frames filled per method and per marker.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.interpolate import make_interp_spline
+
+
+def find_gaps(missing: np.ndarray) -> list[tuple[int, int]]:
+    """Runs ``[start, stop)`` of True in a (T,) bool array."""
+    m = np.concatenate([[False], np.asarray(missing, dtype=bool), [False]])
+    d = np.diff(m.astype(np.int8))
+    starts = np.flatnonzero(d == 1)
+    stops = np.flatnonzero(d == -1)
+    return list(zip(starts.tolist(), stops.tolist()))
+
+
+def interior(gap: tuple[int, int], n: int) -> bool:
+    """A gap with valid frames on both sides (not touching the clip's start or end)."""
+    return gap[0] > 0 and gap[1] < n
+
+
+# --- spline ---------------------------------------------------------------------------------
+def spline_context(valid: np.ndarray, gap: tuple[int, int], min_each_side: int) -> np.ndarray | None:
+    """Frames to seed the spline of one gap, after Nexus's pipeline rule, or None.
+
+    Nexus's Woltring fill looks for (gap length / 2) + 5 valid frames on each side of the gap
+    and accepts down to 5 on either side. Here the nearest valid frames are taken (within twice
+    the wanted span, so flickering markers still qualify) and fewer than ``min_each_side`` on
+    either side rejects the fill.
+    """
+    s, e = gap
+    n = valid.shape[0]
+    want = (e - s) // 2 + 5
+    before = np.flatnonzero(valid[max(0, s - 2 * want) : s]) + max(0, s - 2 * want)
+    after = np.flatnonzero(valid[e : min(n, e + 2 * want)]) + e
+    before, after = before[-want:], after[:want]
+    if len(before) < min_each_side or len(after) < min_each_side:
+        return None
+    return np.concatenate([before, after])
+
+
+def fill_spline(P: np.ndarray, i: int, gap: tuple[int, int], max_gap: int, min_each_side: int, degree: int = 5) -> int:
+    """Fill one gap of marker ``i`` by an interpolating spline through the context frames.
+
+    Degree 5 (quintic, as Woltring's) by default; lower where the context is short. Returns the
+    frames filled (0 when the gap is too long or its context too thin).
+    """
+    s, e = gap
+    if e - s > max_gap or not interior(gap, P.shape[0]):
+        return 0
+    valid = ~np.isnan(P[:, i, 0])
+    ctx = spline_context(valid, gap, min_each_side)
+    if ctx is None:
+        return 0
+    k = int(min(degree, len(ctx) - 1))
+    if k % 2 == 0:
+        k -= 1  # odd degrees keep the not-a-knot interpolation symmetric
+    spl = make_interp_spline(ctx.astype(np.float64), P[ctx, i], k=k)
+    P[s:e, i] = spl(np.arange(s, e, dtype=np.float64))
+    return e - s
+
+
+# --- linear (the baseline the benchmark compares against) ----------------------------------
+def fill_linear(P: np.ndarray, i: int, gap: tuple[int, int]) -> int:
+    s, e = gap
+    if not interior(gap, P.shape[0]):
+        return 0
+    w = (np.arange(s, e) - (s - 1)) / (e - (s - 1))
+    P[s:e, i] = P[s - 1, i] * (1 - w[:, None]) + P[e, i] * w[:, None]
+    return e - s
+
+
+# --- pattern fill from a donor -------------------------------------------------------------
+def fill_pattern(P: np.ndarray, i: int, donor: int, gap: tuple[int, int], max_gap: int) -> int:
+    """Nexus's pattern fill: the target's linear interpolation plus the donor's deviation from
+    its own linear interpolation, ``F(t) = V_F(t) - V_D(t) + D(t)``. Refused when the donor has
+    a gap inside the region or either is missing at the frames around the gap.
+    """
+    s, e = gap
+    if e - s > max_gap or not interior(gap, P.shape[0]):
+        return 0
+    t0, t1 = s - 1, e
+    d = P[t0 : t1 + 1, donor]
+    if np.isnan(d).any() or np.isnan(P[[t0, t1], i]).any():
+        return 0
+    w = ((np.arange(s, e) - t0) / (t1 - t0))[:, None]
+    v_f = P[t0, i] * (1 - w) + P[t1, i] * w
+    v_d = P[t0, donor] * (1 - w) + P[t1, donor] * w
+    P[s:e, i] = v_f - v_d + P[s:e, donor]
+    return e - s
+
+
+def choose_donor(P: np.ndarray, i: int, gap: tuple[int, int], candidates: list[int]) -> int | None:
+    """The candidate valid over the gap and its two ends whose distance to ``i`` varies least."""
+    s, e = gap
+    lo, hi = max(0, s - 1), min(P.shape[0], e + 1)
+    best, best_sd = None, np.inf
+    for j in candidates:
+        if j == i or np.isnan(P[lo:hi, j, 0]).any():
+            continue
+        d = np.linalg.norm(P[:, i] - P[:, j], axis=-1)
+        sd = np.nanstd(d) if np.isfinite(d).sum() > 2 else np.inf
+        if sd < best_sd:
+            best, best_sd = j, sd
+    return best
+
+
+# --- rigid-body fill (Kabsch) --------------------------------------------------------------
+def kabsch(A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rotations R (L, 3, 3) and centroids so that ``B ≈ R (A - a) + b`` for point sets (L, K, 3).
+
+    ``A`` may be (K, 3) (one reference for every frame). Proper rotations only (det +1).
+    """
+    A = np.broadcast_to(A, B.shape)
+    a, b = A.mean(axis=-2), B.mean(axis=-2)
+    H = np.einsum("lki,lkj->lij", A - a[:, None], B - b[:, None])
+    U, _, Vt = np.linalg.svd(H)
+    d = np.sign(np.linalg.det(np.einsum("lij,ljk->lik", U, Vt)))
+    D = np.zeros_like(H)
+    D[:, 0, 0], D[:, 1, 1], D[:, 2, 2] = 1.0, 1.0, d
+    R = np.einsum("lji,ljk,lkm->lim", Vt, D, np.swapaxes(U, -1, -2))
+    return R, a, b
+
+
+def fill_rigid(
+    P: np.ndarray, i: int, gap: tuple[int, int], cluster: list[int], min_donors: int = 3, max_gap: int | None = None
+) -> int:
+    """Fill marker ``i`` as a rigid part of ``cluster`` (>= ``min_donors`` markers valid over the gap).
+
+    The target's place relative to the donors is taken at the valid frame just before the gap
+    and at the one just after (where target and donors are all present); with both, the two
+    predictions are blended linearly across the gap so slow drift of the cluster is shared.
+    """
+    s, e = gap
+    n = P.shape[0]
+    if max_gap is not None and e - s > max_gap:
+        return 0
+    donors = [j for j in cluster if j != i and not np.isnan(P[s:e, j, 0]).any()]
+    if len(donors) < min_donors:
+        return 0
+    refs = []
+    for r in (s - 1, e):
+        if 0 <= r < n and not np.isnan(P[r, [i, *donors], 0]).any():
+            refs.append(r)
+    if not refs:
+        ok = ~np.isnan(P[:, [i, *donors], 0]).any(axis=1)
+        cand = np.flatnonzero(ok)
+        if len(cand) == 0:
+            return 0
+        refs = [int(cand[np.argmin(np.abs(cand - s))])]
+    B = P[s:e][:, donors]  # (L, K, 3)
+    preds = []
+    for r in refs:
+        R, a, b = kabsch(P[r, donors], B)
+        preds.append(np.einsum("lij,j->li", R, P[r, i] - a[0]) + b)
+    if len(preds) == 2:
+        w = ((np.arange(s, e) - (s - 1)) / (e - (s - 1)))[:, None]
+        P[s:e, i] = preds[0] * (1 - w) + preds[1] * w
+    else:
+        P[s:e, i] = preds[0]
+    return e - s
