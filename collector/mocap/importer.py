@@ -432,9 +432,23 @@ def _is_nonzero(v: Any) -> bool:
     return bool(v)
 
 
-def format_report(report: dict[str, Any], *, max_markers: int = 60) -> str:
-    """The cleaning report, readably: summary lines, then one row per marker with findings."""
+def format_report(report: dict[str, Any], *, max_markers: int = 12) -> str:
+    """The report of one take, readably: the cleaning pipeline's own lines when it made the
+    report, else summary lines and one row per marker with findings; then the mapping."""
     lines = []
+    if "steps" in report and "markers" in report and "summary" in report:
+        from collector.mocap.clean import format_report as clean_format
+
+        try:
+            lines = ["  " + ln for ln in clean_format(report, max_markers=max_markers).splitlines()]
+            src = str(report.get("source") or "")
+            if src and lines and lines[0].startswith(f"  {src}: "):
+                lines[0] = "  cleaned: " + lines[0][len(src) + 4:]
+            lines.append(f"  steps  {', '.join(report['steps'])}")
+        except (KeyError, TypeError, ValueError):
+            lines = []
+    if lines:
+        return "\n".join(lines + _mapping_lines(report))
     summary = report.get("summary", {})
     if summary:
         width = max(len(k) for k in summary)
@@ -463,7 +477,18 @@ def format_report(report: dict[str, Any], *, max_markers: int = 60) -> str:
             lines.append(f"  ({clean_count} markers without findings)")
     elif per:
         lines.append(f"  all {len(per)} markers without findings")
-    mapping = report.get("mapping")
-    if mapping:
-        lines.append(f"  mapping  {_fmt({k: v for k, v in mapping.items() if k in ('file', 'skeleton_height_m', 'floor_m', 'frames_interpolated', 'absent')})}")
-    return "\n".join(lines)
+    return "\n".join(lines + _mapping_lines(report))
+
+
+def _mapping_lines(report: dict[str, Any]) -> list[str]:
+    m = report.get("mapping")
+    if not m:
+        return []
+    out = [f"  mapping {m.get('file', '')}: skeleton {m.get('skeleton_height_m', 0):.2f} m, floor at {m.get('floor_m', 0):.3f} m"]
+    if m.get("frames_interpolated"):
+        out.append(f"    markers interpolated for the mapping (frames): {_fmt(m['frames_interpolated'])}")
+    if m.get("derived_from_rest"):
+        out.append(f"    joints placed from the rest pose: {_fmt(m['derived_from_rest'])}")
+    if m.get("absent"):
+        out.append(f"    absent (stored as zeros): {_fmt(m['absent'])}")
+    return out

@@ -572,6 +572,8 @@ def up_to_y(up_axis: str) -> np.ndarray:
     ax = up_axis.lstrip("+-")
     src = np.zeros(3)
     src[_AXES.index(ax.lower())] = sign
+    if src[1] == -1.0:
+        return np.diag([1.0, -1.0, -1.0])  # half turn about X, as cleaning does
     return swing(src[None], np.array([[0.0, 1.0, 0.0]]))[0]
 
 
