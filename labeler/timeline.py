@@ -2,7 +2,8 @@
 
 ``TimelineModel`` reads only the visible slice of a stream. Frames come in blocks of
 ``BLOCK`` frames through a small LRU cache; every block read also feeds an *overview* of
-min/max per ``BIN`` frames, and ``fill_overview`` fills the rest a few blocks at a time (the
+min/max per ``BIN`` frames (and a coarser one per ``BIN2`` frames for whole-stream
+views), and ``fill_overview`` fills the rest a few blocks at a time (the
 page calls it from an idle timer, nearest blocks first). Zoomed out, ``envelope`` draws from
 the overview (a min/max envelope, as pyqtgraph's ``hdf5.py`` example does); zoomed in, from
 the frames themselves (up to ``RAW_BLOCKS`` blocks in view). Overview entries not yet read
@@ -25,8 +26,9 @@ from labeler.edits import EditSession
 
 BLOCK = 4096  # frames per read (the store's chunk rows)
 BIN = 32  # frames per overview entry
+BIN2 = 1024  # frames per entry of the coarse overview (whole-stream views)
 CACHE_BLOCKS = 192
-RAW_BLOCKS = 32  # views up to this many blocks are drawn from the frames, wider ones from the overview
+RAW_BLOCKS = 8  # views up to this many blocks are drawn from the frames, wider ones from the overview
 
 
 @dataclass(frozen=True)
@@ -81,6 +83,9 @@ class _SignalSource:
         n_bins = (self.n + BIN - 1) // BIN
         self.lo = np.full((n_bins, c), np.nan, np.float32)
         self.hi = np.full((n_bins, c), np.nan, np.float32)
+        n2 = (self.n + BIN2 - 1) // BIN2
+        self.lo2 = np.full((n2, c), np.nan, np.float32)
+        self.hi2 = np.full((n2, c), np.nan, np.float32)
         self.n_blocks = (self.n + BLOCK - 1) // BLOCK
         self.done = np.zeros(self.n_blocks, bool)
         self._cache: OrderedDict[int, np.ndarray] = OrderedDict()
@@ -111,6 +116,14 @@ class _SignalSource:
         if full < m:
             self.lo[i0 + full // BIN] = b[full:].min(axis=0)
             self.hi[i0 + full // BIN] = b[full:].max(axis=0)
+        j0, j1 = k * BLOCK // BIN2, (k * BLOCK + m + BIN2 - 1) // BIN2  # BLOCK is a multiple of BIN2
+        e0 = j0 * (BIN2 // BIN)
+        e1 = min(self.lo.shape[0], j1 * (BIN2 // BIN))
+        per = BIN2 // BIN
+        lo, hi = self.lo[e0:e1], self.hi[e0:e1]
+        starts = np.arange(0, lo.shape[0], per)
+        self.lo2[j0:j0 + starts.size] = np.minimum.reduceat(lo, starts, axis=0)
+        self.hi2[j0:j0 + starts.size] = np.maximum.reduceat(hi, starts, axis=0)
         self.done[k] = True
 
     def frames(self, a: int, z: int) -> np.ndarray:
@@ -322,13 +335,15 @@ class TimelineModel:
             hi = np.maximum.reduceat(data, edges[:-1], axis=0)
             x = (f0 + edges[:-1]) / self.fps
             return x, lo, hi
-        b0, b1 = f0 // BIN, (f1 + BIN - 1) // BIN
-        lo_all, hi_all = src.lo[b0:b1], src.hi[b0:b1]
+        size = BIN2 if per_bin >= BIN2 else BIN
+        lo_lv, hi_lv = (src.lo2, src.hi2) if size == BIN2 else (src.lo, src.hi)
+        b0, b1 = f0 // size, (f1 + size - 1) // size
+        lo_all, hi_all = lo_lv[b0:b1], hi_lv[b0:b1]
         edges = np.unique(np.linspace(0, lo_all.shape[0], n_bins + 1).astype(np.int64))
         with np.errstate(invalid="ignore"):
             lo = np.fmin.reduceat(lo_all, edges[:-1], axis=0)
             hi = np.fmax.reduceat(hi_all, edges[:-1], axis=0)
-        x = (b0 + edges[:-1]) * BIN / self.fps
+        x = (b0 + edges[:-1]) * size / self.fps
         return x, lo, hi
 
     def overview_complete(self) -> bool:

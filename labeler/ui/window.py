@@ -289,9 +289,14 @@ class LabelerWindow(QtWidgets.QMainWindow):
         self._last_tick = now
 
     def _fill(self) -> None:
+        """Idle work: summarise a few more blocks; redraw now and then while zoomed out."""
         if self.model is None or self.model.fill_overview(4) == 0:
             self.fill_timer.stop()
-        elif self.model.x1 - self.model.x0 > 600 and self.timeline is not None:
+            if self.timeline is not None:
+                self.timeline.redraw()
+            return
+        self._fill_ticks = getattr(self, "_fill_ticks", 0) + 1
+        if self._fill_ticks % 25 == 0 and self.model.x1 - self.model.x0 > 300 and self.timeline is not None:
             self.timeline.redraw()
 
     # --- commands ------------------------------------------------------------------------

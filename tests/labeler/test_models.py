@@ -9,7 +9,7 @@ import pytest
 
 from labeler.browser import BrowserModel
 from labeler.edits import EditSession
-from labeler.timeline import BIN, BLOCK, TimelineModel
+from labeler.timeline import BIN, BIN2, BLOCK, TimelineModel
 from tests.labeler.synth import gesture_stream, mocap_file, write_gestures
 
 
@@ -105,6 +105,13 @@ def test_envelope_reads_only_the_view_and_matches_the_data(tmp_path: Path) -> No
         a, z = int(round(x[k] * 90)), int(round(x[k + 1] * 90))
         assert lo[k, 0] <= x_all[a:z].min() + 1e-6 and hi[k, 0] >= x_all[a:z].max() - 1e-6
         assert (z - a) % BIN == 0
+        # the coarse level (whole-stream views with thousands of frames per bin)
+        x, lo, hi = m.envelope(0, 40)
+        assert (x[1] - x[0]) * 90 >= BIN2 and not np.isnan(lo).any()
+        assert lo[:, 0].min() == pytest.approx(x_all.min(), abs=1e-6) and hi[:, 0].max() == pytest.approx(x_all.max(), abs=1e-6)
+        for k in range(len(x) - 1):
+            a, z = int(round(x[k] * 90)), int(round(x[k + 1] * 90))
+            assert lo[k, 0] <= x_all[a:z].min() + 1e-6 and hi[k, 0] >= x_all[a:z].max() - 1e-6
 
 
 def test_label_raster_and_progress_envelope(tmp_path: Path) -> None:

@@ -108,3 +108,39 @@ def test_cli_bad_input_is_one_line(tmp_path: Path, capsys) -> None:
     assert main(["qa", str(path), "--model", str(tmp_path / "no_run")]) == 2
     err = capsys.readouterr().err.strip()
     assert "\n" not in err and "no_run" in err
+
+
+def _constant_bundle(run: Path, cls: int) -> None:
+    """A recogniser bundle that always predicts ``cls`` (zero convolutions, a biased head)."""
+    from touche.data import CLASSES
+    from touche.features.gesture import N_FEATURES, FeatureNormalizer, FeatureSpec
+    from touche.runtime.bundle import save_model
+
+    c = 4
+    t = {}
+    for i, c_in in enumerate((N_FEATURES, c)):
+        t[f"convs.{i}.weight"] = np.zeros((c, c_in, 4), np.float32)
+        t[f"convs.{i}.bias"] = np.zeros(c, np.float32)
+    t["class_head.weight"] = np.zeros((len(CLASSES), c), np.float32)
+    t["class_head.bias"] = np.where(np.arange(len(CLASSES)) == cls, 8.0, 0.0).astype(np.float32)
+    t["progress_head.weight"] = np.zeros((1, c), np.float32)
+    t["progress_head.bias"] = np.zeros(1, np.float32)
+    norm = FeatureNormalizer(np.zeros(N_FEATURES), np.ones(N_FEATURES))
+    save_model(run, "gesture", t, {"model": "gesture-conv1d", "classes": list(CLASSES),
+                                   "architecture": {"dilations": [4, 1], "channels": c, "kernel_size": 4},
+                                   "features": FeatureSpec().to_dict(), "normalization": norm.to_dict(),
+                                   "events": {"hold_frames": 1}, "config": {}})
+
+
+def test_model_disagrees_with_a_recogniser_bundle(tmp_path: Path) -> None:
+    path = tmp_path / "g.h5"
+    stream = gesture_stream("s", plan=[(3, 70), (1, 70), (3, 70), (5, 70)])
+    write_gestures(path, [stream])
+    run = tmp_path / "run"
+    _constant_bundle(run, 3)  # always "right"
+    r = run_qa(path, model=run)
+    found = {e["details"]["segment"]: e for e in r["suspicious"]}
+    assert sorted(found) == [1, 3]
+    assert all(e["reasons"] == ["model_disagrees"] and e["details"]["model_label"] == "right" for e in found.values())
+    assert r["model"] == str(run)
+    assert main(["qa", str(path), "--model", str(run), "--out", str(tmp_path / "qa.json")]) == 0
