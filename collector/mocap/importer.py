@@ -403,6 +403,25 @@ def load_manifest(path: str | os.PathLike, defaults: dict[str, Any] | None = Non
     return takes, glob
 
 
+def import_manifest(
+    manifest: str | os.PathLike, out: str | os.PathLike | None = None, *, fps: float | None = None,
+    report: str | os.PathLike | None = None, **options: Any,
+) -> list[TakeResult]:
+    """One call for a generator: import every take of a manifest, write ``out`` and the report.
+
+    ``options`` go to :class:`ImportOptions` (``height_m``, ``skeleton``, ``clean_options``...).
+    Failed takes are in the results with their error; ``out`` holds the clips that worked.
+    """
+    takes, glob = load_manifest(manifest)
+    opts = ImportOptions(fps=fps or glob.get("fps", MOCAP_FPS), mapping=glob.get("mapping"), **options)
+    results = import_takes(takes, opts)
+    if report is not None:
+        Path(report).write_text(json.dumps(report_document(results), indent=2) + "\n", encoding="utf-8")
+    if out is not None:
+        write_dataset(results, out)
+    return results
+
+
 # --- printing ------------------------------------------------------------------------------
 def _fmt(v: Any) -> str:
     if isinstance(v, float):

@@ -29,6 +29,7 @@ def register(sub) -> None:
     p.add_argument("--c3d-out", help="write the cleaned markers back as C3D at the source rate (a file, or a folder for many)")
     p.add_argument("--height", type=float, help="height of the skeleton in metres (default: estimated from the first take)")
     p.add_argument("--up", default=None, help="up axis of marker files without a mapping (default Z, as Vicon)")
+    p.add_argument("--clean-config", help="cleaning options from a JSON or TOML file (collector.mocap.clean.CleanConfig)")
     p.add_argument("--clean", action="append", default=[], metavar="KEY=VALUE", help="a cleaning option (repeatable); VALUE is JSON")
     p.add_argument("--quiet", action="store_true", help="print only errors and the last line")
     p.set_defaults(func=run)
@@ -62,7 +63,17 @@ def run(args) -> int:
 
     direction: int | str = int(args.direction) if str(args.direction).isdigit() else args.direction
     takes = [Take(path=Path(f), kind=args.kind, direction=direction) for f in args.files]
-    opts = ImportOptions(fps=args.fps, height_m=args.height, up_axis=args.up, clean_options=_parse_clean(args.clean))
+    clean_options = {}
+    if args.clean_config:
+        from collector.mocap.clean import CleanConfig
+
+        clean_options = CleanConfig.from_file(args.clean_config).to_dict()
+        for key in ("target_rate", "up_axis"):  # these follow --fps and the mapping
+            clean_options.pop(key, None)
+        if clean_options.get("units") is None:
+            clean_options.pop("units", None)
+    clean_options.update(_parse_clean(args.clean))
+    opts = ImportOptions(fps=args.fps, height_m=args.height, up_axis=args.up, clean_options=clean_options)
     if args.manifest:
         more, glob = load_manifest(args.manifest, {"kind": args.kind, "direction": direction})
         takes += more

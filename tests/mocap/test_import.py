@@ -11,7 +11,7 @@ from scipy.spatial.transform import Rotation
 
 from collector.mocap.bvh import write_bvh
 from collector.mocap.c3d import read_c3d
-from collector.mocap.importer import ImportOptions, Take, import_take, load_manifest
+from collector.mocap.importer import ImportOptions, Take, import_manifest, import_take, load_manifest
 from collector.mocap.mapping import load_mapping
 from studio.cli import main
 from touche.data import Dataset
@@ -105,6 +105,24 @@ def test_manifest_with_kinds_directions_and_a_bvh_take(tmp_path, capsys):
     assert clips["idle"].attrs == {"sword": "absent", "opponent_sword": "absent"}
     takes, glob = load_manifest(tmp_path / "takes" / "manifest.json")
     assert len(takes) == 3 and glob["mapping"].name == "test joints"
+    results = import_manifest(tmp_path / "takes" / "manifest.json", tmp_path / "again.h5", report=tmp_path / "r.json")
+    assert [r.clip.name for r in results] == ["block_ul", "walk", "idle"]
+    assert json.loads((tmp_path / "r.json").read_text())["ok"] == 3
+
+
+def test_cleaning_options_from_the_command_line(tmp_path, capsys):
+    c3d, _ = write_take(tmp_path)
+    cfg = tmp_path / "clean.toml"
+    cfg.write_text("[clean]\nspline_max_gap = 3\n")
+    report = tmp_path / "r.json"
+    rc = main(["import-mocap", str(c3d), "--clean-config", str(cfg), "--clean", "lowpass_hz=null", "--report", str(report), "--quiet"])
+    assert rc == 0, capsys.readouterr()
+    summary = json.loads(report.read_text())["files"][0]["report"]
+    assert summary["config"]["lowpass_hz"] is None and summary["config"]["spline_max_gap"] == 3
+    assert summary["summary"]["filled_spline"] == 0  # the 6-frame gap is longer than 3
+    rc = main(["import-mocap", str(c3d), "--clean", "nonsense=1"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "nonsense" in err and len(err.strip().splitlines()) == 1
 
 
 def test_bandai_slash_maps_onto_the_skeleton(shared_data, tmp_path, capsys):
