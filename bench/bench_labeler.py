@@ -17,6 +17,7 @@ It prints measurements; it asserts nothing about timings.
 from __future__ import annotations
 
 import argparse
+import gc
 import os
 import statistics
 import sys
@@ -163,6 +164,7 @@ def main() -> int:
                 plot.repaint()
 
             base = timed(naive)
+            gc.collect()  # the naive reads leave hundreds of MB behind; do not bill them to the next paint
             ours = statistics.median([step(lambda: m.set_view(m.x0 + 1e-3, m.x1 + 1e-3)) for _ in range(3)])
             print(f"  view {span / 60:7.1f} min: baseline {base:8.1f} ms, labeler {ours:6.1f} ms, ratio {base / max(ours, 1e-3):6.1f}x")
         w.close()

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from labeler.edits import BAD, EditSession
+from labeler.qa import still_missing
 from touche.data import CLASSES, SegmentFlag
 
 ANY = ""
@@ -47,9 +48,7 @@ def _row(session: EditSession, name: str) -> Row:
         return Row(name, str(a.get("subject", "")), st.duration, st.n_frames, cc, tuple(flags), "", len(seg))
     direction = int(a.get("direction", 0) or 0)
     cc = {CLASSES[direction]: 1} if direction else {}
-    cleaning = a.get("cleaning") if isinstance(a.get("cleaning"), dict) else {}
-    summary = cleaning.get("summary", {}) if isinstance(cleaning.get("summary"), dict) else {}
-    if any(("missing" in k) and v for k, v in summary.items()):
+    if still_missing(a.get("cleaning"))[0]:
         flags.append("still_missing")
     return Row(name, str(a.get("subject", "")), st.duration, st.n_frames, cc, tuple(flags), str(a.get("kind", "")))
 

@@ -234,14 +234,26 @@ def qa_gestures(ds: Dataset, config: QAConfig = QAConfig(), recognizer=None) -> 
     }
 
 
-def _missing(value: Any) -> float:
-    if isinstance(value, bool):
-        return float(value)
-    if isinstance(value, (int, float)):
-        return float(value)
-    if isinstance(value, (list, dict, str)):
-        return float(len(value))
-    return 0.0
+STILL_MISSING_KEYS = ("missing_after", "gaps_left", "still_missing", "unfilled")
+
+
+def still_missing(cleaning: Any) -> tuple[int, list[str]]:
+    """Samples still missing after cleaning, and the markers they belong to.
+
+    Reads the collector's cleaning report (``summary.missing_after`` / ``gaps_left`` and
+    ``markers.<label>.missing_after``); ``missing_before`` is what cleaning started from.
+    """
+    if not isinstance(cleaning, dict):
+        return 0, []
+    summary = cleaning.get("summary") if isinstance(cleaning.get("summary"), dict) else {}
+    count = 0
+    for k in STILL_MISSING_KEYS:
+        v = summary.get(k)
+        if isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0:
+            count = max(count, int(v))
+    markers = cleaning.get("markers") if isinstance(cleaning.get("markers"), dict) else {}
+    names = sorted(m for m, v in markers.items() if isinstance(v, dict) and (v.get("missing_after") or 0) > 0)
+    return count, names
 
 
 def qa_mocap(ds: Dataset) -> dict[str, Any]:
@@ -249,7 +261,7 @@ def qa_mocap(ds: Dataset) -> dict[str, Any]:
     totals: dict[str, float] = {}
     kinds: dict[str, int] = {}
     durations: dict[str, list[float]] = {}
-    still_missing = 0
+    clips_missing = 0
     for name in ds.names():
         info = ds.info(name)
         n, fps = int(info["frames"]), float(info["fps"])
@@ -261,13 +273,13 @@ def qa_mocap(ds: Dataset) -> dict[str, Any]:
         for k, v in summary.items():
             if isinstance(v, (int, float)) and not isinstance(v, bool):
                 totals[k] = totals.get(k, 0) + v
-        missing = {k: v for k, v in summary.items() if ("missing" in k or "unfilled" in k) and _missing(v) > 0}
+        n_missing, markers = still_missing(cleaning)
         direction = int(info.get("direction", 0) or 0)
         label = CLASSES[direction] if direction else kind
         reasons = []
-        if missing:
+        if n_missing:
             reasons.append("still_missing")
-            still_missing += 1
+            clips_missing += 1
         finite = True
         for field in ("joint_pos", "sword", "opponent_sword"):
             step = 1 << 14
@@ -281,18 +293,19 @@ def qa_mocap(ds: Dataset) -> dict[str, Any]:
                       "seconds": round(n / fps, 3), "cleaning": summary, "flags": info.get("flags", []) or []})
         if reasons:
             suspicious.append({"stream": name, "start": 0, "stop": n, "seconds": [0.0, round(n / fps, 3)],
-                               "label": label, "reasons": reasons, "details": {"missing": missing}})
+                               "label": label, "reasons": reasons,
+                               "details": {"still_missing": n_missing, "markers": markers}})
     return {
         "clips": clips,
         "clip_kinds": kinds,
         "durations": {k: _stats(v) for k, v in durations.items()},
-        "cleaning": {"totals": totals, "clips_still_missing": still_missing},
+        "cleaning": {"totals": totals, "clips_still_missing": clips_missing},
         "suspicious": suspicious,
         "summary": {
             "clips": len(clips),
             "suspicious": len(suspicious),
             "clips_cleaned": sum(1 for c in clips if c["cleaning"]),
-            "clips_still_missing": still_missing,
+            "clips_still_missing": clips_missing,
             **{f"total_{k}": v for k, v in totals.items()},
         },
     }

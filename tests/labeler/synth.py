@@ -91,9 +91,12 @@ def mocap_file(path, n: int = 60) -> None:
     with Dataset.create(path, "mocap", overwrite=True) as ds:
         ds.write_skeleton(sk)
         for i, (kind, cleaning) in enumerate([
-            ("defence", {"summary": {"gaps_filled": 3, "frames_filled": 40, "still_missing": 0}}),
-            ("attack", {"summary": {"gaps_filled": 1, "frames_filled": 5, "still_missing": 12,
-                                    "missing_markers": ["LWRA"]}}),
+            # the collector's cleaning report (collector/mocap/clean.py), cut down
+            ("defence", {"summary": {"gaps": 3, "missing_before": 40, "filled_spline": 40, "missing_after": 0,
+                                     "gaps_left": 0}, "markers": {"LWRA": {"missing_after": 0}}}),
+            ("attack", {"summary": {"gaps": 2, "missing_before": 17, "filled_spline": 5, "missing_after": 12,
+                                    "gaps_left": 1}, "markers": {"LWRA": {"missing_after": 12},
+                                                                 "RFIN": {"missing_after": 0}}}),
         ]):
             pos = np.repeat(rest[None], n, 0) + np.linspace(0, 0.2, n)[:, None, None]
             rot = np.zeros((n, sk.n_joints, 4))

@@ -81,9 +81,11 @@ def test_mocap_report_summarises_cleaning(tmp_path: Path) -> None:
     mocap_file(path)
     r = run_qa(path)
     assert r["kind"] == "mocap"
-    assert r["cleaning"]["totals"] == {"gaps_filled": 4, "frames_filled": 45, "still_missing": 12}
-    assert r["summary"]["clips_still_missing"] == 1
+    assert r["cleaning"]["totals"] == {"gaps": 5, "missing_before": 57, "filled_spline": 45, "missing_after": 12,
+                                       "gaps_left": 1}
+    assert r["summary"]["clips_still_missing"] == 1 and r["summary"]["total_filled_spline"] == 45
     assert [(e["stream"], e["reasons"]) for e in r["suspicious"]] == [("clip1", ["still_missing"])]
+    assert r["suspicious"][0]["details"] == {"still_missing": 12, "markers": ["LWRA"]}
 
 
 def test_cli_writes_the_report(tmp_path: Path, capsys) -> None:
