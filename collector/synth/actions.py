@@ -160,13 +160,19 @@ def walk_clip(skeleton: Skeleton, rng: np.random.Generator, name: str) -> MocapC
         ankles[t + n_step + 1 :, f] = land
         pos[f] = land
         t += n_step + n_double
-    # the root glides between the feet at a steady pace (the feet step, the body flows)
+    # the pelvis glides at a steady pace while the feet step (the root, between them, does not)
     glide = gaussian_filter1d(ankles[:, :, 2].mean(axis=1), sigma=0.6 * n_step, mode="nearest")
-    root_xz = np.column_stack([ankles[:, :, 0].mean(axis=1), glide])
-    root = np.column_stack([root_xz[:, 0], np.zeros(n), root_xz[:, 1]])
+    mid = ankles.mean(axis=1)
+    root = np.column_stack([mid[:, 0], np.zeros(n), mid[:, 2]])
+    body_fwd = glide - mid[:, 2]
     g_hilt, g_blade = guard_track(guard, n, rng, hilt_amp=0.02)
     moving = np.interp(fr_all, [0, n_start, n_start + 5, t - 5, t], [0, 0, 1, 1, 0])
-    hilt = root + g_hilt + np.column_stack([np.zeros(n), -0.03 * moving, 0.05 * moving])
+    hilt = (
+        root
+        + np.column_stack([np.zeros((n, 2)), body_fwd])
+        + g_hilt
+        + np.column_stack([np.zeros(n), -0.03 * moving, 0.05 * moving])
+    )
     o_hilt, o_dir = guard_track(og, n, rng, hilt_amp=0.02, dir_amp=0.05)
     opp = opponent_blade(o_hilt, o_dir)
     track = PoseTrack(
@@ -177,10 +183,9 @@ def walk_clip(skeleton: Skeleton, rng: np.random.Generator, name: str) -> MocapC
         blade_dir=g_blade,
         look=np.tile(og.hilt + np.array([0.0, 0.4, 0.3]), (n, 1)),
         heading=np.zeros(n),
-        root_xz=root_xz,
         torso_add=np.column_stack([np.zeros(n), 0.08 * moving, np.zeros((n, 2))]),
         pelvis_add=np.column_stack(
-            [interpolate_keys(fr_all, _sway_keys(steps, n_start, n_step, n_double, n)), np.zeros((n, 2))]
+            [interpolate_keys(fr_all, _sway_keys(steps, n_start, n_step, n_double, n)), np.zeros(n), body_fwd]
         ),
     )
     body = solve_body(skeleton, track)

@@ -13,6 +13,9 @@ positions and rotations of the 24-joint skeleton, vectorised over frames:
   sits ``GRIP_M`` from the wrist along the sword's -Y and the blade runs along its +Z, so ``sword`` follows the solved hand exactly
   (a target out of reach moves the blade, never stretches a bone).
 
+The root is on the floor below the midpoint of the ankles, turned to the heading of the hips
+(yaw of their +Z), which is how ``collector.mocap.mapping`` places it from markers.
+
 Consistency: for every joint except ``hips`` (whose offset from the floor-level ``root`` is
 the pelvis translation, as a BVH root's position channels), ``pos[i] = pos[parent] +
 R[parent] @ offset[i]`` with ``R`` the global rotations returned, which are identity at rest.
@@ -56,7 +59,6 @@ class PoseTrack:
     heading: np.ndarray  # (T,) root yaw about +Y
     torso_add: np.ndarray | None = None  # (T, 4) additive crouch (m), lean, twist, side (rad)
     pelvis_add: np.ndarray | None = None  # (T, 3) additive pelvis offset in the root frame (m)
-    root_xz: np.ndarray | None = None  # (T, 2) the root on the floor; default: between the ankles
 
     @property
     def n_frames(self) -> int:
@@ -107,8 +109,6 @@ def solve_body(skeleton: Skeleton, track: PoseTrack) -> BodyFrames:
     # --- root: the floor between the ankles, heading given ----------------------------------
     ankles = np.asarray(track.ankles, dtype=np.float64)
     mid = ankles.mean(axis=1)
-    if track.root_xz is not None:
-        mid = np.column_stack([track.root_xz[:, 0], np.zeros(T), track.root_xz[:, 1]])
     pos[:, 0] = np.column_stack([mid[:, 0], np.zeros(T), mid[:, 2]])
     r_root = _yaw(track.heading)
     rots[0] = r_root
@@ -123,6 +123,9 @@ def solve_body(skeleton: Skeleton, track: PoseTrack) -> BodyFrames:
         side = side + track.torso_add[:, 3]
     r_hips = r_root * _euler_local(0.35 * lean, 0.35 * twist, 0.3 * side)
     rots[idx["hips"]] = r_hips
+    # the root's rotation is the heading of the hips (yaw of their +Z), as the mapping makes it
+    fwd = r_hips.apply(rep([0.0, 0.0, 1.0], T))
+    rots[0] = _yaw(np.arctan2(fwd[:, 0], fwd[:, 2]))
     # the pelvis moves back as the torso leans forward, and towards the side it bends to
     pelvis = np.column_stack([-0.10 * side, off[idx["hips"], 1] - crouch, -0.12 * np.sin(lean)])
     if track.pelvis_add is not None:

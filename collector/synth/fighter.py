@@ -18,10 +18,12 @@ drawn target and the contact point on the character's blade); attacks carry ``st
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from collector.synth.actions import attack_clip, idle_clip, walk_clip
 from collector.synth.defence import defence_clip
 from touche.data import MocapClip
+from touche.geometry import continuous_quaternions
 from touche.skeleton import Skeleton, default_skeleton
 
 SHARES = {"defence": 0.62, "attack": 0.18, "walk": 0.08, "idle": 0.12}
@@ -76,4 +78,32 @@ def generate_clips(minutes: float, seed: int) -> tuple[Skeleton, list[MocapClip]
         clips.append(clip)
         done += clip.duration
         i += 1
-    return skeleton, clips
+    return skeleton, [to_character_space(c) for c in clips]
+
+
+def to_character_space(clip: MocapClip) -> MocapClip:
+    """The clip moved rigidly so that its first frame's root is at the origin with no yaw.
+
+    This is the character space the importer (``collector.mocap.mapping``) gives every clip.
+    """
+    o = clip.joint_pos[0, 0].astype(np.float64)
+    inv = Rotation.from_quat(clip.joint_rot[0, 0].astype(np.float64)).inv()
+
+    def move(p: np.ndarray) -> np.ndarray:
+        p = np.asarray(p, dtype=np.float64)
+        return inv.apply((p - o).reshape(-1, 3)).reshape(p.shape)
+
+    q = (inv * Rotation.from_quat(clip.joint_rot.reshape(-1, 4).astype(np.float64))).as_quat()
+    attrs = dict(clip.attrs)
+    if "strikes" in attrs:
+        attrs["strikes"] = [
+            {**s, **{k: [round(float(x), 4) for x in move(np.array(s[k]))] for k in ("target", "contact_point")}}
+            for s in attrs["strikes"]
+        ]
+    return clip.replace(
+        joint_pos=move(clip.joint_pos),
+        joint_rot=continuous_quaternions(q.reshape(clip.joint_rot.shape)),
+        sword=move(clip.sword),
+        opponent_sword=move(clip.opponent_sword),
+        attrs=attrs,
+    )

@@ -63,9 +63,12 @@ def test_feet_on_the_floor_and_root_between_them(clips):
         assert np.abs(c.joint_pos[:, 0, 1]).max() < 1e-6
         if c.kind != "walk":
             assert np.abs(toe_y - 0.01).max() < 2e-3, c.name  # both planted
-            feet = c.joint_pos[:, [sk.index("left_foot"), sk.index("right_foot")]]
-            mid = feet.mean(axis=1)
-            assert np.abs(mid[:, [0, 2]] - c.joint_pos[:, 0, [0, 2]]).max() < 1e-5
+        feet = c.joint_pos[:, [sk.index("left_foot"), sk.index("right_foot")]]
+        mid = feet.mean(axis=1)
+        assert np.abs(mid[:, [0, 2]] - c.joint_pos[:, 0, [0, 2]]).max() < 1e-5
+        # character space of the first frame: root at the origin, facing +Z
+        assert np.abs(c.joint_pos[0, 0]).max() < 1e-6
+        assert np.abs(Rotation.from_quat(c.joint_rot[0, 0]).magnitude()) < 1e-5
 
 
 def test_walk_goes_towards_the_opponent(clips):
@@ -74,7 +77,7 @@ def test_walk_goes_towards_the_opponent(clips):
         dz = c.joint_pos[-1, 0, 2] - c.joint_pos[0, 0, 2]
         assert dz == pytest.approx(c.attrs["distance_m"], abs=0.01)
         speed = np.linalg.norm(np.diff(c.joint_pos[:, 0], axis=0), axis=-1) * c.fps
-        assert speed.max() < 2.0
+        assert speed.max() < 3.0
 
 
 def test_blade_rigid_in_the_right_hand(clips):
