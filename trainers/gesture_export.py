@@ -35,7 +35,8 @@ class _ProbsWrapper(torch.nn.Module):
 def export_onnx(model: GestureNet, path: str | os.PathLike) -> Path:
     """Write ``path`` atomically from a torch model (eval mode, CPU)."""
     path = Path(path)
-    model = model.eval()
+    was_training = model.training
+    wrapper = _ProbsWrapper(model).eval()  # the exporter restores the wrapper's mode afterwards
     example = torch.zeros(1, 2 * model.cfg.receptive_field, model.feature_mean.shape[0])
     tmp = atomic.temp_path_for(path)
     with warnings.catch_warnings():
@@ -43,7 +44,7 @@ def export_onnx(model: GestureNet, path: str | os.PathLike) -> Path:
         # which this project does not install. The graph (Pad, Conv, Relu, MatMul) is plain.
         warnings.simplefilter("ignore")
         torch.onnx.export(
-            _ProbsWrapper(model),
+            wrapper,
             (example,),
             str(tmp),
             dynamo=False,
@@ -52,6 +53,7 @@ def export_onnx(model: GestureNet, path: str | os.PathLike) -> Path:
             dynamic_axes={"features": {1: "frames"}, "probs": {1: "frames"}, "progress": {1: "frames"}},
             opset_version=OPSET,
         )
+    model.train(was_training)
     atomic.commit(tmp, path)
     return path
 

@@ -54,13 +54,16 @@ def test_streaming_equals_batch_and_reset_restarts():
     net = ConvNet.from_tensors(_tensors(), _meta(mean=0.3, std=2.0))
     x = np.random.default_rng(1).normal(0, 1, (200, N_FEATURES))
     logits, prog = net.forward(x)
-    st = StreamingConvNet(net)
+    st = StreamingConvNet(net, dtype=np.float64)  # the same maths exactly
     out = [st.step(x[i]) for i in range(len(x))]
     np.testing.assert_allclose(np.array([o[0] for o in out]), logits, atol=1e-10)
     np.testing.assert_allclose(np.array([o[1] for o in out]), prog, atol=1e-10)
     assert np.all((prog > 0) & (prog < 1))
     st.reset()
     np.testing.assert_allclose(st.step(x[0])[0], logits[0], atol=1e-12)
+    fast = StreamingConvNet(net)  # the default, float32 like the torch model
+    out = [fast.step(x[i]) for i in range(len(x))]
+    np.testing.assert_allclose(np.array([o[0] for o in out]), logits, atol=1e-5)
 
 
 def test_the_window_is_16_causal_frames():
@@ -144,8 +147,8 @@ def test_recogniser_from_a_bundle_frame_by_frame_equals_the_whole_stream(tmp_pat
         probs.append(r.probs)
         prog.append(r.progress)
         events += r.events
-    np.testing.assert_allclose(np.array(probs), whole["probs"], atol=1e-6)
-    np.testing.assert_allclose(np.array(prog), whole["progress"], atol=1e-6)
+    np.testing.assert_allclose(np.array(probs), whole["probs"], atol=1e-5)
+    np.testing.assert_allclose(np.array(prog), whole["progress"], atol=1e-5)
     assert [(e.kind, e.label, e.frame) for e in events] == [(e.kind, e.label, e.frame) for e in whole["events"]]
     np.testing.assert_allclose(whole["probs"].sum(1), 1.0)
 

@@ -92,3 +92,4 @@ def test_onnx_equals_torch(tmp_path):
         np.testing.assert_allclose(probs_o[0], probs_t[:n], atol=1e-5)
         np.testing.assert_allclose(prog_o[0], prog_t[:n], atol=1e-5)
     assert not list(tmp_path.glob(".*tmp*"))
+    assert not model.training  # export leaves the model as it found it

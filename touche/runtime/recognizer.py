@@ -18,6 +18,7 @@ Shapes: T frames, F features (14), C channels, K taps, L classes (9).
 
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import asdict, dataclass, field
 from typing import Any
@@ -117,43 +118,71 @@ class ConvNet:
 
 
 class StreamingConvNet:
-    """:class:`ConvNet` one frame at a time, with one ring buffer per layer."""
+    """:class:`ConvNet` one frame at a time, with one ring buffer per layer.
 
-    def __init__(self, net: ConvNet) -> None:
+    Layer i keeps its last ``span_i`` inputs as a (span_i, C_in) block, shifted by one row a
+    frame, and its weights laid out over the whole block (zeros between dilated taps), so a
+    frame costs one contiguous matrix-vector product per layer. Each block is followed by a
+    constant 1 that carries the bias, the normalisation is folded into the first layer, and each
+    layer writes its output straight into the next layer's newest row: about ten numpy calls a
+    frame. The first ring starts at the feature means (= 0 after normalisation) and the others
+    at 0, exactly the batch model's causal zero padding.
+    """
+
+    def __init__(self, net: ConvNet, dtype: type = np.float32) -> None:
         self.net = net
         norm = net.normalizer
-        self._scale = 1.0 / norm.std
-        self._shift = -norm.mean / norm.std
-        self._layers = []
-        for layer in net.layers:
-            c_out, c_in, K = layer.weight.shape
-            w = np.ascontiguousarray(layer.weight.transpose(0, 2, 1).reshape(c_out, K * c_in))  # taps oldest first
-            # the ring is stored twice over so that the last `span` inputs are one slice
-            ring = np.zeros((2 * layer.span, c_in))
-            self._layers.append([w, layer.bias.copy(), layer.span, layer.dilation, ring, 0])
-        self._heads_w = np.vstack([net.class_w, net.progress_w[None]])  # (L + 1, C)
-        self._heads_b = np.concatenate([net.class_b, [net.progress_b]])
+        self.dtype = np.dtype(dtype)  # float32: the torch model's precision, twice as fast here
+        self._flats: list[np.ndarray] = []
+        self._rings: list[np.ndarray] = []
+        self._weights: list[np.ndarray] = []
+        for i, layer in enumerate(net.layers):
+            c_out, c_in, _ = layer.weight.shape
+            w = np.zeros((c_out, layer.span, c_in))
+            w[:, :: layer.dilation, :] = layer.weight.transpose(0, 2, 1)  # taps oldest first
+            b = layer.bias.copy()
+            if i == 0:  # fold (x - mean) / std into the first layer
+                w = w / norm.std
+                b = b - np.einsum("osc,c->o", w, norm.mean)
+            self._weights.append(np.ascontiguousarray(np.concatenate([w.reshape(c_out, -1), b[:, None]], axis=1), dtype=dtype))
+            flat = np.zeros(layer.span * c_in + 1, dtype=dtype)
+            flat[-1] = 1.0
+            self._flats.append(flat)
+            self._rings.append(flat[:-1].reshape(layer.span, c_in))
+        self._hidden = np.zeros(net.class_w.shape[1] + 1, dtype=dtype)
+        self._hidden[-1] = 1.0
+        self._heads = np.ascontiguousarray(np.vstack([
+            np.concatenate([net.class_w, net.class_b[:, None]], axis=1),
+            np.concatenate([net.progress_w, [net.progress_b]])[None],
+        ]), dtype=dtype)  # (L + 1, C + 1)
+        self._out = np.zeros(self._heads.shape[0], dtype=dtype)
+        # (shift source, shift target, where this layer's output goes) as persistent views
+        targets = [r[-1] for r in self._rings[1:]] + [self._hidden[:-1]]
+        self._plan = [
+            (ring[1:], ring[:-1], w, flat, target)
+            for ring, w, flat, target in zip(self._rings, self._weights, self._flats, targets)
+        ]
+        self._first_row = self._rings[0][-1]
+        self.reset()
 
     def reset(self) -> None:
-        for state in self._layers:
-            state[4][:] = 0.0
-            state[5] = 0
+        self._rings[0][:] = self.net.normalizer.mean  # normalises to the zero padding
+        for ring in self._rings[1:]:
+            ring[:] = 0.0
 
     def step(self, features: np.ndarray) -> tuple[np.ndarray, float]:
         """One frame: (F,) raw features -> logits (L,), progress."""
-        x = features * self._scale + self._shift
-        for state in self._layers:
-            w, b, span, d, ring, pos = state
-            ring[pos] = x
-            ring[pos + span] = x
-            window = ring[pos + 1 : pos + 1 + span : d]  # (K, C_in), oldest first
-            state[5] = pos + 1 if pos + 1 < span else 0
-            x = w @ window.reshape(-1)
-            x += b
-            np.maximum(x, 0.0, out=x)
-        out = self._heads_w @ x
-        out += self._heads_b
-        return out[:-1], 1.0 / (1.0 + np.exp(-out[-1]))
+        plan = self._plan
+        src, dst = plan[0][0], plan[0][1]
+        np.copyto(dst, src)  # overlapping shift by one row (numpy buffers overlaps)
+        self._first_row[:] = features
+        for i, (_src, _dst, w, flat, target) in enumerate(plan):
+            if i + 1 < len(plan):
+                np.copyto(plan[i + 1][1], plan[i + 1][0])  # make room in the next ring first
+            np.dot(w, flat, out=target)
+            np.maximum(target, 0.0, out=target)
+        out = np.dot(self._heads, self._hidden, out=self._out)
+        return out[:-1].astype(np.float64), 1.0 / (1.0 + math.exp(-float(out[-1])))
 
 
 def _sigmoid(x: np.ndarray) -> np.ndarray:

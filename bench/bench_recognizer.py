@@ -1,0 +1,139 @@
+"""Time per frame of the streaming gesture recogniser against torch and onnxruntime.
+
+    .venv/bin/python bench/bench_recognizer.py [--run RUN] [--frames N]
+
+Streaming numpy (per-layer ring buffers, one frame in) against the two ways to run the same
+network without a streaming state: torch on the last 16-frame window every frame, and
+onnxruntime on the same window. All on one thread, in one process, on the same frames.
+Prints microseconds per frame and ratios; asserts nothing (timings vary with the machine).
+Without --run it uses the paper's network with random weights (the cost does not depend on
+the weight values).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+
+def _best_of(fn, n_frames: int, repeats: int = 3) -> float:
+    """Best of ``repeats`` runs, microseconds per frame."""
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, (time.perf_counter() - t0) / n_frames * 1e6)
+    return best
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--run", help="a run folder with gesture.safetensors/.json/.onnx (default: random weights)")
+    ap.add_argument("--frames", type=int, default=3000)
+    args = ap.parse_args()
+
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    import onnxruntime as ort
+    import torch
+
+    from touche.features.gesture import FeatureNormalizer, stream_features
+    from touche.runtime.bundle import load_model, save_model
+    from touche.runtime.recognizer import GestureRecognizer
+    from trainers.gesture import GestureConfig, GestureNet, bundle_meta, bundle_tensors, model_from_bundle, toy_stream
+    from trainers.gesture_export import export_onnx
+
+    torch.set_num_threads(1)
+    stream = toy_stream("bench", seed=0, n_gestures=max(4, args.frames // 80))
+    cfg = GestureConfig()
+    x = stream_features(stream, cfg.features)[: args.frames]
+    n = len(x)
+    tmp = None
+    if args.run:
+        run = Path(args.run)
+        model = model_from_bundle(*load_model(run, "gesture"))
+        onnx_path = run / "gesture.onnx"
+        if not onnx_path.exists():
+            tmp = tempfile.TemporaryDirectory()
+            onnx_path = export_onnx(model, Path(tmp.name) / "gesture.onnx")
+    else:
+        torch.manual_seed(0)
+        model = GestureNet(cfg)
+        model.set_normalizer(FeatureNormalizer.fit([x]))
+        model.eval()
+        tmp = tempfile.TemporaryDirectory()
+        run = Path(tmp.name)
+        save_model(run, "gesture", bundle_tensors(model), bundle_meta(model))
+        onnx_path = export_onnx(model, run / "gesture.onnx")
+    rec = GestureRecognizer.load(run)
+    rf = rec.net.receptive_field
+    head, left, right = stream.head.astype(np.float64), stream.left.astype(np.float64), stream.right.astype(np.float64)
+
+    def numpy_net():
+        rec.stream.reset()
+        step = rec.stream.step
+        for i in range(n):
+            step(x[i])
+
+    def numpy_full():
+        rec.reset()
+        update = rec.update
+        for i in range(n):
+            update(head[i], left[i], right[i])
+
+    xt = torch.from_numpy(np.concatenate([np.repeat(x[:1], rf - 1, 0), x]))[None]  # (1, rf-1+T, F)
+
+    def torch_window():
+        with torch.inference_mode():
+            for i in range(n):
+                model(xt[:, i : i + rf])
+
+    opts = ort.SessionOptions()
+    opts.intra_op_num_threads = 1
+    opts.inter_op_num_threads = 1
+    sess = ort.InferenceSession(str(onnx_path), opts, providers=["CPUExecutionProvider"])
+    xo = xt.numpy()
+
+    def onnx_window():
+        for i in range(n):
+            sess.run(None, {"features": xo[:, i : i + rf]})
+
+    def onnx_sequence():
+        sess.run(None, {"features": x[None]})
+
+    # check that the contenders compute the same thing before timing them
+    rec.stream.reset()
+    last = None
+    for i in range(n):
+        last = rec.stream.step(x[i])
+    with torch.inference_mode():
+        lt = model(xt[:, n - 1 : n - 1 + rf])[0][0, -1].numpy()
+    assert np.allclose(last[0], lt, atol=1e-4), "numpy and torch disagree"
+
+    results = {
+        "numpy streaming, network only": _best_of(numpy_net, n),
+        "numpy streaming, poses in (features + network + events)": _best_of(numpy_full, n),
+        "torch, 16-frame window each frame": _best_of(torch_window, n),
+        "onnxruntime, 16-frame window each frame": _best_of(onnx_window, n),
+        "onnxruntime, whole sequence at once (offline)": _best_of(onnx_sequence, n),
+    }
+    base = results["numpy streaming, network only"]
+    print(f"gesture recogniser, {n} frames, receptive field {rf}, one thread; torch {torch.__version__}, onnxruntime {ort.__version__}")
+    print(f"{'':58} {'us/frame':>9} {'x numpy':>8}")
+    for name, us in results.items():
+        print(f"{name:58} {us:9.2f} {us / base:8.2f}")
+    print("target: <= 10 us per frame for the streaming network")
+    if tmp is not None:
+        tmp.cleanup()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
