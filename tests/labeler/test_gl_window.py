@@ -16,6 +16,21 @@ from touche.ui.timeline import AXIS_W
 pytestmark = pytest.mark.gl
 
 
+@pytest.fixture(autouse=True)
+def fresh_gl_programs():
+    """pyqtgraph 0.14 caches each GL item's shader program on the class, across contexts; a
+    program compiled for a window that is gone is invalid in the next one. Forget them."""
+    from pyqtgraph.opengl.items import GLImageItem, GLLinePlotItem, GLScatterPlotItem, GLVolumeItem
+
+    items = (GLImageItem.GLImageItem, GLLinePlotItem.GLLinePlotItem, GLScatterPlotItem.GLScatterPlotItem,
+             GLVolumeItem.GLVolumeItem)
+    for k in items:
+        k._shaderProgram = None
+    yield
+    for k in items:
+        k._shaderProgram = None
+
+
 def _array(img) -> np.ndarray:
     img = img.convertToFormat(img.Format.Format_RGB888)
     ptr = img.constBits()
@@ -65,3 +80,20 @@ def test_mouse_edit_undo_and_screenshot(qtbot, tmp_path: Path) -> None:
     tpos = track.mapTo(w, QtCore.QPoint(0, 0))
     band = a[tpos.y() + track.height() // 2, tpos.x() + AXIS_W: tpos.x() + track.width()]
     assert len(np.unique(band, axis=0)) >= 4  # several class colours in view
+
+
+def test_mocap_clip_shows_the_skeleton(qtbot, tmp_path: Path) -> None:
+    from tests.labeler.synth import mocap_file
+
+    path = tmp_path / "m.h5"
+    mocap_file(path)
+    w = LabelerWindow(path, ask_on_close=False)
+    qtbot.addWidget(w)
+    w.resize(1200, 800)
+    w.show()
+    qtbot.waitExposed(w)
+    w.model.set_playhead(30)
+    qtbot.wait(100)
+    scene = _array(w.scene.grab_image())
+    assert len(np.unique(scene.reshape(-1, 3), axis=0)) > 20
+    assert w.position.text().startswith("frame 30 / 60")

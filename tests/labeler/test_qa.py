@@ -146,3 +146,11 @@ def test_model_disagrees_with_a_recogniser_bundle(tmp_path: Path) -> None:
     assert all(e["reasons"] == ["model_disagrees"] and e["details"]["model_label"] == "right" for e in found.values())
     assert r["model"] == str(run)
     assert main(["qa", str(path), "--model", str(run), "--out", str(tmp_path / "qa.json")]) == 0
+
+
+def test_label_command_rejects_a_bad_file_in_one_line(tmp_path: Path, capsys) -> None:
+    bad = tmp_path / "broken.h5"
+    bad.write_bytes(b"\x89HDF\r\n\x1a\n" + b"\0" * 20)  # the signature, then nothing
+    assert main(["label", str(bad)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "broken.h5" in err
