@@ -113,11 +113,25 @@ class RecorderStats:
         }
 
 
+class ScaledClock:
+    """A monotonic clock running ``rate`` times faster than real time (replay or simulate faster)."""
+
+    def __init__(self, rate: float) -> None:
+        if rate <= 0:
+            raise ValueError(f"clock rate must be positive, not {rate}")
+        self.rate = float(rate)
+
+    def __call__(self) -> float:
+        return time.monotonic() * self.rate
+
+
 def wait_until(target: float, clock: Callable[[], float] = time.monotonic, spin_s: float = 0.002) -> float:
-    """Sleep until ``spin_s`` before ``target``, then spin on ``clock``; returns the wake time."""
+    """Sleep until ``spin_s`` (real seconds) before ``target``, then spin on ``clock``; returns
+    the wake time. ``clock`` may run faster than real time (its ``rate`` attribute)."""
+    rate = getattr(clock, "rate", 1.0)
     now = clock()
-    if target - now > spin_s:
-        time.sleep(target - now - spin_s)
+    if (target - now) / rate > spin_s:
+        time.sleep((target - now) / rate - spin_s)
     now = clock()
     while now < target:
         now = clock()
@@ -155,6 +169,7 @@ class Recorder:
         self.stats = RecorderStats()
         self._last = np.tile(IDENTITY, (3, 1))
         self._last_button = False
+        self._last_tracked = np.ones(3, dtype=bool)
         self._connected = True
         self._reopened = False
         self._next_reconnect = 0.0
@@ -207,7 +222,7 @@ class Recorder:
             ts = (i + np.arange(missed)) / self.fps
             poses = np.repeat(self._last[None], missed, axis=0)
             flags = np.full(missed, int(FrameFlag.DROPPED), dtype=np.uint8)
-            tracked = np.zeros((missed, 3), dtype=bool)
+            tracked = np.repeat(self._last_tracked[None], missed, axis=0)
             button = np.full(missed, self._last_button)
             self._process(i, ts, poses, tracked, button, np.full(missed, self._connected), flags)
             self.stats.dropped += missed
@@ -269,7 +284,7 @@ class Recorder:
             self.stats.reconnects += 1
         if sample is None:
             self.stats.dropped += 1
-            return self._last.copy(), np.zeros(3, bool), self._last_button, True, int(FrameFlag.DROPPED)
+            return self._last.copy(), self._last_tracked.copy(), self._last_button, True, int(FrameFlag.DROPPED)
         return sample.poses, sample.tracked, sample.button, True, 0
 
     # --- one block of frames -------------------------------------------------------------------
@@ -285,6 +300,7 @@ class Recorder:
             last = poses[r]
         self._last = last.copy()
         self._last_button = bool(button[-1])
+        self._last_tracked = np.array(tracked[-1], dtype=bool)
         label = np.zeros(k, dtype=np.int8)
         session = self.session
         for r in range(k):
@@ -326,6 +342,7 @@ def record_to_file(
     max_seconds: float | None = None,
     flush_interval: float = 0.9,
     video=None,
+    on_recorder: Callable[[Recorder], None] | None = None,
     **recorder_kw,
 ) -> tuple[Path, RecorderStats]:
     """Record one session into a new gestures file through the crash-safe writer.
@@ -345,6 +362,8 @@ def record_to_file(
             handedness=subj.handedness, attrs=meta, overwrite=overwrite, flush_interval=flush_interval,
         )
         rec = Recorder(device, session, writer, realtime=realtime, **recorder_kw)
+        if on_recorder is not None:
+            on_recorder(rec)
         try:
             if video is not None:
                 video.start(rec.clock)

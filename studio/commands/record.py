@@ -90,7 +90,7 @@ def build_device(args):
 
 
 def run(args) -> int:
-    from collector.recorder import record_to_file
+    from collector.recorder import ScaledClock, record_to_file
     from collector.session import Session, SessionConfig, Subject
 
     realtime, factor = _speed(args.speed)
@@ -101,7 +101,7 @@ def run(args) -> int:
     subject = Subject(name=args.subject, height_m=args.height, handedness=args.handedness, notes=args.notes)
     session = Session(config=config, subject=subject)
     device = build_device(args)
-    clock = (lambda: time.monotonic() * factor) if factor != 1.0 else time.monotonic
+    clock = ScaledClock(factor) if factor != 1.0 else time.monotonic
     stopping = {"now": False}
 
     def on_signal(signum, frame):

@@ -83,7 +83,7 @@ def test_missed_ticks_are_written_as_dropped_copies(monkeypatch):
     assert rec.stats.dropped == 3 and rec.stats.late == 1
     assert np.all(np.diff(s.t) > 0)
     np.testing.assert_array_equal(s.right[10:13], np.repeat(s.right[9:10], 3, axis=0))
-    assert not s.tracked[10:13].any()
+    assert s.tracked[10:13].all()  # a repeat of the last frame, tracked as it was
 
 
 def test_wait_until_reaches_the_target():
