@@ -140,7 +140,7 @@ def test_no_new_sample_repeats_the_pose_and_flags_dropped():
     Recorder(_Flaky(), session, sink, realtime=False).run(max_seconds=1.0)
     s = sink.to_stream("f")
     assert np.count_nonzero(s.frame_flags == FrameFlag.DROPPED) == 18
-    assert not s.tracked[4].any() and s.tracked[0].all()
+    assert s.tracked[4].all() and s.tracked[6].tolist() == [True, False, True]  # 4 dropped: as frame 3
 
 
 def test_kill_9_keeps_everything_but_the_last_second(tmp_path):
