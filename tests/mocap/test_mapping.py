@@ -185,10 +185,11 @@ def test_bvh_of_our_own_skeleton_maps_back(tmp_path):
 
 def test_shipped_mappings_load():
     names = builtin_mappings()
-    assert {"bandai_namco", "cmu", "mixamo", "vicon_shogun"} <= set(names)
+    assert {"bandai_namco", "cmu", "mixamo", "vicon_shogun", "vicon_plug_in_gait"} <= set(names)
     for n in names:
         m = load_mapping(n)
-        assert m.source == "bvh" and m.sword is not None and m.sword.from_hand
+        assert m.source == ("markers" if n == "vicon_plug_in_gait" else "bvh")
+        assert m.sword is not None and m.sword.from_hand
 
 
 @pytest.mark.parametrize("name, mapping", [("dataset-1_slash_normal_001.bvh", "bandai_namco"), ("test_freebvh.bvh", "mixamo"), ("test_mocapbank.bvh", "mocapbank")])
@@ -207,3 +208,18 @@ def test_real_bvh_maps_onto_the_24_joints(shared_data, name, mapping):
     np.testing.assert_allclose(np.linalg.norm(sword[:, 0] - sword[:, 1], axis=-1), 0.95, atol=1e-6)
     # the character faces +Z at the start: its left (+X) is where the left hip is
     assert pos[0, J["left_upleg"], 0] > pos[0, J["right_upleg"], 0]
+
+
+def test_plug_in_gait_markers_map_onto_the_skeleton(shared_data):
+    from collector.mocap.c3d import read_c3d
+    from collector.mocap.clean import CleanConfig, clean
+
+    raw = read_c3d(shared_data / "vicon-pig" / "PiG_Calibration-FlatFoot-Hole.c3d")  # a T-pose, 33% missing
+    markers, _ = clean(raw, CleanConfig(up_axis="Z", target_rate=30.0))
+    out = map_markers(markers, load_mapping("vicon_plug_in_gait"))
+    pos = out.joint_pos
+    assert np.isfinite(pos).all() and 1.5 < out.skeleton.rest_positions()[:, 1].max() < 2.0
+    assert np.all(pos[:, J["left_hand"], 0] > 0.4) and np.all(pos[:, J["right_hand"], 0] < -0.4)  # arms out, left is +X
+    assert np.all(np.abs(pos[:, J["left_hand"], 1] - pos[:, J["left_arm"], 1]) < 0.35)
+    assert np.all(pos[:, J["head"], 1] > pos[:, J["spine2"], 1]) and np.all(pos[:, J["spine2"], 1] > pos[:, J["hips"], 1])
+    assert np.all(np.abs(pos[:, [J["left_foot"], J["right_foot"]], 1] - 0.075) < 0.05)  # ankles above the floor
