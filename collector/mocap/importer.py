@@ -21,7 +21,7 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from collector.mocap.bvh import BvhClip, read_bvh
 from collector.mocap.c3d import MocapReadError, read_c3d, write_c3d
-from collector.mocap.mapping import Mapped, Mapping, MappingError, load_mapping, map_bvh, map_markers, up_to_y
+from collector.mocap.mapping import Mapped, Mapping, MappingError, load_mapping, map_bvh, map_markers
 from collector.mocap.markers import UNIT_SCALE_TO_M, Markers
 from collector.mocap.nexus_csv import read_nexus_csv
 from touche import ToucheError
@@ -166,7 +166,7 @@ def clean_markers(markers: Markers, config: Any) -> tuple[Markers, dict[str, Any
 
 def to_source_frame(cleaned: Markers, up_axis: str, units: str) -> Markers:
     """Cleaned markers (metres, Y up) back to the source's axes and units, for ``--c3d-out``."""
-    A = up_to_y(up_axis)
+    A = _clean_module().up_to_y(up_axis)  # the rotation cleaning applied
     pos = cleaned.in_metres().positions @ A  # inverse of p @ A.T
     scale = UNIT_SCALE_TO_M[units]
     outputs = dict(cleaned.model_outputs)

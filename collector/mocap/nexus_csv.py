@@ -74,25 +74,33 @@ def _parse_section(path: Path, rows: list[list[str]], start: int, title: str) ->
         if len(data_rows) > MAX_ROWS:
             raise MocapReadError(path, f"section {title!r} has more than {MAX_ROWS:,} rows")
     n = len(data_rows)
-    idx = np.zeros((n, 2), dtype=np.int64)
-    vals = np.full((n, 3 * len(cols)), np.nan)
-    for i, r in enumerate(data_rows):
-        try:
-            idx[i, 0] = int(float(r[0]))
-            idx[i, 1] = int(float(r[1])) if len(r) > 1 and r[1].strip() else 0
-        except ValueError:
-            raise MocapReadError(path, f"section {title!r}, row {start + 6 + i}: frame {r[0]!r} is not a number") from None
-        for k, c in enumerate(cols):
-            for a in range(3):
-                j = c + a
-                if j < len(r):
-                    cell = r[j].strip()
-                    if cell:
-                        try:
-                            vals[i, 3 * k + a] = float(cell)
-                        except ValueError:
-                            raise MocapReadError(path, f"section {title!r}, row {start + 6 + i}: {cell!r} is not a number") from None
+    width = 2 + 3 * len(cols) if not cols else max(cols) + 3
+    take = [c + a for c in cols for a in range(3)]
+    nan = float("nan")
+    try:
+        # fast path: every row converted at once (empty cells are gaps)
+        grid = [(r + [""] * (width - len(r))) if len(r) < width else r for r in data_rows]
+        idx = np.array([[int(float(r[0])), int(float(r[1])) if r[1].strip() else 0] for r in grid], dtype=np.int64).reshape(n, 2)
+        vals = np.array([[float(r[j]) if r[j].strip() else nan for j in take] for r in grid], dtype=np.float64).reshape(n, len(take))
+    except ValueError:
+        _raise_first_bad_cell(path, title, start, data_rows, take)
+        raise  # not reached
     return rate, labels, units, idx, vals
+
+
+def _raise_first_bad_cell(path: Path, title: str, start: int, rows: list[list[str]], take: list[int]) -> None:
+    for i, r in enumerate(rows):
+        for j in [0, 1] + take:
+            cell = r[j].strip() if j < len(r) else ""
+            if j == 1 and not cell:
+                continue
+            if cell or j == 0:
+                try:
+                    float(cell)
+                except ValueError:
+                    what = "frame" if j == 0 else "cell"
+                    raise MocapReadError(path, f"section {title!r}, row {start + 6 + i}: {what} {cell!r} is not a number") from None
+    raise MocapReadError(path, f"section {title!r} holds a value that is not a number")
 
 
 def _place(idx: np.ndarray, vals: np.ndarray, n_labels: int) -> tuple[np.ndarray, int, int]:
