@@ -6,7 +6,6 @@ import json
 
 import numpy as np
 import pytest
-from import_fixtures import REST, SPEED, J, write_take
 from scipy.spatial.transform import Rotation
 
 from collector.mocap.bvh import write_bvh
@@ -14,6 +13,7 @@ from collector.mocap.c3d import read_c3d
 from collector.mocap.importer import ImportOptions, Take, import_manifest, import_take, load_manifest
 from collector.mocap.mapping import load_mapping
 from studio.cli import main
+from tests.mocap.import_fixtures import REST, SPEED, J, write_take
 from touche.data import Dataset
 from touche.skeleton import JOINTS, PARENTS, default_skeleton
 

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from import_fixtures import REST, write_take
 
 from collector.mocap.import_session import ImportSession
 from collector.mocap.importer import ImportOptions
+from tests.mocap.import_fixtures import REST, write_take
 
 pytest.importorskip("collector.mocap.clean")
 
