@@ -16,7 +16,7 @@ SHORTCUTS: tuple[tuple[str, str], ...] = (
     ("[ / ]", "slower / faster playback"),
     ("L", "loop the selected segment (or the stream)"),
     ("Ctrl+Wheel, + / -", "zoom in / out around the pointer or the playhead"),
-    ("Wheel, PgUp / PgDn", "scroll the timeline"),
+    ("Wheel, PgUp / PgDn, drag a plot", "scroll / pan the timeline"),
     ("0", "show the whole stream"),
     ("1 .. 8", "set the class of the selected segment (and the class new segments get)"),
     ("drag a boundary", "move a segment's start or stop"),

@@ -170,7 +170,7 @@ class LabelerWindow(QtWidgets.QMainWindow):
         self._act("Scroll forward", "PgDown", lambda: self.model and self.model.scroll(0.5), v)
         self._act("Next QA finding", "Q", lambda: self.qa.step(1), v)
         self._act("Previous QA finding", "Shift+Q", lambda: self.qa.step(-1), v)
-        self._act("Keyboard shortcuts", ["F1", "?"], self.help.toggle, v)
+        self._act("Keyboard shortcuts", ["F1", "?", "Shift+?"], self.help.toggle, v)
         self._update_history()
 
     # --- files and streams ---------------------------------------------------------------

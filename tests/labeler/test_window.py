@@ -131,6 +131,14 @@ def test_playback_transport_and_help(qtbot, gfile: Path) -> None:
     assert w.help.isVisible()
     qtbot.keyClick(w, QtCore.Qt.Key.Key_F1)
     assert not w.help.isVisible()
+    qtbot.keyClick(w, QtCore.Qt.Key.Key_Question, QtCore.Qt.KeyboardModifier.ShiftModifier)
+    assert w.help.isVisible()
+    w.help.hide()
+    qtbot.keyClick(w, QtCore.Qt.Key.Key_Tab)
+    assert w.model.selected >= 0
+    first = w.model.selected
+    qtbot.keyClick(w, QtCore.Qt.Key.Key_Right, QtCore.Qt.KeyboardModifier.AltModifier)
+    assert w.model.selected == first + 1
     span = m.x1 - m.x0
     qtbot.keyClick(w, QtCore.Qt.Key.Key_Plus)
     assert m.x1 - m.x0 == pytest.approx(span / 1.5)
