@@ -129,3 +129,19 @@ def test_not_a_c3d_file(tmp_path):
     short.write_bytes(b"\x02\x50")
     with pytest.raises(MocapReadError):
         read_c3d(short)
+
+
+def test_point_block_reader_matches_the_libraries_on_every_encoding(shared_data):
+    # the reader used for frames beyond 65,535 must decode every processor and storage alike
+    from collector.mocap.c3d import _raw_header, _read_point_block, _residual_from_word
+
+    for name in ENCODINGS:
+        path = shared_data / "c3d-encodings" / name
+        ref = read_c3d(path)
+        hdr = _raw_header(path)
+        xyz, word = _read_point_block(path, hdr, hdr["points"], hdr["analog_per_frame"], 0, ref.n_frames)
+        res = _residual_from_word(word, hdr["scale"])
+        np.testing.assert_array_equal(res < 0, ref.missing, err_msg=name)
+        ok = ~ref.missing
+        np.testing.assert_allclose(xyz[ok], ref.positions[ok], atol=1e-6, err_msg=name)
+        np.testing.assert_allclose(res[ok], ref.residuals[ok], atol=1e-6, err_msg=name)
