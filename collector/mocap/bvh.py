@@ -239,11 +239,14 @@ def write_bvh(
     *,
     order: str = "ZXY",
     end_sites: dict[int, np.ndarray] | None = None,
+    positions: dict[int, np.ndarray] | None = None,
 ) -> None:
     """Write a BVH: position channels on the root, ``order`` rotation channels on every joint.
 
     ``local_rot`` (T, J, 4) x y z w; ``root_pos`` (T, 3); offsets (J, 3); units as given.
+    ``positions`` gives further joints position channels: joint -> (T, 3) local translation.
     """
+    positions = dict(positions or {})
     offsets = np.asarray(offsets, dtype=np.float64)
     local_rot = np.asarray(local_rot, dtype=np.float64)
     T, J = local_rot.shape[:2]
@@ -262,7 +265,7 @@ def write_bvh(
         lines.append(f"{pad}{{")
         o = offsets[j]
         lines.append(f"{pad}  OFFSET {o[0]:.6f} {o[1]:.6f} {o[2]:.6f}")
-        if parents[j] < 0:
+        if parents[j] < 0 or j in positions:
             lines.append(f"{pad}  CHANNELS 6 Xposition Yposition Zposition {rot_ch}")
         else:
             lines.append(f"{pad}  CHANNELS 3 {rot_ch}")
@@ -290,8 +293,49 @@ def write_bvh(
     for j in dfs:
         if parents[j] < 0:
             cols.append(np.asarray(root_pos, dtype=np.float64).reshape(T, 3))
+        elif j in positions:
+            cols.append(np.asarray(positions[j], dtype=np.float64).reshape(T, 3))
         cols.append(euler[:, j])
     data = np.concatenate(cols, axis=1)
     lines += ["MOTION", f"Frames: {T}", f"Frame Time: {frame_time:.8f}"]
     body = "\n".join(" ".join(f"{v:.6f}" for v in row) for row in data)
     Path(path).write_text("\n".join(lines) + "\n" + body + "\n", encoding="utf-8")
+
+
+def write_skeleton_bvh(
+    path: str | os.PathLike,
+    skeleton,
+    joint_pos: np.ndarray,
+    joint_rot: np.ndarray,
+    fps: float,
+    *,
+    units: str = "cm",
+) -> None:
+    """Write global joints of the 24-joint skeleton (``touche.skeleton``) as a BVH.
+
+    ``joint_pos`` (T, J, 3) metres and ``joint_rot`` (T, J, 4) global x y z w, as a
+    ``MocapClip`` holds them. Local rotations are ``R_parent^-1 R``; the root and ``hips`` carry
+    position channels (the pelvis moves relative to the floor-level root), the other joints
+    their rest offsets. Read back with the shipped mapping ``touche_skeleton`` (names one to one).
+    """
+    scale = {"m": 1.0, "cm": 100.0, "mm": 1000.0}[units]
+    pos = np.asarray(joint_pos, dtype=np.float64)
+    q = np.asarray(joint_rot, dtype=np.float64)
+    T, J = q.shape[:2]
+    R = Rotation.from_quat(q.reshape(-1, 4))
+    Rm = R.as_matrix().reshape(T, J, 3, 3)
+    local = np.empty((T, J, 4))
+    parents = skeleton.parents
+    for j, p in enumerate(parents):
+        if p < 0:
+            local[:, j] = q[:, j]
+        else:
+            local[:, j] = Rotation.from_matrix(np.swapaxes(Rm[:, p], 1, 2) @ Rm[:, j]).as_quat()
+    hips = skeleton.index("hips")
+    root = parents.index(-1)
+    hips_local = np.einsum("tji,tj->ti", Rm[:, root], pos[:, hips] - pos[:, root])
+    ends = {j: np.zeros(3) for j in range(J) if j not in parents}
+    write_bvh(
+        path, skeleton.joints, parents, skeleton.offsets * scale, local, pos[:, root] * scale, 1.0 / fps,
+        end_sites=ends, positions={hips: hips_local * scale},
+    )

@@ -112,7 +112,7 @@ def builtin_mappings() -> list[str]:
 def load_mapping(path: str | os.PathLike) -> Mapping:
     """Read a mapping file (or a shipped one by name: ``bandai_namco``, ``cmu``, ...)."""
     p = Path(path)
-    if not p.exists() and (MAPPINGS_DIR / f"{p.name}.json").exists() and p.suffix == "":
+    if not p.is_file() and p.suffix == "" and (MAPPINGS_DIR / f"{p.name}.json").exists():
         p = MAPPINGS_DIR / f"{p.name}.json"
     if not p.exists():
         known = ", ".join(builtin_mappings())

@@ -18,7 +18,7 @@ from touche import ToucheError
 def register(sub) -> None:
     p = sub.add_parser("import-mocap", help="import Vicon C3D / Nexus CSV / BVH into a mocap dataset", description=__doc__)
     p.add_argument("files", nargs="*", help=".c3d, .csv (Nexus trajectories export) or .bvh files")
-    p.add_argument("--mapping", help="mapping JSON (docs/mocap-import.md) or a shipped one: bandai_namco, cmu, mixamo, vicon_shogun, mocapbank, vicon_plug_in_gait")
+    p.add_argument("--mapping", help="mapping JSON (docs/mocap-import.md) or a shipped one: bandai_namco, cmu, mixamo, vicon_shogun, mocapbank, touche_skeleton, vicon_plug_in_gait")
     p.add_argument("--manifest", help="JSON list of takes with kind, direction and name each (docs/mocap-import.md)")
     p.add_argument("--fps", type=float, default=30.0, help="rate of the clips (default 30)")
     p.add_argument("--kind", default="defence", help="clip kind for files without one: defence, attack, walk, idle")

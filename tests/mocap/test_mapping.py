@@ -223,3 +223,22 @@ def test_plug_in_gait_markers_map_onto_the_skeleton(shared_data):
     assert np.all(np.abs(pos[:, J["left_hand"], 1] - pos[:, J["left_arm"], 1]) < 0.35)
     assert np.all(pos[:, J["head"], 1] > pos[:, J["spine2"], 1]) and np.all(pos[:, J["spine2"], 1] > pos[:, J["hips"], 1])
     assert np.all(np.abs(pos[:, [J["left_foot"], J["right_foot"]], 1] - 0.075) < 0.05)  # ankles above the floor
+
+
+def test_clip_to_bvh_and_back(tmp_path):
+    # a posed clip of our skeleton -> BVH (local rotations, pelvis channels) -> read -> map
+    from collector.mocap.bvh import write_skeleton_bvh
+
+    markers, mapping, _ = _markers_and_mapping()
+    out = map_markers(markers, mapping)
+    pos = out.joint_pos.copy()
+    pos[:, 1:, 1] -= 0.05 * np.arange(3)[:, None]  # the pelvis (and all above) crouches
+    write_skeleton_bvh(tmp_path / "clip.bvh", out.skeleton, pos, out.joint_rot, 30.0)
+    clip = read_bvh(tmp_path / "clip.bvh")
+    assert clip.joints == JOINTS and len(clip.channels[J["hips"]]) == 6
+    gp, _ = clip.fk()
+    # rigid bones: positions come back where the rotations and offsets put them
+    np.testing.assert_allclose(gp[0] / 100.0, pos[0], atol=1e-5)
+    back = map_bvh(clip, load_mapping("touche_skeleton"))
+    np.testing.assert_allclose(back.joint_pos[0], pos[0], atol=1e-5)
+    np.testing.assert_allclose(back.joint_pos[:, J["hips"], 1], pos[:, J["hips"], 1], atol=1e-5)
