@@ -63,16 +63,22 @@ def make_file(path: Path, hours: float) -> int:
     return n
 
 
+CPU_MS: list[float] = []  # process CPU time of each timed call, next to its wall time
+
+
 def timed(fn) -> float:
-    t0 = time.perf_counter()
+    c0, t0 = time.process_time(), time.perf_counter()
     fn()
+    CPU_MS.append((time.process_time() - c0) * 1000.0)
     return (time.perf_counter() - t0) * 1000.0
 
 
 def describe(ms: list[float]) -> str:
+    cpu = CPU_MS[-len(ms):]
     ms = sorted(ms)
     p95 = ms[min(len(ms) - 1, int(round(0.95 * (len(ms) - 1))))]
-    return f"median {statistics.median(ms):6.1f} ms  p95 {p95:6.1f} ms  max {ms[-1]:6.1f} ms  (n={len(ms)})"
+    return (f"wall median {statistics.median(ms):6.1f} ms  p95 {p95:6.1f} ms  max {ms[-1]:6.1f} ms;"
+            f"  cpu median {statistics.median(cpu):5.1f} ms  (n={len(ms)})")
 
 
 def main() -> int:
@@ -100,6 +106,7 @@ def main() -> int:
 
             with Dataset.open(path) as ds:
                 n = ds.n_frames(ds.names()[0])
+        print(f"load average before: {' '.join(f'{v:.1f}' for v in os.getloadavg())} on {os.cpu_count()} CPUs")
         print(f"stream: {n:,} frames ({n / 90 / 3600:.2f} h at 90 fps), file {path.stat().st_size / 1e6:.0f} MB, "
               f"written in {time.perf_counter() - t0:.1f} s")
 
@@ -168,6 +175,7 @@ def main() -> int:
             ours = statistics.median([step(lambda: m.set_view(m.x0 + 1e-3, m.x1 + 1e-3)) for _ in range(3)])
             print(f"  view {span / 60:7.1f} min: baseline {base:8.1f} ms, labeler {ours:6.1f} ms, ratio {base / max(ours, 1e-3):6.1f}x")
         w.close()
+    print(f"load average after: {' '.join(f'{v:.1f}' for v in os.getloadavg())}")
     return 0
 
 

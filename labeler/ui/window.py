@@ -216,6 +216,7 @@ class LabelerWindow(QtWidgets.QMainWindow):
         lt.segmentDrawn.connect(lambda a, z: self._edit(self.session.add_segment, name, a, z, self.current_class))
         lt.segmentClicked.connect(lambda i: self.model.select(i, jump=False))
         lt.playheadMoved.connect(lambda f: self.model.set_playhead(f, follow=False))
+        lt.menuRequested.connect(self._segment_menu)
         if self.timeline.progress is not None:
             self.timeline.progress.progressDragged.connect(lambda f, v: self._edit(self.session.edit_progress, name, f, v))
         self.video.set_video(video_index(self.session, name))
@@ -314,6 +315,39 @@ class LabelerWindow(QtWidgets.QMainWindow):
         if self.model.selected < 0:
             self.statusBar().showMessage("select a segment first (click it, or Tab)", 3000)
         return self.model.selected
+
+    def segment_menu(self, index: int, frame: int) -> QtWidgets.QMenu:
+        """The label track's context menu for segment ``index`` (-1: empty ground) at ``frame``."""
+        menu = QtWidgets.QMenu(self)
+        s, name = self.session, self.stream
+        if index >= 0 and s.kind == "gestures":
+            self.model.select(index, jump=False)
+            classes = menu.addMenu("Class")
+            for c in range(1, len(CLASSES)):
+                a = classes.addAction(CLASSES[c], lambda c=c: self._edit(s.set_class, name, index, c))
+                a.setCheckable(True)
+                a.setChecked(int(s.segments(name)["label"][index]) == c)
+            menu.addAction("Split here", lambda: self._edit(s.split, name, index, frame))
+            menu.addAction("Merge with next", lambda: self._edit(s.merge, name, index))
+            menu.addAction("Delete", lambda: self._edit(s.delete, name, index))
+            bad = bool(int(s.segments(name)["flags"][index]) & SegmentFlag.BAD)
+            menu.addAction("Unmark bad" if bad else "Mark bad", lambda: self._edit(s.mark_segment_bad, name, index, not bad))
+            menu.addAction("Re-derive progress", lambda: self._edit(s.derive_progress, name, index))
+        elif s.kind == "gestures":
+            starts = s.segments(name)["start"]
+            after = starts[starts > frame]
+            z = int(min(frame + int(self.model.fps), self.model.n_frames, *(after[:1].tolist())))
+            menu.addAction(f"Add a {CLASSES[self.current_class]} segment here (up to 1 s)",
+                           lambda: self._edit(s.add_segment, name, frame, z, self.current_class))
+        menu.addSeparator()
+        bad_stream = BAD in s.state(name).flags
+        menu.addAction("Unmark stream bad" if bad_stream else "Mark stream bad",
+                       lambda: self._edit(s.mark_stream_bad, name, not bad_stream))
+        return menu
+
+    def _segment_menu(self, index: int, frame: int, where: QtCore.QPoint) -> None:
+        if self.session is not None and self.stream:
+            self.segment_menu(index, frame).popup(where)
 
     def undo(self) -> None:
         if self.session is not None:

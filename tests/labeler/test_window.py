@@ -194,3 +194,22 @@ def test_reference_video_follows_the_playhead(qtbot, tmp_path: Path) -> None:
     assert abs(red - 60) <= 6
     w.model.set_playhead(w.model.playhead + 3)  # 1/30 s later: the next video frame
     assert w.video.shown == 11
+
+
+def test_context_menu_edits_a_segment(qtbot, gfile: Path) -> None:
+    w = open_window(qtbot, gfile)
+    s = w.session
+    seg = s.segments("a")
+    mid = int((seg["start"][2] + seg["stop"][2]) // 2)
+    menu = w.segment_menu(2, mid)
+    actions = {a.text(): a for a in menu.actions()}
+    assert {"Class", "Split here", "Merge with next", "Delete", "Mark bad", "Re-derive progress",
+            "Mark stream bad"} <= set(actions)
+    actions["Split here"].trigger()
+    assert len(s.segments("a")) == len(seg) + 1 and int(s.segments("a")["stop"][2]) == mid
+    classes = {a.text(): a for a in w.segment_menu(2, mid).actions()}["Class"].menu()
+    next(a for a in classes.actions() if a.text() == "left").trigger()
+    assert int(s.segments("a")["label"][2]) == 7
+    empty = {a.text(): a for a in w.segment_menu(-1, 2).actions()}
+    next(a for t, a in empty.items() if t.startswith("Add a")).trigger()
+    assert int(s.segments("a")["start"][0]) == 2

@@ -17,7 +17,8 @@ QPainter (paths from ``pg.arrayToQPath``) and pull their data at paint time: a r
 envelope read and one path per channel, without a scene graph to update.
 Mouse: drag a plot to pan; the wheel scrolls and Ctrl + wheel zooms (``TimelineView``).
 Mouse on the label track: drag a boundary to move it, drag on empty ground to draw a new
-segment, click to select; the track emits signals and the page turns them into edits.
+segment, click to select, right-click for a menu; the track emits signals and the page turns
+them into edits.
 """
 
 from __future__ import annotations
@@ -205,6 +206,7 @@ class LabelTrack(QtWidgets.QWidget, _TimeRow):
     segmentDrawn = QtCore.Signal(int, int)  # start, stop frames of a new segment
     segmentClicked = QtCore.Signal(int)  # segment index, or -1 for empty ground
     playheadMoved = QtCore.Signal(int)
+    menuRequested = QtCore.Signal(int, int, QtCore.QPoint)  # segment (-1: none), frame, global position
 
     def __init__(self, source, class_names: tuple[str, ...], parent: QtWidgets.QWidget | None = None) -> None:
         super().__init__(parent)
@@ -288,19 +290,24 @@ class LabelTrack(QtWidgets.QWidget, _TimeRow):
                     best, best_d = (i, side), d
         return best
 
+    def segment_at_px(self, px: float) -> int:
+        _, idx = self.source.label_raster(max(1, self.width() - AXIS_W))
+        return int(idx[int(np.clip(px - AXIS_W, 0, len(idx) - 1))])
+
     def mousePressEvent(self, ev: QtGui.QMouseEvent) -> None:
+        px = ev.position().x()
+        if ev.button() == QtCore.Qt.MouseButton.RightButton:
+            self.menuRequested.emit(self.segment_at_px(px), self.frame_at_px(px), ev.globalPosition().toPoint())
+            return
         if ev.button() != QtCore.Qt.MouseButton.LeftButton:
             return
-        px = ev.position().x()
         frame = self.frame_at_px(px)
         hit = self.boundary_at_px(px)
         self._press_frame = frame
         if hit is not None:
             self._drag = ("move", hit[0], hit[1], frame)
         else:
-            _, idx = self.source.label_raster(max(1, self.width() - AXIS_W))
-            k = int(np.clip(px - AXIS_W, 0, len(idx) - 1))
-            self._drag = ("click", int(idx[k]), "", frame)
+            self._drag = ("click", self.segment_at_px(px), "", frame)
         self.update()
 
     def mouseMoveEvent(self, ev: QtGui.QMouseEvent) -> None:
