@@ -67,6 +67,8 @@ class BladeSpec:
     blade_m: float = 1.0
     direction: tuple[float, float, float] = (0.0, 0.0, 1.0)
     hilt_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    aim: tuple[str, ...] = ()  # two joints: the blade runs from the first towards the second
+    aim_max_m: float = 0.3  # ... while they are at most this far apart, else ``direction``
 
     @property
     def from_hand(self) -> bool:
@@ -198,8 +200,12 @@ def _blade_spec(value: Any, where: str, path: Any) -> BladeSpec | None:
         if np.linalg.norm(d) < 1e-9:
             raise MappingError(path, f"{where}.direction must not be zero")
         d = tuple(float(x) for x in d / np.linalg.norm(d))
+        aim = tuple(value.get("aim", ()))
+        if aim and (len(aim) != 2 or not all(a in JOINTS for a in aim)):
+            raise MappingError(path, f"{where}.aim must name two of our joints, not {list(aim)!r}")
         return BladeSpec(from_joint=j, blade_m=blade, direction=d,  # type: ignore[arg-type]
-                         hilt_offset=_vec3(value.get("hilt_offset", (0, 0, 0)), f"{where}.hilt_offset", path))
+                         hilt_offset=_vec3(value.get("hilt_offset", (0, 0, 0)), f"{where}.hilt_offset", path),
+                         aim=aim, aim_max_m=float(value.get("aim_max_m", 0.3)), hilt_along=float(value.get("hilt_along", 0.0)))
     parts = {}
     for end in ("tip", "hilt"):
         if end not in value:
@@ -461,8 +467,13 @@ def _solve(
             return np.zeros((T, 2, 3))
         if spec.from_hand:
             j = J[spec.from_joint]
-            hilt = pos[:, j] + R[:, j] @ np.array(spec.hilt_offset)
-            tip = hilt + (R[:, j] @ np.array(spec.direction)) * spec.blade_m
+            d = R[:, j] @ np.array(spec.direction)
+            if spec.aim:  # two-handed grip: along the line through both hands
+                v = pos[:, J[spec.aim[1]]] - pos[:, J[spec.aim[0]]]
+                near = np.linalg.norm(v, axis=-1) <= spec.aim_max_m
+                d = np.where(near[:, None], _unit(v), d)
+            hilt = pos[:, j] + R[:, j] @ np.array(spec.hilt_offset) + spec.hilt_along * d
+            tip = hilt + d * spec.blade_m
         else:
             tip = np.mean([source_points[m] for m in spec.tip], axis=0)
             hilt = np.mean([source_points[m] for m in spec.hilt], axis=0)

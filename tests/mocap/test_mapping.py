@@ -121,6 +121,18 @@ def test_blade_from_a_hand_joint():
     np.testing.assert_allclose(out.sword[0], [hand + [-0.08, 0, 0.8], hand + [-0.08, 0, 0]], atol=1e-9)
 
 
+def test_two_handed_blade_aims_through_both_hands():
+    markers, _, doc = _markers_and_mapping()
+    lh, rh = REST[J["left_hand"]], REST[J["right_hand"]]  # 1.4 m apart in the T-pose
+    doc["sword"] = {"from_joint": "right_hand", "blade_m": 1.0, "aim": ["left_hand", "right_hand"], "aim_max_m": 2.0, "hilt_along": 0.1}
+    out = map_markers(markers, mapping_from_dict(doc, "x.json"))
+    d = (rh - lh) / np.linalg.norm(rh - lh)
+    np.testing.assert_allclose(out.sword[0], [rh + 1.1 * d, rh + 0.1 * d], atol=1e-9)
+    doc["sword"]["aim_max_m"] = 0.5  # hands too far apart: the hand frame's direction (+Z)
+    out = map_markers(markers, mapping_from_dict(doc, "x.json"))
+    np.testing.assert_allclose(out.sword[0], [rh + [0, 0, 1.1], rh + [0, 0, 0.1]], atol=1e-9)
+
+
 def test_missing_markers_are_named():
     markers, mapping, _ = _markers_and_mapping()
     keep = [i for i, s in enumerate(markers.short_labels) if s not in ("J_neck", "SW_TIP")]
