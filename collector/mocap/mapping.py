@@ -536,7 +536,10 @@ def _marker_lookup(markers: Any, mapping: Mapping, origin: str) -> dict[str, int
 
 
 def map_markers(markers: Any, mapping: Mapping, *, skeleton: Skeleton | None = None) -> Mapped:
-    """Markers (metres, Y up, as cleaning leaves them) -> the 24 joints and both blades.
+    """Markers -> the 24 joints and both blades.
+
+    Cleaned markers (``meta["cleaned"]``) are metres and Y up already; markers straight from a
+    reader are scaled to metres and turned from the mapping's ``up_axis`` to Y up here.
 
     Returns a :class:`Mapped` that unpacks as ``joint_pos (T, J, 3), joint_rot (T, J, 4),
     sword (T, 2, 3), opponent_sword (T, 2, 3)``; ``.skeleton`` and ``.info`` say more.
@@ -545,6 +548,8 @@ def map_markers(markers: Any, mapping: Mapping, *, skeleton: Skeleton | None = N
     if mapping.source != "markers":
         raise MappingError(mapping.path, "is a BVH mapping; this source is markers")
     m = markers.in_metres()
+    if not m.meta.get("cleaned"):  # straight from a reader: bring the mapping's up axis to +Y
+        m = m.replace(positions=m.positions @ up_to_y(mapping.up_axis).T)
     origin = m.source or "markers"
     idx = _marker_lookup(m, mapping, origin)
     T = m.n_frames

@@ -79,6 +79,16 @@ def test_synthetic_take_to_mocap_file_with_a_known_answer(tmp_path, capsys):
     assert "walk 1" in capsys.readouterr().out
 
 
+def test_raw_reader_output_maps_like_cleaned_markers(tmp_path):
+    from collector.mocap.mapping import map_markers
+
+    c3d, mapping = write_take(tmp_path, gaps=False)
+    raw = read_c3d(c3d)  # millimetres, Z up
+    direct = map_markers(raw, load_mapping(mapping))
+    np.testing.assert_allclose(direct.joint_pos[0], REST, atol=1e-5)
+    np.testing.assert_allclose(direct.joint_pos[-1, 0, 2], SPEED * 119 / 100, atol=1e-5)
+
+
 def test_manifest_with_kinds_directions_and_a_bvh_take(tmp_path, capsys):
     write_take(tmp_path / "takes")
     q = np.zeros((10, 24, 4))

@@ -61,7 +61,7 @@ def _markers_and_mapping():
     joints["hips"]["axes"] = {"x": [["J_right_upleg"], ["J_left_upleg"]], "z": [["J_hips"], ["HIPF"]]}
     joints["head_end"] = {"derive": "rest"}
     doc = {
-        "format": "touche-mapping", "version": 1, "source": "markers", "joints": joints,
+        "format": "touche-mapping", "version": 1, "source": "markers", "up_axis": "Y", "joints": joints,
         "sword": {"tip": ["SW_TIP"], "hilt": {"markers": ["SW_HILT"], "along": 0.1}},
         "opponent_sword": None,
     }
