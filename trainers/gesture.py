@@ -403,6 +403,8 @@ def train_gesture(
         grad_clip=cfg.grad_clip,
         on_step=set_lr,
     )
+    if not result["val"]:  # nothing left to train (the run had finished): report where it stands
+        result["val"] = quick_metrics(model, val)
     events = tune_events(model, val) if cfg.tune_events else {"config": asdict(EventConfig())}
     train_s = time.perf_counter() - t_start
     summary = {

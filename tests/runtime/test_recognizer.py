@@ -173,3 +173,16 @@ def test_detect_events_over_probabilities():
     prog = np.r_[np.zeros(5), np.linspace(0, 1, 10), np.zeros(5)]
     ev = detect_events(softmax(np.log(probs + 1e-9)), prog, EventConfig(hold_frames=1))
     assert [(e.kind, e.name, e.frame) for e in ev] == [("begin", "left", 5), ("end", "left", 10)]
+
+
+def test_an_incomplete_description_is_one_clear_error(tmp_path):
+    meta = _meta()
+    del meta["features"]
+    save_model(tmp_path, "gesture", _tensors(), meta)
+    with pytest.raises(BundleError, match="not a complete gesture model description"):
+        GestureRecognizer.load(tmp_path)
+    t = _tensors()
+    del t["convs.0.weight"]
+    save_model(tmp_path, "gesture", t, _meta())
+    with pytest.raises(BundleError, match=r"convs\.0\.weight"):
+        GestureRecognizer.load(tmp_path)

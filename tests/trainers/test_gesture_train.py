@@ -56,6 +56,9 @@ def test_smoke_training_writes_a_bundle_and_resumes(toy_file, tmp_path):
     assert (run / "checkpoint.safetensors").read_bytes() != ckpt_weights
     steps = [r["step"] for r in RunDir(run).read_log() if "loss" in r]
     assert steps == sorted(steps) and steps[-1] == 6
+    # a finished run run again trains nothing and still reports where it stands
+    third = train_gesture(toy_file, run, preset_config("smoke", steps=6, tune_events=False), progress=False, export_onnx=False)
+    assert third["steps"] == 6 and set(third["val"]) == set(first["val"])
 
 
 def test_skipped_segments_are_neither_gesture_nor_none(toy_file):

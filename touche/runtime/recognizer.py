@@ -81,8 +81,8 @@ class ConvNet:
 
     @classmethod
     def from_tensors(cls, tensors: dict[str, np.ndarray], meta: dict[str, Any]) -> ConvNet:
-        arch = meta["architecture"]
         try:
+            arch = meta["architecture"]
             layers = [
                 ConvLayer(
                     tensors[f"convs.{i}.weight"].astype(np.float64),
@@ -326,9 +326,15 @@ class GestureRecognizer:
             raise BundleError(f"{run_dir}/{name}.json", f"is a {meta.get('model')!r} model, not a gesture recogniser")
         if list(meta.get("classes", [])) != list(CLASSES):
             raise BundleError(f"{run_dir}/{name}.json", "its classes differ from the schema's nine")
-        net = ConvNet.from_tensors(tensors, meta)
-        spec = FeatureSpec.from_dict(meta["features"])
-        return cls(net, spec, events or EventConfig.from_dict(meta.get("events")), meta)
+        try:
+            net = ConvNet.from_tensors(tensors, meta)
+            spec = FeatureSpec.from_dict(meta["features"])
+            config = events or EventConfig.from_dict(meta.get("events"))
+        except (KeyError, TypeError, ValueError) as e:
+            raise BundleError(f"{run_dir}/{name}.json", f"is not a complete gesture model description ({e})") from None
+        except ToucheError as e:
+            raise BundleError(f"{run_dir}/{name}", str(e)) from None
+        return cls(net, spec, config, meta)
 
     def reset(self) -> None:
         self.features.reset()
