@@ -69,6 +69,23 @@ class ImportSession:
         self._emit("files")
         self._emit("selection")
 
+    def set_take(self, index: int, *, kind: str | None = None, direction: int | str | None = None) -> None:
+        """Change a take's clip kind or direction (an imported clip follows without re-import)."""
+        old = self.takes[index]
+        try:
+            new = Take(old.path, kind=kind or old.kind, direction=old.direction if direction is None else direction,
+                       name=old.name, mapping=old.mapping, start=old.start, stop=old.stop)
+        except ToucheError as e:
+            self._fail(str(e))
+            return
+        self.takes[index] = new
+        r = self.results.get(index)
+        if r is not None:
+            r.take = new
+            if r.clip is not None:
+                r.clip = r.clip.replace(kind=new.kind, direction=new.direction)
+        self._emit("files")
+
     def set_mapping(self, mapping: Mapping | str | os.PathLike | None) -> None:
         try:
             self.options.mapping = load_mapping(mapping) if isinstance(mapping, (str, os.PathLike)) else mapping

@@ -13,7 +13,7 @@ import pyqtgraph as pg
 from PySide6 import QtCore, QtWidgets
 
 from collector.mocap.import_session import ImportSession
-from touche.data.schema import CLIP_KINDS
+from touche.data.schema import CLASSES, CLIP_KINDS
 
 AXIS_COLORS = ((230, 90, 80), (90, 200, 110), (90, 140, 240))
 FILE_FILTER = "Motion capture (*.c3d *.C3D *.csv *.bvh);;All files (*)"
@@ -36,8 +36,12 @@ class ImportPage(QtWidgets.QWidget):
         row = QtWidgets.QHBoxLayout()
         self.kind_box = QtWidgets.QComboBox()
         self.kind_box.addItems(list(CLIP_KINDS))
+        self.direction_box = QtWidgets.QComboBox()
+        self.direction_box.addItems(list(CLASSES))
         row.addWidget(QtWidgets.QLabel("kind"))
         row.addWidget(self.kind_box)
+        row.addWidget(QtWidgets.QLabel("direction"))
+        row.addWidget(self.direction_box)
         lv.addLayout(row)
         self.add_button = QtWidgets.QPushButton("Add files…")
         self.mapping_button = QtWidgets.QPushButton("Mapping…")
@@ -103,6 +107,8 @@ class ImportPage(QtWidgets.QWidget):
         # user input -> session
         self.file_list.currentRowChanged.connect(self._on_row)
         self.marker_box.currentTextChanged.connect(self._on_marker)
+        self.kind_box.currentTextChanged.connect(self._on_kind)
+        self.direction_box.currentIndexChanged.connect(self._on_direction)
         self.frame_slider.valueChanged.connect(self.session.set_frame)
         self.add_button.clicked.connect(self._ask_files)
         self.mapping_button.clicked.connect(self._ask_mapping)
@@ -132,6 +138,9 @@ class ImportPage(QtWidgets.QWidget):
             self.file_list.addItem(f"{take.path.name}  [{take.kind}] — {s.status(i)}")
         if s.current is not None:
             self.file_list.setCurrentRow(s.current)
+            take = s.takes[s.current]
+            self.kind_box.setCurrentText(take.kind)
+            self.direction_box.setCurrentIndex(take.direction)
         m = s.options.mapping
         self.mapping_label.setText(f"mapping: {m.name or m.path}" if m else "no mapping: clean only")
         self.save_button.setEnabled(any(r.clip is not None for r in s.results.values()))
@@ -187,6 +196,14 @@ class ImportPage(QtWidgets.QWidget):
     def _on_row(self, row: int) -> None:
         if not self._updating and row >= 0 and row != self.session.current:
             self.session.select(row)
+
+    def _on_kind(self, kind: str) -> None:
+        if not self._updating and self.session.current is not None:
+            self.session.set_take(self.session.current, kind=kind)
+
+    def _on_direction(self, index: int) -> None:
+        if not self._updating and self.session.current is not None and index >= 0:
+            self.session.set_take(self.session.current, direction=index)
 
     def _on_marker(self, label: str) -> None:
         if not self._updating and label:

@@ -65,6 +65,11 @@ def test_page_widgets(qtbot, tmp_path):
     assert page.frame_slider.maximum() == 35
     page.frame_slider.setValue(10)
     assert s.frame == 10 and "frame 11 / 36" in page.frame_label.text()
+    assert page.kind_box.currentText() == "walk"
+    page.kind_box.setCurrentText("attack")
+    page.direction_box.setCurrentIndex(4)
+    clip = s.result().clip
+    assert (clip.kind, clip.direction) == ("attack", 4) and "[attack]" in page.file_list.item(0).text()
 
 
 def test_page_without_mapping_shows_the_cleaning_only(qtbot, tmp_path):
