@@ -91,8 +91,68 @@ def _model_predictions(recognizer, stream) -> np.ndarray:
     return np.asarray(recognizer.run(stream)["probs"])
 
 
-def qa_gestures(ds: Dataset, config: QAConfig = QAConfig(), recognizer=None) -> dict[str, Any]:
+class FileSource:
+    """What QA reads, from a file opened read-only."""
+
+    def __init__(self, ds: Dataset) -> None:
+        self.ds, self.kind = ds, ds.kind
+
+    def names(self) -> list[str]:
+        return self.ds.names()
+
+    def info(self, name: str) -> dict[str, Any]:
+        return self.ds.info(name)
+
+    def read_frames(self, name: str, field: str, start: int = 0, stop: int | None = None) -> np.ndarray:
+        return self.ds.read_frames(name, field, start, stop)
+
+    def has_field(self, name: str, field: str) -> bool:
+        return field in self.ds.h5["streams" if self.kind == "gestures" else "clips"][name]
+
+    def read_stream(self, name: str):
+        return self.ds.read_stream(name)
+
+
+class SessionSource:
+    """What QA reads, from an ``EditSession``: the edits as they stand, saved or not."""
+
+    def __init__(self, session) -> None:
+        self.session, self.kind = session, session.kind
+
+    def names(self) -> list[str]:
+        return self.session.names()
+
+    def info(self, name: str) -> dict[str, Any]:
+        st = self.session.state(name)
+        out = {k: v for k, v in st.attrs.items() if k != "segments"}
+        out["frames"] = st.n_frames
+        out["flags"] = list(st.flags)
+        if self.kind == "gestures":
+            out["segments"] = st.segments.copy()
+            out[PROGRESS_EDITED_ATTR] = bool(st.curves)
+        return out
+
+    def read_frames(self, name: str, field: str, start: int = 0, stop: int | None = None) -> np.ndarray:
+        if field in ("label", "progress"):
+            label, progress = self.session.labels(name, start, self.session.n_frames(name) if stop is None else stop)
+            return label if field == "label" else progress
+        return self.session.read(name, field, start, stop)
+
+    def has_field(self, name: str, field: str) -> bool:
+        return self.session.has_field(name, field)
+
+    def read_stream(self, name: str):
+        from touche.data import GestureStream
+
+        st = self.session.state(name)
+        r = self.read_frames
+        return GestureStream.from_segments(name, r(name, "t"), r(name, "head"), r(name, "left"), r(name, "right"),
+                                           st.segments, tracked=r(name, "tracked"), fps=st.fps)
+
+
+def qa_gestures(ds: Dataset | FileSource | SessionSource, config: QAConfig = QAConfig(), recognizer=None) -> dict[str, Any]:
     cfg = config
+    ds = FileSource(ds) if isinstance(ds, Dataset) else ds
     suspicious: list[dict[str, Any]] = []
     class_counts = {c: 0 for c in CLASSES[1:]}
     durations: dict[str, list[float]] = {c: [] for c in CLASSES[1:]}
@@ -110,7 +170,7 @@ def qa_gestures(ds: Dataset, config: QAConfig = QAConfig(), recognizer=None) -> 
         total_s += n / fps
         tracked = ds.read_frames(name, "tracked")
         lost = ~tracked
-        if "frame_flags" in ds.h5["streams"][name]:
+        if ds.has_field(name, "frame_flags"):
             ff = ds.read_frames(name, "frame_flags")
             lost |= ((ff & FrameFlag.DEVICE_LOST) != 0)[:, None]
         any_lost = lost.any(axis=1)
@@ -256,7 +316,8 @@ def still_missing(cleaning: Any) -> tuple[int, list[str]]:
     return count, names
 
 
-def qa_mocap(ds: Dataset) -> dict[str, Any]:
+def qa_mocap(ds: Dataset | FileSource | SessionSource) -> dict[str, Any]:
+    ds = FileSource(ds) if isinstance(ds, Dataset) else ds
     clips, suspicious = [], []
     totals: dict[str, float] = {}
     kinds: dict[str, int] = {}
@@ -316,6 +377,18 @@ def load_recognizer(run: str | os.PathLike):
     from touche.runtime.recognizer import GestureRecognizer  # the runtime is optional for QA
 
     return GestureRecognizer.load(run)
+
+
+def run_qa_session(session, *, model: str | os.PathLike | None = None,
+                   config: QAConfig = QAConfig()) -> dict[str, Any]:
+    """The QA report of an ``EditSession`` as its edits stand (saved or not)."""
+    src = SessionSource(session)
+    if session.kind == "gestures":
+        report = qa_gestures(src, config, load_recognizer(model) if model is not None else None)
+    else:
+        report = qa_mocap(src)
+    return {"file": str(session.path), "kind": session.kind, "reasons": REASONS, **report,
+            "unsaved_edits": bool(session.dirty)}
 
 
 def run_qa(path: str | os.PathLike, *, model: str | os.PathLike | None = None,

@@ -110,7 +110,7 @@ class QAPanel(QtWidgets.QWidget):
     def __init__(self, parent: QtWidgets.QWidget | None = None) -> None:
         super().__init__(parent)
         layout = QtWidgets.QVBoxLayout(self)
-        self.button = QtWidgets.QPushButton("Run QA on the saved file")
+        self.button = QtWidgets.QPushButton("Run QA (on the edits as they stand)")
         self.button.clicked.connect(self.runRequested.emit)
         layout.addWidget(self.button)
         self.summary = QtWidgets.QLabel("")

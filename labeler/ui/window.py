@@ -16,7 +16,7 @@ from PySide6 import QtCore, QtGui, QtWidgets
 
 from labeler.browser import BrowserModel
 from labeler.edits import BAD, EditSession
-from labeler.qa import run_qa
+from labeler.qa import run_qa_session
 from labeler.timeline import TimelineModel
 from labeler.ui.panels import BrowserView, HelpOverlay, QAPanel
 from labeler.ui.video import VideoPane
@@ -444,13 +444,13 @@ class LabelerWindow(QtWidgets.QMainWindow):
         if self.session is None:
             return
         try:
-            report = run_qa(self.session.path)
+            report = run_qa_session(self.session)
         except ToucheError as e:
             self.statusBar().showMessage(str(e), 6000)
             return
         self.qa.set_report(report)
-        if self.session.dirty:
-            self.statusBar().showMessage("QA ran on the saved file; save to check your edits", 5000)
+        self.statusBar().showMessage(f"QA: {report['summary']['suspicious']} suspicious"
+                                     + (" (with unsaved edits)" if report.get("unsaved_edits") else ""), 5000)
 
     # --- screenshots and closing ---------------------------------------------------------
     def screenshot(self) -> QtGui.QImage:

@@ -154,3 +154,23 @@ def test_label_command_rejects_a_bad_file_in_one_line(tmp_path: Path, capsys) ->
     assert main(["label", str(bad)]) == 2
     err = capsys.readouterr().err.strip()
     assert "\n" not in err and "broken.h5" in err
+
+
+def test_qa_of_unsaved_edits_matches_the_file_and_follows_the_edits(tmp_path: Path) -> None:
+    from labeler.qa import run_qa_session
+
+    planted, where = planted_stream()
+    path = tmp_path / "g.h5"
+    write_gestures(path, [planted, gesture_stream("clean", seed=3)])
+    on_file = run_qa(path)
+    with EditSession(path) as s:
+        live = run_qa_session(s)
+        assert live.pop("unsaved_edits") is False
+        assert json.dumps(live, sort_keys=True) == json.dumps(on_file, sort_keys=True)
+        s.set_class("clean", 0, "down")  # "up" relabelled as its opposite, not saved
+        s.trim("planted", 0, int(planted.segments["start"][3]))  # cuts the short press and the dropout away
+        live = run_qa_session(s)
+    assert live["unsaved_edits"] is True
+    found = {(e["stream"], e["details"].get("segment")): e["reasons"] for e in live["suspicious"]}
+    assert found == {("planted", where["direction_mismatch"]): ["direction_mismatch"],
+                     ("clean", 0): ["prompt_mismatch", "direction_mismatch"]}
