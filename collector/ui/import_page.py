@@ -1,7 +1,8 @@
 """``ImportPage``: the view of :class:`collector.mocap.import_session.ImportSession`.
 
 Left: the file list (status per file) and the actions. Middle: the report of the selected file
-and one marker's trajectory before (thin, dotted) and after cleaning (solid), X/Y/Z in metres,
+and one marker's trajectory before (a broad pale band, broken at gaps) and after cleaning (a
+thin line), X/Y/Z in metres,
 Y up. Right: a 3D preview of the mapped skeleton (``touche.ui.scene.SceneView``) with a frame
 slider. The page only reads the session and forwards user input to it.
 """
@@ -76,8 +77,9 @@ class ImportPage(QtWidgets.QWidget):
         self.before_curves = []
         self.after_curves = []
         for k, name in enumerate("XYZ"):
-            before = self.plot.plot(pen=pg.mkPen(AXIS_COLORS[k], width=1, style=QtCore.Qt.PenStyle.DotLine), name=f"{name} before")
-            after = self.plot.plot(pen=pg.mkPen(AXIS_COLORS[k], width=2), name=f"{name} after")
+            # before: a broad pale band (its breaks are the gaps); after: a thin line on top
+            before = self.plot.plot(pen=pg.mkPen((*AXIS_COLORS[k], 90), width=6), name=f"{name} before")
+            after = self.plot.plot(pen=pg.mkPen(AXIS_COLORS[k], width=1.5), name=f"{name} after")
             for c in (before, after):
                 c.setDownsampling(auto=True, method="peak")
                 c.setClipToView(True)
