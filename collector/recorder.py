@@ -217,6 +217,7 @@ class Recorder:
         target = t_origin + i / self.fps
         now = wait_until(target, self.clock, self.spin_s)
         deviation = now - target
+        self.stats.add_deviation(deviation)  # how late it woke for the tick it aimed at
         missed = int(deviation * self.fps)
         if missed >= 1:  # whole ticks slept through: keep the rate, repeat the previous frame
             ts = (i + np.arange(missed)) / self.fps
@@ -228,7 +229,6 @@ class Recorder:
             self.stats.dropped += missed
             i += missed
             deviation = now - (t_origin + i / self.fps)
-        self.stats.add_deviation(deviation)
         t = max(now - t_origin, i / self.fps)
         flag = int(FrameFlag.LATE) if deviation > 0.5 / self.fps else 0
         self.stats.late += bool(flag)

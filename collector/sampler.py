@@ -18,6 +18,7 @@ imports no Qt.
 from __future__ import annotations
 
 import dataclasses
+import gc
 import json
 import os
 import queue
@@ -158,17 +159,32 @@ def build_device(source: str, options: dict[str, Any], hid_button: str | None = 
     return dev
 
 
+def raise_priority(wanted: str) -> str:
+    """Ask the OS to favour this process: ``realtime`` (SCHED_FIFO, falling back to ``high``),
+    ``high`` (nice -10) or ``normal``. Returns what was obtained. The sampler sleeps until 2 ms
+    before each tick, so a real-time priority costs little CPU."""
+    if wanted == "realtime" and hasattr(os, "sched_setscheduler"):
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
+            return "realtime"
+        except (OSError, PermissionError):
+            wanted = "high"
+    if wanted == "high":
+        try:
+            os.nice(-10)
+            return "high"
+        except (OSError, PermissionError):
+            pass
+    return "normal"
+
+
 def sampler_main(spec: dict[str, Any], ring_path: str) -> int:
     """Run one recording as described by ``spec`` (see :meth:`RecordModel.spec`)."""
     from collector.recorder import ScaledClock, record_to_file
     from collector.session import Session
 
     ring = SharedRing(ring_path, rows=int(spec["rows"]))
-    if spec.get("nice"):
-        try:
-            os.nice(int(spec["nice"]))
-        except (OSError, AttributeError):
-            pass
+    priority = raise_priority(spec.get("priority", "normal"))
     config = SessionConfig(**{**spec["config"], "classes": tuple(spec["config"]["classes"])})
     subject = Subject(**spec["subject"])
     session = Session(config=config, subject=subject)
@@ -212,12 +228,15 @@ def sampler_main(spec: dict[str, Any], ring_path: str) -> int:
             from collector.video import start_video_for
 
             video = start_video_for(spec["path"], spec["video"])
+        gc.collect()
+        gc.freeze()  # start-up objects leave the collector's generations: shorter GC pauses per tick
         ring.set_status(ready=1)
-        _emit({"event": "started", "pid": os.getpid()})
+        _emit({"event": "started", "pid": os.getpid(), "priority": priority})
         path, stats = record_to_file(
             device, session, spec["path"], name=spec.get("name"), realtime=bool(spec.get("realtime", True)),
             overwrite=bool(spec.get("overwrite", False)), clock=clock, on_block=on_block, on_event=on_event,
             video=video, spin_s=float(spec.get("spin_s", 0.002)), on_recorder=on_recorder,
+            max_seconds=spec.get("max_seconds"),
         )
         summary = stats.summary()
         _emit({"event": "finished", "path": str(path), "stats": summary, "good": session.good_takes})
@@ -261,7 +280,8 @@ class RecordModel:
 
     def __init__(self, *, source: str = "simulated", options: dict | None = None, subject: Subject | None = None,
                  config: SessionConfig | None = None, out_path: str | os.PathLike | None = None,
-                 speed: float = 1.0, rows: int = 2700, hid_button: str | None = None) -> None:
+                 speed: float = 1.0, rows: int = 2700, hid_button: str | None = None,
+                 max_seconds: float | None = None, priority: str = "realtime") -> None:
         self.source = source
         self.options = dict(options or {})
         self.subject = subject or Subject()
@@ -270,8 +290,12 @@ class RecordModel:
         self.speed = float(speed)
         self.rows = rows
         self.hid_button = hid_button
+        self.max_seconds = max_seconds  # stop after this much stream time (benchmarks)
+        self.priority = priority  # of the sampler process: normal, high (nice -10), realtime (SCHED_FIFO)
+        self.obtained_priority = ""
         self.overwrite = False
         self.status = RecordStatus()
+        self.final_stats: dict | None = None  # the sampler's summary when it finished
         self.takes: list[dict] = []
         self._subscribers: list[Callable[[RecordModel, set[str]], None]] = []
         self._proc: subprocess.Popen | None = None
@@ -333,7 +357,7 @@ class RecordModel:
             "source": self.source, "options": opts, "hid_button": self.hid_button,
             "subject": dataclasses.asdict(self.subject), "config": dataclasses.asdict(self.config),
             "path": str(self.out_path), "speed": self.speed, "realtime": True, "rows": self.rows,
-            "overwrite": self.overwrite,
+            "overwrite": self.overwrite, "max_seconds": self.max_seconds, "priority": self.priority,
         }
 
     # --- running -------------------------------------------------------------------------------
@@ -441,6 +465,8 @@ class RecordModel:
                 changed.add("state")
             elif kind == "prompt":
                 changed.add("prompt")
+            elif kind == "started":
+                self.obtained_priority = ev.get("priority", "")
         if self._ring is not None and st.state not in ("finished", "error"):
             s = self._ring.get_status()
             if s["ready"]:

@@ -1,0 +1,182 @@
+"""Sampler timing: deviation of each 90 Hz tick from its schedule (11.11 ms apart), and drops.
+
+    .venv/bin/python bench/bench_sampler.py                 # 10 minutes per mode (the issue's)
+    .venv/bin/python bench/bench_sampler.py --seconds 60    # shorter
+    .venv/bin/python bench/bench_sampler.py --seconds 60 --thread   # + a sampler thread in the GUI process
+
+Modes, all recording a simulated session in real time into a temporary file:
+  alone    the sampler process at normal priority with no GUI at all (the baseline);
+  page     the Record page as the app runs it: 3D view and plots updating at 30 Hz, the sampler
+           in its own process asking for SCHED_FIFO (falling back to nice -10, then normal);
+           needs a display: run under xvfb-run (or without DISPLAY: offscreen, no 3D view);
+  page-normal  (with --normal) the same page with the sampler left at normal priority;
+  thread   (with --thread) the same recorder in a thread of the GUI process: what the separate
+          process avoids.
+It prints p50 / p99 / max of |wake time - scheduled tick| in ms, late and dropped frames, and
+the ratios against the baseline. It never asserts timings.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from collector.sampler import RecordModel
+from collector.session import SessionConfig, Subject
+
+
+def _config(seconds: float) -> SessionConfig:
+    return SessionConfig(reps=max(2, int(seconds / 2.5 / 8) + 2), countdown_s=1.0)
+
+
+def run_alone(seconds: float, out: Path, priority: str = "normal") -> dict:
+    model = RecordModel(config=_config(seconds), subject=Subject("bench"), out_path=out / f"alone-{priority}.h5",
+                        max_seconds=seconds, priority=priority)
+    model.start()
+    while model.running:
+        time.sleep(0.2)
+        model.poll()
+    model.close()
+    if model.final_stats is None:
+        raise SystemExit(f"sampler failed: {model.status.error}")
+    return model.final_stats
+
+
+def _app():
+    from PySide6 import QtWidgets
+
+    return QtWidgets.QApplication.instance() or QtWidgets.QApplication(sys.argv[:1])
+
+
+def run_page(seconds: float, out: Path, scene: bool, priority: str = "normal") -> dict:
+    from PySide6 import QtCore
+
+    from collector.ui.record_page import RecordPage
+
+    app = _app()
+    model = RecordModel(config=_config(seconds), subject=Subject("bench"), out_path=out / f"page-{priority}.h5",
+                        max_seconds=seconds, priority=priority)
+    page = RecordPage(model, scene=scene)
+    page.resize(1400, 820)
+    page.show()
+    page.start()
+    model.poll()
+    frames = {"n": 0}
+
+    def check():
+        frames["n"] += 1
+        if model.status.state in ("finished", "error"):
+            app.quit()
+
+    timer = QtCore.QTimer()
+    timer.timeout.connect(check)
+    timer.start(100)
+    app.exec()
+    timer.stop()
+    page.close()
+    if model.final_stats is None:
+        raise SystemExit(f"sampler failed: {model.status.error}")
+    return dict(model.final_stats, priority=model.obtained_priority)
+
+
+def run_thread(seconds: float, out: Path) -> dict:
+    """The recorder in a thread of the GUI process, with the page's widgets fed from it."""
+    import numpy as np
+    from PySide6 import QtCore
+
+    from collector.devices.simulated import SimulatedDevice
+    from collector.recorder import record_to_file
+    from collector.session import Session
+    from touche.geometry import blade_from_controller
+    from touche.ui.live_plots import LivePlots
+
+    app = _app()
+    session = Session(config=_config(seconds), subject=Subject("bench"))
+    ring = {"t": np.zeros(0), "right": np.zeros((0, 7)), "head": np.zeros((0, 7))}
+    lock = threading.Lock()
+
+    def on_block(i0, cols):
+        with lock:
+            ring["t"] = np.concatenate([ring["t"], cols["t"]])[-900:]
+            ring["right"] = np.concatenate([ring["right"], cols["right"]])[-900:]
+            ring["head"] = np.concatenate([ring["head"], cols["head"]])[-900:]
+
+    result = {}
+
+    def work():
+        _, stats = record_to_file(SimulatedDevice(seed=0), session, out / "thread.h5", name="t",
+                                  max_seconds=seconds, on_block=on_block)
+        result["stats"] = stats.summary()
+
+    plots = LivePlots([("upper hand (m)", ["x", "y", "z"]), ("head (m)", ["x", "y", "z"])])
+    plots.resize(900, 500)
+    plots.show()
+    view = None  # plots only: a second top-level GL window upsets some Mesa builds
+
+    def refresh():
+        with lock:
+            t, r, h = ring["t"].copy(), ring["right"].copy(), ring["head"].copy()
+        if len(t):
+            plots.set_data(t, {"upper hand (m)": r[:, :3], "head (m)": h[:, :3]})
+            if view is not None:
+                view.show_devices(h[-1], r[-1], r[-1], blade=blade_from_controller(r[-1]))
+        if "stats" in result:
+            app.quit()
+
+    th = threading.Thread(target=work, daemon=True)
+    th.start()
+    timer = QtCore.QTimer()
+    timer.timeout.connect(refresh)
+    timer.start(33)
+    app.exec()
+    timer.stop()
+    th.join()
+    return result["stats"]
+
+
+def _line(name: str, s: dict, base: dict | None) -> str:
+    ratio = f"   p99 x{s['p99_ms'] / base['p99_ms']:.2f} of alone" if base and base["p99_ms"] > 0 else ""
+    return (f"{name:<12} frames {s['frames']:>6}  p50 {s['p50_ms']:6.3f} ms  p99 {s['p99_ms']:6.3f} ms  "
+            f"max {s['max_ms']:7.3f} ms  late {s['late']:>4}  dropped {s['dropped']:>4}{ratio}"
+            + (f"   [sampler priority {s['priority']}]" if s.get("priority") else ""))
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--seconds", type=float, default=600.0, help="stream seconds per mode (default 600)")
+    p.add_argument("--thread", action="store_true", help="also measure a sampler thread inside the GUI process")
+    p.add_argument("--no-scene", action="store_true", help="the Record page without its 3D view (no OpenGL)")
+    p.add_argument("--normal", action="store_true",
+                   help="also measure the page with the sampler at normal priority")
+    args = p.parse_args()
+    scene = not args.no_scene
+    if not os.environ.get("DISPLAY") and os.environ.get("QT_QPA_PLATFORM") != "offscreen":
+        os.environ["QT_QPA_PLATFORM"] = "offscreen"
+        scene = False
+        print("no DISPLAY: offscreen Qt, Record page without its 3D view (use xvfb-run for the full page)")
+    print(f"sampler at 90 Hz (tick 11.111 ms), {args.seconds:.0f} s per mode, {os.cpu_count()} CPUs, "
+          f"load average {os.getloadavg()[0]:.2f}")
+    with tempfile.TemporaryDirectory() as d:
+        out = Path(d)
+        alone = run_alone(args.seconds, out)
+        print(_line("alone", alone, None), flush=True)
+        page = run_page(args.seconds, out, scene, priority="realtime")
+        print(_line("page", page, alone), flush=True)
+        if args.normal:
+            page_normal = run_page(args.seconds, out, scene, priority="normal")
+            print(_line("page-normal", page_normal, alone), flush=True)
+        if args.thread:
+            thread = run_thread(args.seconds, out)
+            print(_line("thread", thread, alone), flush=True)
+    print(f"load average after: {os.getloadavg()[0]:.2f}")
+
+
+if __name__ == "__main__":
+    main()
