@@ -509,18 +509,30 @@ class EditSession:
                             {"index": index, "curve": [round(float(v), 5) for v in c]},
                             new_curves=new_curves, kind="progress")
 
-    def edit_progress(self, name: str, frame: int, value: float) -> Edit:
-        """Drag one point of the progress curve: neighbours give way to keep it monotonic."""
-        index = self.segment_at(name, frame)
+    def edit_progress(self, name: str, frame: int | np.ndarray, value: float | np.ndarray) -> Edit:
+        """Set progress at a frame (or along a stroke of frames and values) in one segment.
+
+        The stroke is interpolated over the frames it spans, made non-decreasing, and the
+        frames around it give way (lowered before, raised after), so the curve stays monotonic.
+        The segment is the one holding the stroke's first frame; frames outside it are ignored.
+        """
+        frames = np.atleast_1d(np.asarray(frame, dtype=np.int64))
+        values = np.clip(np.atleast_1d(np.asarray(value, dtype=np.float64)), 0.0, 1.0)
+        if frames.shape != values.shape or frames.size == 0:
+            raise EditError(f"{name}: a progress stroke needs as many values as frames")
+        index = self.segment_at(name, int(frames[0]))
         if index < 0:
-            raise EditError(f"{name}: frame {frame} is outside every segment (progress is 0 there)")
+            raise EditError(f"{name}: frame {int(frames[0])} is outside every segment (progress is 0 there)")
         a = int(self.segments(name)["start"][index])
         c = self.curve(name, index).astype(np.float64)
-        k = int(frame) - a
-        v = float(np.clip(value, 0.0, 1.0))
-        c[:k] = np.minimum(c[:k], v)
-        c[k] = v
-        c[k + 1:] = np.maximum(c[k + 1:], v)
+        k = np.clip(frames - a, 0, c.shape[0] - 1)
+        order = np.argsort(k, kind="stable")
+        k, values = k[order], values[order]
+        k0, k1 = int(k[0]), int(k[-1])
+        span = np.arange(k0, k1 + 1)
+        c[k0:k1 + 1] = np.maximum.accumulate(np.interp(span, k, values))
+        c[:k0] = np.minimum(c[:k0], c[k0])
+        c[k1 + 1:] = np.maximum(c[k1 + 1:], c[k1])
         return self.set_progress(name, index, c)
 
     def derive_progress(self, name: str, index: int | None = None) -> Edit:

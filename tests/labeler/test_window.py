@@ -213,3 +213,22 @@ def test_context_menu_edits_a_segment(qtbot, gfile: Path) -> None:
     empty = {a.text(): a for a in w.segment_menu(-1, 2).actions()}
     next(a for t, a in empty.items() if t.startswith("Add a")).trigger()
     assert int(s.segments("a")["start"][0]) == 2
+
+
+def test_progress_stroke_is_one_monotonic_edit(qtbot, gfile: Path) -> None:
+    w = open_window(qtbot, gfile)
+    s, pc = w.session, w.timeline.progress
+    seg = s.segments("a")
+    a, z = int(seg["start"][2]), int(seg["stop"][2])
+    h = pc.height()
+    pts = [(a + 5, 0.8), (a + 20, 0.5), (a + 35, 0.9)]  # dips: the stroke is kept non-decreasing
+    qtbot.mousePress(pc, QtCore.Qt.MouseButton.LeftButton, pos=QtCore.QPoint(px_of(pc, pts[0][0]), int((h - 4) - 0.8 * (h - 8))))
+    for f, v in pts[1:]:
+        qtbot.mouseMove(pc, QtCore.QPoint(px_of(pc, f), int((h - 4) - v * (h - 8))))
+    f, v = pts[-1]
+    qtbot.mouseRelease(pc, QtCore.Qt.MouseButton.LeftButton, pos=QtCore.QPoint(px_of(pc, f), int((h - 4) - v * (h - 8))))
+    assert s.history == ["set progress (a)"]
+    c = s.curve("a", 2)
+    assert np.all(np.diff(c) >= 0) and c[0] == 0 and c[-1] == 1
+    assert c[10] == pytest.approx(0.8, abs=0.05) and c[34] == pytest.approx(0.9, abs=0.05)
+    assert len(c) == z - a

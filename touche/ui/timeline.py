@@ -342,15 +342,16 @@ class LabelTrack(QtWidgets.QWidget, _TimeRow):
 
 
 class ProgressCurve(QtWidgets.QWidget, _TimeRow):
-    """The progress curve (0..1) over the view; a drag sets its value at a frame."""
+    """The progress curve (0..1) over the view; a press or a stroke sets its values."""
 
-    progressDragged = QtCore.Signal(int, float)  # frame, value
+    progressDragged = QtCore.Signal(object, object)  # frames (K,) int, values (K,) float of one stroke
 
     def __init__(self, source, parent: QtWidgets.QWidget | None = None) -> None:
         super().__init__(parent)
         self.source = source
         self.setMinimumHeight(48)
         self._drag: tuple[int, float] | None = None
+        self._stroke: list[tuple[int, float]] = []
 
     def sizeHint(self) -> QtCore.QSize:
         return QtCore.QSize(800, 60)
@@ -377,8 +378,11 @@ class ProgressCurve(QtWidgets.QWidget, _TimeRow):
             p.setPen(QtGui.QPen(QtGui.QColor(120, 200, 255), 0))  # cosmetic: strokes fast
             p.drawPath(path)
         if self._drag is not None:
-            f, v = self._drag
             p.setPen(QtGui.QPen(QtGui.QColor(255, 255, 0), 2))
+            pts = [QtCore.QPointF(float(self._x_to_px(f / src.fps, w)), float(self._y(v))) for f, v in self._stroke]
+            if len(pts) > 1:
+                p.drawPolyline(pts)
+            f, v = self._drag
             p.drawEllipse(QtCore.QPointF(float(self._x_to_px(f / src.fps, w)), float(self._y(v))), 4, 4)
         xp = float(self._x_to_px(src.playhead / src.fps, w))
         p.setPen(QtGui.QPen(QtGui.QColor(*PLAYHEAD_COLOR), 1))
@@ -394,18 +398,22 @@ class ProgressCurve(QtWidgets.QWidget, _TimeRow):
     def mousePressEvent(self, ev: QtGui.QMouseEvent) -> None:
         if ev.button() == QtCore.Qt.MouseButton.LeftButton:
             self._drag = self._at(ev)
+            self._stroke = [self._drag]
             self.update()
 
     def mouseMoveEvent(self, ev: QtGui.QMouseEvent) -> None:
         if self._drag is not None:
             self._drag = self._at(ev)
+            self._stroke.append(self._drag)
             self.update()
 
     def mouseReleaseEvent(self, ev: QtGui.QMouseEvent) -> None:
         if self._drag is not None:
-            frame, value = self._at(ev)
-            self._drag = None
-            self.progressDragged.emit(frame, value)
+            self._stroke.append(self._at(ev))
+            frames = np.array([f for f, _ in self._stroke], dtype=np.int64)
+            values = np.array([v for _, v in self._stroke], dtype=np.float64)
+            self._drag, self._stroke = None, []
+            self.progressDragged.emit(frames, values)
             self.update()
 
 
