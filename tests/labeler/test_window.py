@@ -232,3 +232,22 @@ def test_progress_stroke_is_one_monotonic_edit(qtbot, gfile: Path) -> None:
     assert np.all(np.diff(c) >= 0) and c[0] == 0 and c[-1] == 1
     assert c[10] == pytest.approx(0.8, abs=0.05) and c[34] == pytest.approx(0.9, abs=0.05)
     assert len(c) == z - a
+
+
+def test_label_command_opens_the_window(qtbot, qapp, gfile: Path, monkeypatch) -> None:
+    from PySide6 import QtWidgets
+
+    from studio.cli import main
+
+    seen = []
+
+    def fake_exec(_app=None) -> int:  # instead of the event loop: look at what is on screen
+        seen.extend(w for w in QtWidgets.QApplication.topLevelWidgets() if isinstance(w, LabelerWindow) and w.isVisible())
+        return 0
+
+    monkeypatch.setattr(QtWidgets.QApplication, "exec", fake_exec)
+    assert main(["label", str(gfile), "--no-3d"]) == 0
+    assert len(seen) == 1 and seen[0].stream == "a" and seen[0].scene is None
+    seen[0].ask_on_close = False
+    seen[0].close()
+    seen[0].deleteLater()
