@@ -13,7 +13,7 @@ Steps, in this order, each optional (``CleanConfig``) and each recorded in the r
 4. ``spikes``: samples with implausible acceleration or speed removed (they become gaps and
    are filled by the next step when it can).
 5. ``gaps``: each gap filled by the first method of ``fill`` that accepts it: ``spline``
-   (up to ``spline_max_gap`` frames, Nexus's context rule), ``rigid`` (Kabsch from >= 3
+   (up to ``spline_max_gap`` frames, Nexus's context rule, a GCV smoothing spline), ``rigid`` (Kabsch from >= 3
    markers of the same cluster valid over the gap), ``pattern`` (a donor marker of the same
    cluster). What no method accepts stays NaN and is reported.
 6. ``filter``: zero-lag Butterworth low-pass (``scipy.signal.sosfiltfilt``) on each run of
@@ -68,7 +68,8 @@ class CleanConfig:
     # 3. label swaps
     swaps: bool = True
     clusters: list[list[str]] | None = None  # None: found from rigid distances
-    rigid_tolerance: float = 0.015  # metres a rigid distance may vary
+    rigid_tolerance: float = 0.015  # metres a rigid distance may break before a swap is suspected
+    cluster_tolerance: float = 0.006  # metres a distance may stray to count as rigid (finding clusters)
     # 4. spikes
     spikes: bool = True
     max_speed: float = 25.0  # m/s
@@ -77,7 +78,7 @@ class CleanConfig:
     fill: tuple[str, ...] = FILL_METHODS
     spline_max_gap: int = 10
     spline_min_context: int = 5  # Nexus: at least 5 valid frames on each side
-    spline_degree: int = 5  # quintic, as Woltring's
+    spline_kind: str = "gcv"  # "gcv": cubic smoothing spline, GCV-chosen (Woltring's idea); "quintic": interpolating
     rigid_min_markers: int = 3
     rigid_max_gap: int | None = None
     pattern_max_gap: int = 200
@@ -93,6 +94,8 @@ class CleanConfig:
         bad = [m for m in self.fill if m not in FILL_METHODS]
         if bad:
             raise CleaningError(f"unknown gap-fill method {bad[0]!r}; methods are {', '.join(FILL_METHODS)}")
+        if self.spline_kind not in ("gcv", "quintic"):
+            raise CleaningError(f"spline_kind must be 'gcv' or 'quintic', not {self.spline_kind!r}")
         if self.units is not None and self.units not in UNIT_SCALE_TO_M:
             raise CleaningError(f"unknown units {self.units!r}; expected one of {', '.join(UNIT_SCALE_TO_M)}")
         if not re.fullmatch(r"[+-]?[XYZxyz]", self.up_axis):
@@ -303,6 +306,7 @@ def clean(markers: Markers, config: CleanConfig | dict | None = None) -> tuple[M
             "spikes": [],
             "swaps": [],
             "filled": {k: 0 for k in FILL_METHODS},
+            "fills": [],
         }
 
     # clusters (for swaps, rigid fill and pattern donors)
@@ -314,7 +318,7 @@ def clean(markers: Markers, config: CleanConfig | dict | None = None) -> tuple[M
         clusters = [c for c in clusters if len(c) >= 2]
         report["clusters_from"] = "config"
     else:
-        clusters = find_clusters(P, cfg.rigid_tolerance) if M >= 3 else []
+        clusters = find_clusters(P, cfg.cluster_tolerance) if M >= 3 else []
         report["clusters_from"] = "rigid distances"
     report["clusters"] = [[labels[i] for i in c] for c in clusters]
     cluster_of = {i: c for c in clusters for i in c}
@@ -354,7 +358,7 @@ def clean(markers: Markers, config: CleanConfig | dict | None = None) -> tuple[M
             for m in range(M):
                 for gap in find_gaps(np.isnan(P[:, m, 0])):
                     if method == "spline":
-                        n = fill_spline(P, m, gap, cfg.spline_max_gap, cfg.spline_min_context, cfg.spline_degree)
+                        n = fill_spline(P, m, gap, cfg.spline_max_gap, cfg.spline_min_context, cfg.spline_kind)
                     elif method == "rigid":
                         c = cluster_of.get(m)
                         n = fill_rigid(P, m, gap, c, cfg.rigid_min_markers, cfg.rigid_max_gap) if c else 0
@@ -364,6 +368,7 @@ def clean(markers: Markers, config: CleanConfig | dict | None = None) -> tuple[M
                         n = fill_pattern(P, m, d, gap, cfg.pattern_max_gap) if d is not None else 0
                     if n:
                         per[labels[m]]["filled"][method] += n
+                        per[labels[m]]["fills"].append([gap[0], gap[1], method])
                         res[gap[0] : gap[1], m] = 0.0  # C3D: residual 0 = interpolated
         steps.append("gaps")
     missing_after = np.isnan(P[..., 0])

@@ -9,6 +9,8 @@ from __future__ import annotations
 import warnings
 
 import numpy as np
+from scipy.cluster.hierarchy import fcluster, linkage
+from scipy.spatial.distance import squareform
 
 
 # --- spikes ---------------------------------------------------------------------------------
@@ -109,48 +111,40 @@ def find_clusters(
     P: np.ndarray,
     tolerance: float,
     max_size_m: float = 0.6,
-    share: float = 0.9,
-    max_frames: int = 3000,
+    max_frames: int = 1000,
     min_frames: int = 10,
+    share: float = 0.9,
 ) -> list[list[int]]:
     """Groups of markers whose pairwise distances stay constant (within ``tolerance``).
 
-    Two markers are rigid partners when, over the frames where both are present (at least half
-    the clip), their distance stays within ``tolerance`` of its median in ``share`` of those
-    frames and the median is below ``max_size_m``. Clusters are grown greedily as cliques of
-    partners (every pair rigid, so no chaining across joints); markers without partners are
-    left out. Fewer than ``min_frames`` together says nothing. Long clips are subsampled.
+    The spread of a pair is how far its distance strays from its median in ``share`` of the
+    frames where both are seen (a robust measure: swaps and spikes in the other frames do not
+    count). Pairs seen together in fewer than half the frames (or ``min_frames``), or further
+    apart than ``max_size_m``, are not partners. Clusters come from complete-linkage
+    clustering of the spreads cut at ``tolerance``, so every pair inside a cluster is rigid
+    (no chaining across joints); single markers are left out. Long clips are subsampled.
     """
     T, M = P.shape[:2]
+    if M < 2 or T < 2:
+        return []
     step = max(1, T // max_frames)
     D = pair_distances(P[::step])
     both = ~np.isnan(D)
+    n_both = both.sum(axis=0)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # pairs never seen together
         med = np.nanmedian(D, axis=0)
-    close = np.abs(D - med[None]) <= tolerance
-    n_both = both.sum(axis=0)
-    frac = np.where(n_both > 0, (close & both).sum(axis=0) / np.maximum(n_both, 1), 0.0)
-    rigid = (
-        (frac >= share) & (n_both >= max(min_frames, 0.5 * D.shape[0])) & (np.nan_to_num(med, nan=np.inf) < max_size_m)
-    )
-    np.fill_diagonal(rigid, False)
-    # greedy cliques: every pair inside a cluster is rigid (no chaining across joints)
-    degree = rigid.sum(axis=1)
-    free = np.ones(M, dtype=bool)
-    clusters: list[list[int]] = []
-    for i in np.argsort(-degree, kind="stable"):
-        if not free[i] or degree[i] == 0:
-            continue
-        comp = [int(i)]
-        cand = [int(j) for j in np.argsort(-degree, kind="stable") if free[j] and rigid[i, j]]
-        for j in cand:
-            if all(rigid[j, k] for k in comp):
-                comp.append(j)
-        if len(comp) >= 2:
-            clusters.append(sorted(comp))
-            free[comp] = False
-    return clusters
+        spread = np.nanpercentile(np.abs(D - med[None]), 100 * share, axis=0)
+    ok = (n_both >= max(min_frames, 0.5 * D.shape[0])) & (np.nan_to_num(med, nan=np.inf) < max_size_m)
+    big = 1e3
+    S = np.where(ok, np.nan_to_num(spread, nan=big), big)
+    S = np.maximum(S, S.T)
+    np.fill_diagonal(S, 0.0)
+    Z = linkage(squareform(S, checks=False), method="complete")
+    labels = fcluster(Z, t=tolerance, criterion="distance")
+    clusters = [sorted(np.flatnonzero(labels == k).tolist()) for k in np.unique(labels)]
+    clusters = [c for c in clusters if len(c) >= 2]
+    return sorted(clusters, key=lambda c: c[0])
 
 
 # --- label swaps -----------------------------------------------------------------------------

@@ -8,7 +8,7 @@ the pipeline (``clean.py``) can report frames filled per method and per marker.
 from __future__ import annotations
 
 import numpy as np
-from scipy.interpolate import make_interp_spline
+from scipy.interpolate import make_interp_spline, make_smoothing_spline
 
 
 def find_gaps(missing: np.ndarray) -> list[tuple[int, int]]:
@@ -45,10 +45,15 @@ def spline_context(valid: np.ndarray, gap: tuple[int, int], min_each_side: int) 
     return np.concatenate([before, after])
 
 
-def fill_spline(P: np.ndarray, i: int, gap: tuple[int, int], max_gap: int, min_each_side: int, degree: int = 5) -> int:
-    """Fill one gap of marker ``i`` by an interpolating spline through the context frames.
+def fill_spline(
+    P: np.ndarray, i: int, gap: tuple[int, int], max_gap: int, min_each_side: int, kind: str = "gcv"
+) -> int:
+    """Fill one gap of marker ``i`` by a spline through the context frames.
 
-    Degree 5 (quintic, as Woltring's) by default; lower where the context is short. Returns the
+    ``kind`` ``"gcv"`` (default): a cubic smoothing spline whose smoothing is chosen by
+    generalised cross-validation (``scipy.interpolate.make_smoothing_spline``), the idea of
+    Woltring's GCVSPL that Nexus uses (there quintic); it does not chase the measurement noise
+    of the context. ``"quintic"``: the interpolating quintic through the context. Returns the
     frames filled (0 when the gap is too long or its context too thin).
     """
     s, e = gap
@@ -58,11 +63,14 @@ def fill_spline(P: np.ndarray, i: int, gap: tuple[int, int], max_gap: int, min_e
     ctx = spline_context(valid, gap, min_each_side)
     if ctx is None:
         return 0
-    k = int(min(degree, len(ctx) - 1))
-    if k % 2 == 0:
-        k -= 1  # odd degrees keep the not-a-knot interpolation symmetric
-    spl = make_interp_spline(ctx.astype(np.float64), P[ctx, i], k=k)
-    P[s:e, i] = spl(np.arange(s, e, dtype=np.float64))
+    x = ctx.astype(np.float64)
+    q = np.arange(s, e, dtype=np.float64)
+    if kind == "gcv" and len(ctx) >= 5:
+        P[s:e, i] = np.column_stack([make_smoothing_spline(x, P[ctx, i, k])(q) for k in range(3)])
+    else:
+        k = int(min(5, len(ctx) - 1))
+        k -= 1 - k % 2  # odd degrees keep the not-a-knot interpolation symmetric
+        P[s:e, i] = make_interp_spline(x, P[ctx, i], k=k)(q)
     return e - s
 
 

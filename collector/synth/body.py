@@ -83,6 +83,23 @@ def _euler_local(lean: np.ndarray, twist: np.ndarray, side: np.ndarray) -> Rotat
     return Rotation.from_euler("YXZ", np.column_stack([twist, lean, -side]))
 
 
+def _follow(wanted: np.ndarray, v: np.ndarray, rate: float = 0.2) -> np.ndarray:
+    """(T, 3) unit vectors perpendicular to ``v`` that turn towards ``wanted`` without jumps.
+
+    ``wanted`` flips where the blade points along the forearm; following it at ``rate`` per
+    frame (transported perpendicular to the blade) keeps the sword's roll continuous.
+    """
+    out = np.empty_like(wanted)
+    y = wanted[0]
+    for t in range(wanted.shape[0]):
+        y = (1 - rate) * y + rate * wanted[t]
+        y = y - (y @ v[t]) * v[t]
+        n = np.linalg.norm(y)
+        y = y / n if n > 1e-6 else wanted[t]
+        out[t] = y
+    return out
+
+
 def torso_from_hilt(h: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Smooth rules: (crouch m, lean rad, twist rad, side rad) for hilt targets in the root frame."""
     hx, hy, hz = h[:, 0], h[:, 1], h[:, 2]
@@ -168,7 +185,8 @@ def solve_body(skeleton: Skeleton, track: PoseTrack) -> BodyFrames:
     v = unit(track.blade_dir)
     r_shoulder_guess = pos[:, idx["spine2"]] + r_chest.apply(rep(off[idx["right_shoulder"]] + off[idx["right_arm"]], T))
     # the forearm runs roughly from the shoulder to the hilt: the sword's -Y points along it
-    y_axis = -perpendicular(track.hilt - r_shoulder_guess, v, r_chest.apply(rep([0.0, -1.0, 0.0], T)))
+    wanted = -perpendicular(track.hilt - r_shoulder_guess, v, r_chest.apply(rep([0.0, -1.0, 0.0], T)))
+    y_axis = _follow(wanted, v)
     r_sword = Rotation.from_matrix(np.stack([np.cross(y_axis, v), y_axis, v], axis=-1))
 
     # --- arms: clavicle shrug towards the hand, then two-bone IK --------------------------------
@@ -194,7 +212,10 @@ def solve_body(skeleton: Skeleton, track: PoseTrack) -> BodyFrames:
         down = np.array([0.0, -1.0, 0.0])
         rots[i_arm] = rotation_mapping(rest_dir, down, elbow - pos[:, i_arm], pole)
         pos[:, i_fore] = child_pos(i_fore)
-        rots[i_fore] = rotation_mapping(rest_dir, down, wrist - elbow, pole)
+        # the forearm's twist follows the hand (the sword's +X), which never flips
+        f_dir = unit(wrist - elbow)
+        twist_ref = _follow(perpendicular(r_sword.apply(rep([1.0, 0.0, 0.0], T)), f_dir, pole), f_dir)
+        rots[i_fore] = rotation_mapping(rest_dir, down, wrist - elbow, twist_ref)
         pos[:, i_hand] = child_pos(i_hand)
         rots[i_hand] = r_sword
 

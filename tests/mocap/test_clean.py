@@ -43,19 +43,29 @@ def markers(P: np.ndarray, labels=None, units="m") -> Markers:
 
 
 def test_spline_fill_beats_linear_on_smooth_gaps():
-    truth = smooth()
-    P = truth.copy()
-    P[200:208, 0] = np.nan
+    truth = smooth(T=1000, M=3)
+    P = truth + np.random.default_rng(1).normal(0, 0.0004, truth.shape)  # 0.4 mm noise
+    gaps = [(m, s) for m in range(3) for s in range(60, 940, 90)]
+    for m, s in gaps:
+        P[s : s + 8, m] = np.nan
     out, rep = clean(markers(P), {**NONE, "fill": ["spline"]})
-    err = np.linalg.norm(out.positions[200:208, 0] - truth[200:208, 0], axis=-1).max()
-    w = (np.arange(200, 208) - 199) / 9
-    lin = truth[199, 0] * (1 - w[:, None]) + truth[208, 0] * w[:, None]
-    err_lin = np.linalg.norm(lin - truth[200:208, 0], axis=-1).max()
-    assert err < 1e-4 and err < err_lin / 20
-    assert rep["markers"]["M0"]["filled"]["spline"] == 8
-    assert rep["markers"]["M0"]["gaps"] == 1 and rep["markers"]["M0"]["longest_gap"] == 8
+    err, err_lin = [], []
+    for m, s in gaps:
+        err.append(out.positions[s : s + 8, m] - truth[s : s + 8, m])
+        w = (np.arange(s, s + 8) - (s - 1))[:, None] / 9
+        err_lin.append(P[s - 1, m] * (1 - w) + P[s + 8, m] * w - truth[s : s + 8, m])
+    rmse = np.sqrt(np.mean(np.sum(np.concatenate(err) ** 2, axis=-1)))
+    rmse_lin = np.sqrt(np.mean(np.sum(np.concatenate(err_lin) ** 2, axis=-1)))
+    assert rmse < 0.0015 and rmse < rmse_lin / 2, (rmse, rmse_lin)
+    assert rep["markers"]["M0"]["filled"]["spline"] == 8 * 10
+    assert rep["markers"]["M0"]["gaps"] == 10 and rep["markers"]["M0"]["longest_gap"] == 8
+    assert rep["markers"]["M0"]["fills"][0] == [60, 68, "spline"]
     assert rep["summary"]["missing_after"] == 0
-    assert out.residuals[203, 0] == 0.0  # interpolated, as C3D says it
+    assert out.residuals[63, 0] == 0.0  # interpolated, as C3D says it
+    q = truth.copy()
+    q[200:208, 0] = np.nan
+    quintic, _ = clean(markers(q), {**NONE, "fill": ["spline"], "spline_kind": "quintic"})
+    assert np.abs(quintic.positions[200:208, 0] - truth[200:208, 0]).max() < 1e-4  # noise-free: interpolation is exact
 
 
 def test_spline_needs_context_nexus_rule():
