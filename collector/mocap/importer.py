@@ -122,6 +122,25 @@ def _clean_module():
     return clean_mod
 
 
+def clean_options_from(spec: str | os.PathLike | dict[str, Any], base: Path | None = None) -> dict[str, Any]:
+    """Cleaning options from a config file (JSON/TOML) or a dict, without the keys the import
+    sets itself (``target_rate`` follows ``--fps``, ``up_axis`` the mapping, unset ``units``)."""
+    cfg_cls = _clean_module().CleanConfig
+    if isinstance(spec, dict):
+        opts = cfg_cls.from_dict(spec).to_dict()
+        given = set(spec)
+    else:
+        path = Path(spec) if base is None else base / spec
+        opts = cfg_cls.from_file(path).to_dict()
+        given = set(opts)
+    for key in ("target_rate", "up_axis"):
+        if key not in given or not isinstance(spec, dict):
+            opts.pop(key, None)
+    if opts.get("units") is None:
+        opts.pop("units", None)
+    return opts
+
+
 def make_clean_config(fps: float | None, up_axis: str = "Z", units: str = "", overrides: dict[str, Any] | None = None) -> Any:
     """A ``CleanConfig`` with the target rate (None: keep the source rate) and source axes."""
     mod = _clean_module()
@@ -375,6 +394,8 @@ def load_manifest(path: str | os.PathLike, defaults: dict[str, Any] | None = Non
         glob["mapping"] = load_mapping(base / data["mapping"])
     if data.get("fps"):
         glob["fps"] = float(data["fps"])
+    if data.get("clean"):
+        glob["clean_options"] = clean_options_from(data["clean"], base)
     cache: dict[str, Mapping] = {}
     takes = []
     for i, t in enumerate(data["takes"]):
@@ -413,6 +434,7 @@ def import_manifest(
     Failed takes are in the results with their error; ``out`` holds the clips that worked.
     """
     takes, glob = load_manifest(manifest)
+    options.setdefault("clean_options", glob.get("clean_options", {}))
     opts = ImportOptions(fps=fps or glob.get("fps", MOCAP_FPS), mapping=glob.get("mapping"), **options)
     results = import_takes(takes, opts)
     if report is not None:

@@ -53,6 +53,7 @@ def run(args) -> int:
         ImportOptions,
         MocapImportError,
         Take,
+        clean_options_from,
         format_report,
         import_takes,
         load_manifest,
@@ -63,23 +64,17 @@ def run(args) -> int:
 
     direction: int | str = int(args.direction) if str(args.direction).isdigit() else args.direction
     takes = [Take(path=Path(f), kind=args.kind, direction=direction) for f in args.files]
-    clean_options = {}
-    if args.clean_config:
-        from collector.mocap.clean import CleanConfig
-
-        clean_options = CleanConfig.from_file(args.clean_config).to_dict()
-        for key in ("target_rate", "up_axis"):  # these follow --fps and the mapping
-            clean_options.pop(key, None)
-        if clean_options.get("units") is None:
-            clean_options.pop("units", None)
-    clean_options.update(_parse_clean(args.clean))
-    opts = ImportOptions(fps=args.fps, height_m=args.height, up_axis=args.up, clean_options=clean_options)
+    opts = ImportOptions(fps=args.fps, height_m=args.height, up_axis=args.up)
     if args.manifest:
         more, glob = load_manifest(args.manifest, {"kind": args.kind, "direction": direction})
         takes += more
         opts.mapping = glob.get("mapping")
+        opts.clean_options = dict(glob.get("clean_options", {}))
         if "fps" in glob and args.fps == 30.0:
             opts.fps = glob["fps"]
+    if args.clean_config:  # target_rate follows --fps, up_axis the mapping
+        opts.clean_options.update(clean_options_from(args.clean_config))
+    opts.clean_options.update(_parse_clean(args.clean))
     if args.mapping:
         opts.mapping = load_mapping(args.mapping)
     if not takes:

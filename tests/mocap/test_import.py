@@ -130,6 +130,9 @@ def test_cleaning_options_from_the_command_line(tmp_path, capsys):
     summary = json.loads(report.read_text())["files"][0]["report"]
     assert summary["config"]["lowpass_hz"] is None and summary["config"]["spline_max_gap"] == 3
     assert summary["summary"]["filled_spline"] == 0  # the 6-frame gap is longer than 3
+    (tmp_path / "m.json").write_text(json.dumps({"clean": "clean.toml", "takes": [{"file": c3d.name}]}))
+    (result,) = import_manifest(tmp_path / "m.json")
+    assert result.report["config"]["spline_max_gap"] == 3 and result.report["config"]["target_rate"] == 30.0
     rc = main(["import-mocap", str(c3d), "--clean", "nonsense=1"])
     err = capsys.readouterr().err
     assert rc == 2 and "nonsense" in err and len(err.strip().splitlines()) == 1
