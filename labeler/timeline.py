@@ -88,6 +88,7 @@ class _SignalSource:
         self.hi2 = np.full((n2, c), np.nan, np.float32)
         self.n_blocks = (self.n + BLOCK - 1) // BLOCK
         self.done = np.zeros(self.n_blocks, bool)
+        self.n_done = 0
         self._cache: OrderedDict[int, np.ndarray] = OrderedDict()
 
     def block(self, k: int) -> np.ndarray:
@@ -125,6 +126,7 @@ class _SignalSource:
         self.lo2[j0:j0 + starts.size] = np.minimum.reduceat(lo, starts, axis=0)
         self.hi2[j0:j0 + starts.size] = np.maximum.reduceat(hi, starts, axis=0)
         self.done[k] = True
+        self.n_done += 1
 
     def frames(self, a: int, z: int) -> np.ndarray:
         a, z = max(0, a), min(self.n, z)
@@ -175,6 +177,7 @@ class TimelineModel:
         self.loop_range: tuple[int, int] | None = None
         self.x0, self.x1 = 0.0, min(window_s, self.duration) if self.duration > 0 else 1.0
         self._listeners: list[Listener] = []
+        self._edits = 0
         session.subscribe(self._on_session)
 
     # --- events ------------------------------------------------------------------------
@@ -197,6 +200,7 @@ class TimelineModel:
         elif stream == self.stream and what in ("segments", "progress", "flags"):
             if self.selected >= len(self.session.segments(self.stream)):
                 self.selected = -1
+            self._edits += 1
             self._emit("data")
 
     def reload(self) -> None:
@@ -207,8 +211,14 @@ class TimelineModel:
         self.n_frames = self.session.n_frames(self.stream)
         self.playhead = min(self.playhead, max(0, self.n_frames - 1))
         self.selected = -1
+        self._edits += 1
         self.set_view(self.x0, self.x1)
         self._emit("data")
+
+    @property
+    def version(self) -> int:
+        """Changes whenever what the rows draw may change (edits, reloads, overview filled)."""
+        return self._edits + sum(src.n_done for src in self._sources)
 
     # --- view --------------------------------------------------------------------------
     @property

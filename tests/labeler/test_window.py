@@ -251,3 +251,22 @@ def test_label_command_opens_the_window(qtbot, qapp, gfile: Path, monkeypatch) -
     seen[0].ask_on_close = False
     seen[0].close()
     seen[0].deleteLater()
+
+
+def test_playhead_repaints_reuse_the_envelopes_until_the_data_changes(qtbot, gfile: Path) -> None:
+    w = open_window(qtbot, gfile)
+    m, view = w.model, w.timeline
+    view.repaint()
+    calls = []
+    real = m.envelope
+    m.envelope = lambda *a: calls.append(a) or real(*a)
+    for f in range(5):
+        m.set_playhead(100 + f)
+        view.repaint()
+    assert calls == []  # only the playhead moved
+    w.session.delete("a", 0)
+    view.repaint()
+    assert len(calls) == len(view.plots)
+    m.zoom(2.0)
+    view.repaint()
+    assert len(calls) == 2 * len(view.plots)

@@ -9,7 +9,9 @@ is any object with (duck-typed; ``labeler.timeline.TimelineModel`` is one):
   returning ``x (B,), lo (B, C), hi (B, C)`` for the visible slice only;
 - ``label_raster(n_px)`` -> per-pixel class and segment index, ``visible_segments()`` and
   ``segment_rows()`` (start, stop, label, flags of the segments);
-- ``progress_envelope(n_bins)`` -> ``x, lo, hi``.
+- ``progress_envelope(n_bins)`` -> ``x, lo, hi``;
+- optionally ``version``, an integer that changes whenever the data drawn may change: rows then
+  reuse what they computed when only the playhead moved (playback repaints stay cheap).
 
 Envelopes are drawn as pyqtgraph's ``peak`` downsampling draws them: one vertical stroke per bin
 from min to max, so an hour of data costs as much to draw as a second of it. Rows paint with
@@ -55,7 +57,19 @@ def envelope_path(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[np.nda
 
 
 class _TimeRow:
-    """Shared x mapping of custom rows: seconds <-> pixels within the area right of AXIS_W."""
+    """Shared x mapping of custom rows: seconds <-> pixels within the area right of AXIS_W,
+    and a one-entry cache of what a row computed for a view (see ``version``)."""
+
+    def _cached(self, what: str, compute):
+        src = self.source
+        version = getattr(src, "version", None)
+        key = (what, src.x0, src.x1, self.width(), version)
+        cache = self.__dict__.setdefault("_row_cache", {})
+        if version is not None and cache.get(what, (None,))[0] == key:
+            return cache[what][1]
+        value = compute()
+        cache[what] = (key, value)
+        return value
 
     def _x_to_px(self, x: np.ndarray | float, width: int) -> np.ndarray | float:
         src = self.source
@@ -130,7 +144,7 @@ class SignalPlot(QtWidgets.QWidget, _TimeRow):
         ph = max(1, h - bottom - 4)
         p = QtGui.QPainter(self)
         p.fillRect(0, 0, w, h, QtGui.QColor(24, 26, 32))
-        x, lo, hi = src.envelope(self.row, max(16, w - AXIS_W))
+        x, lo, hi = self._cached("envelope", lambda: src.envelope(self.row, max(16, w - AXIS_W)))
         self.last_envelope = (x, lo, hi)
         y0, y1 = self._fit_y(lo, hi)
 
@@ -232,7 +246,7 @@ class LabelTrack(QtWidgets.QWidget, _TimeRow):
         p.setPen(QtGui.QColor(200, 200, 210))
         p.drawText(QtCore.QRect(4, 0, AXIS_W - 6, h), QtCore.Qt.AlignmentFlag.AlignVCenter, "labels")
         n_px = max(1, w - AXIS_W)
-        cls, _idx = src.label_raster(n_px)
+        cls, _idx = self._cached("raster", lambda: src.label_raster(n_px))
         rgba = self._lut[np.clip(cls.astype(np.int64), 0, len(self._lut) - 1)][None]  # (1, n_px, 4)
         img = QtGui.QImage(rgba.data, n_px, 1, 4 * n_px, QtGui.QImage.Format.Format_RGBA8888)
         p.drawImage(QtCore.QRectF(AXIS_W, 3, n_px, h - 6), img)
@@ -371,7 +385,7 @@ class ProgressCurve(QtWidgets.QWidget, _TimeRow):
         for v in (0.0, 0.5, 1.0):
             y = float(self._y(v))
             p.drawLine(QtCore.QPointF(AXIS_W, y), QtCore.QPointF(w, y))
-        x, lo, hi = src.progress_envelope(max(16, w - AXIS_W))
+        x, lo, hi = self._cached("progress", lambda: src.progress_envelope(max(16, w - AXIS_W)))
         xx, yy = envelope_path(x, lo, hi)
         if len(xx):
             path = pg.arrayToQPath(np.asarray(self._x_to_px(xx, w), np.float64), np.asarray(self._y(yy), np.float64))
