@@ -6,8 +6,8 @@ Labeler window and measures
 
 - open: from ``LabelerWindow(path)`` to the end of the first synchronous paint;
 - redraw while scrolling (10 % of a 30 s view per step) and while zooming (x1.5 per step from
-  30 s out to the whole stream and back), each step = model change + views' setData + a
-  synchronous repaint of the timeline; before and after the background overview is filled;
+  30 s out to the whole stream and back), each step = model change + a synchronous repaint of
+  the timeline; before and after the background overview is filled; and a playback tick;
 - baseline, in the same process: the naive way (read the visible slice in full and hand every
   sample to pyqtgraph) at a few zoom levels, and the ratio.
 
@@ -150,6 +150,13 @@ def main() -> int:
         print(f"overview of the whole stream filled in {t_fill:.0f} ms (idle-time work in the app)")
         print("redraws, overview filled:")
         scroll_and_zoom("warm")
+
+        m.set_view(3600.0, 3630.0)
+        m.set_playhead(int(3600 * 90))
+        m.set_playing(True)
+        ticks = [step(lambda: m.advance(1 / 60)) for _ in range(120)]
+        m.set_playing(False)
+        print(f"  playback tick at 60 Hz (playhead, readout{', 3D view' if args.three_d else ''}): {describe(ticks)}")
 
         # baseline: read the visible slice in full and draw every sample
         print("baseline (read the whole visible slice, draw every sample):")
