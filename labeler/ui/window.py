@@ -212,7 +212,8 @@ class LabelerWindow(QtWidgets.QMainWindow):
         self.timeline = TimelineView(self.model, classes, show_progress=self.session.kind == "gestures")
         layout.addWidget(self.timeline)
         lt = self.timeline.labels
-        lt.boundaryMoved.connect(lambda i, side, f: self._edit(self.session.move_boundary, name, i, side, f))
+        lt.boundaryMoved.connect(lambda i, side, f: self._edit(self.session.move_boundary, name, i, side,
+                                                               self.clamp_boundary(i, side, f)))
         lt.segmentDrawn.connect(lambda a, z: self._edit(self.session.add_segment, name, a, z, self.current_class))
         lt.segmentClicked.connect(lambda i: self.model.select(i, jump=False))
         lt.playheadMoved.connect(lambda f: self.model.set_playhead(f, follow=False))
@@ -315,6 +316,17 @@ class LabelerWindow(QtWidgets.QMainWindow):
         if self.model.selected < 0:
             self.statusBar().showMessage("select a segment first (click it, or Tab)", 3000)
         return self.model.selected
+
+    def clamp_boundary(self, index: int, side: str, frame: int) -> int:
+        """A dragged boundary stops at the neighbouring segment and keeps its segment one frame long."""
+        seg = self.session.segments(self.stream)
+        if side == "start":
+            lo = int(seg["stop"][index - 1]) if index > 0 else 0
+            hi = int(seg["stop"][index]) - 1
+        else:
+            lo = int(seg["start"][index]) + 1
+            hi = int(seg["start"][index + 1]) if index + 1 < len(seg) else self.model.n_frames
+        return int(np.clip(frame, lo, hi))
 
     def segment_menu(self, index: int, frame: int) -> QtWidgets.QMenu:
         """The label track's context menu for segment ``index`` (-1: empty ground) at ``frame``."""

@@ -7,6 +7,7 @@ mocap files the cleaning summary) as JSON and prints a short summary. See docs/l
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 
@@ -34,6 +35,7 @@ def run(args) -> int:
     reasons = ", ".join(f"{k} {v}" for k, v in s.get("by_reason", {}).items()) or "none"
     line = f"{args.file}: {what}, {s['suspicious']} suspicious ({reasons})"
     if args.out:
-        line += f" -> {args.out}"
-    print(line, flush=True)
+        print(f"{line} -> {args.out}", flush=True)
+    else:  # stdout holds the JSON; the summary goes beside it
+        print(line, file=sys.stderr, flush=True)
     return 0

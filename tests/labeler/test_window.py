@@ -270,3 +270,16 @@ def test_playhead_repaints_reuse_the_envelopes_until_the_data_changes(qtbot, gfi
     m.zoom(2.0)
     view.repaint()
     assert len(calls) == 2 * len(view.plots)
+
+
+def test_a_dragged_boundary_stops_at_the_neighbour(qtbot, gfile: Path) -> None:
+    w = open_window(qtbot, gfile)
+    s, track = w.session, w.timeline.labels
+    seg = s.segments("a")
+    y = track.height() // 2
+    x0 = px_of(track, int(seg["stop"][0]))
+    far = px_of(track, int(seg["stop"][1]))  # well into the next segment
+    qtbot.mousePress(track, QtCore.Qt.MouseButton.LeftButton, pos=QtCore.QPoint(x0, y))
+    qtbot.mouseMove(track, QtCore.QPoint(far, y))
+    qtbot.mouseRelease(track, QtCore.Qt.MouseButton.LeftButton, pos=QtCore.QPoint(far, y))
+    assert int(s.segments("a")["stop"][0]) == int(seg["start"][1])
