@@ -78,6 +78,26 @@ class GestureConfig:
     tune_events: bool = True  # choose the event debounce / confidence on the validation split
     splits: dict[str, float] = field(default_factory=lambda: {"train": 0.7, "val": 0.15, "test": 0.15})
 
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            value, default = getattr(self, f.name), f.default if f.default is not dataclasses.MISSING else None
+            kind = type(default) if default is not None else dict
+            ok = isinstance(value, kind) or (kind is float and isinstance(value, int) and not isinstance(value, bool))
+            if kind is int and isinstance(value, bool):
+                ok = False
+            if kind is tuple and isinstance(value, list):
+                value, ok = tuple(value), True
+            if not ok:
+                raise ToucheError(f"gesture config {f.name} must be {kind.__name__}, not {value!r}")
+            setattr(self, f.name, float(value) if kind is float else value)
+        if not all(isinstance(d, int) and d >= 1 for d in self.dilations) or not self.dilations:
+            raise ToucheError(f"gesture config dilations must be positive integers, not {self.dilations!r}")
+        for name in ("channels", "kernel_size", "steps", "batch_size", "window", "threads", "eval_every", "checkpoint_every"):
+            if getattr(self, name) < 1:
+                raise ToucheError(f"gesture config {name} must be at least 1, not {getattr(self, name)}")
+        if not 0.0 <= self.dropout < 1.0:
+            raise ToucheError(f"gesture config dropout must be in [0, 1), not {self.dropout}")
+
     @property
     def receptive_field(self) -> int:
         return 1 + sum((self.kernel_size - 1) * d for d in self.dilations)
@@ -118,7 +138,7 @@ PRESETS: dict[str, dict[str, Any]] = {
 def preset_config(name: str, **overrides: Any) -> GestureConfig:
     if name not in PRESETS:
         raise ToucheError(f"unknown preset {name!r}; presets are {', '.join(PRESETS)}")
-    return GestureConfig(**{**PRESETS[name], **overrides})
+    return GestureConfig.from_dict({**PRESETS[name], **overrides})
 
 
 # --- the model ----------------------------------------------------------------------------

@@ -186,7 +186,7 @@ def load_eval_streams(data: str | os.PathLike, split: str, cfg: GestureConfig, s
         else:
             splits = dataset_splits(ds, cfg.splits, seed=seed)
             if split not in splits:
-                raise ToucheError(f"{data}: no split {split!r} (it has {', '.join(splits) or 'none'})")
+                raise ToucheError(f"{data}: no split {split!r} (choose one of {', '.join([*splits, 'all'])})")
             names = splits[split]
         if not names:
             raise ToucheError(f"{data}: split {split!r} holds no streams")

@@ -36,6 +36,13 @@ def test_default_config_is_the_papers_network():
         GestureConfig.from_dict({**cfg.to_dict(), "colour": 1})
     with pytest.raises(ToucheError, match="unknown preset"):
         preset_config("huge")
+    with pytest.raises(ToucheError, match="steps must be int"):
+        preset_config("quick", steps="many")
+    with pytest.raises(ToucheError, match="dropout"):
+        preset_config("quick", dropout=1.0)
+    with pytest.raises(ToucheError, match="dilations"):
+        GestureConfig(dilations=(4, 0))
+    assert preset_config("quick", dilations=[2, 2]).receptive_field == 13
     m = GestureNet(cfg)
     logits, prog = m.eval()(torch.zeros(2, 40, 14))
     assert logits.shape == (2, 40, 9) and prog.shape == (2, 40)
