@@ -590,8 +590,7 @@ class EditSession:
                     _trim_group(g, st.offset, st.n_frames, self.kind, progress)
                 if self.kind == "gestures":
                     self._write_labels(g, st, progress)
-                flags = [f for f in st.flags]
-                g.attrs[STREAM_FLAGS_ATTR] = json.dumps(flags)
+                g.attrs[STREAM_FLAGS_ATTR] = json.dumps(list(st.flags))
             entries = self._audit + [{"time": now_iso(), "user": _user(), "action": "save", "command": "save",
                                       "stream": None, "params": {"streams": sorted(self._dirty)}}]
             append_audit(ds.h5, entries)
