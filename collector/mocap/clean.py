@@ -81,7 +81,7 @@ class CleanConfig:
     spline_kind: str = "gcv"  # "gcv": cubic smoothing spline, GCV-chosen (Woltring's idea); "quintic": interpolating
     rigid_min_markers: int = 3
     rigid_max_gap: int | None = None
-    pattern_max_gap: int = 200
+    pattern_max_gap: int = 50  # translation-only: good for short gaps, poor once the segment turns
     donors: dict[str, str] = field(default_factory=dict)  # marker -> donor for pattern fill
     # 6. low-pass filter
     lowpass_hz: float | None = 10.0

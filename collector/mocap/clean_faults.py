@@ -131,10 +131,13 @@ def find_clusters(
     D = pair_distances(P[::step])
     both = ~np.isnan(D)
     n_both = both.sum(axis=0)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # pairs never seen together
-        med = np.nanmedian(D, axis=0)
-        spread = np.nanpercentile(np.abs(D - med[None]), 100 * share, axis=0)
+    # robust per-pair statistics without nan-aware sorting: missing samples sort last
+    Ds = np.sort(np.where(both, D, np.inf), axis=0)
+    n_b = np.maximum(n_both, 1)
+    med = np.take_along_axis(Ds, ((n_b - 1) // 2)[None], axis=0)[0]
+    dev = np.sort(np.where(both, np.abs(D - med[None]), np.inf), axis=0)
+    spread = np.take_along_axis(dev, np.floor(share * (n_b - 1)).astype(int)[None], axis=0)[0]
+    med = np.where(n_both > 0, med, np.nan)
     ok = (n_both >= max(min_frames, 0.5 * D.shape[0])) & (np.nan_to_num(med, nan=np.inf) < max_size_m)
     big = 1e3
     S = np.where(ok, np.nan_to_num(spread, nan=big), big)

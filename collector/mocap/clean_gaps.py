@@ -66,7 +66,7 @@ def fill_spline(
     x = ctx.astype(np.float64)
     q = np.arange(s, e, dtype=np.float64)
     if kind == "gcv" and len(ctx) >= 5:
-        P[s:e, i] = np.column_stack([make_smoothing_spline(x, P[ctx, i, k])(q) for k in range(3)])
+        P[s:e, i] = make_smoothing_spline(x, P[ctx, i])(q)  # one GCV choice for the three axes
     else:
         k = int(min(5, len(ctx) - 1))
         k -= 1 - k % 2  # odd degrees keep the not-a-knot interpolation symmetric
@@ -105,17 +105,20 @@ def fill_pattern(P: np.ndarray, i: int, donor: int, gap: tuple[int, int], max_ga
 
 
 def choose_donor(P: np.ndarray, i: int, gap: tuple[int, int], candidates: list[int]) -> int | None:
-    """The candidate valid over the gap and its two ends whose distance to ``i`` varies least."""
+    """The nearest candidate valid over the gap and its two ends (rotation of the segment moves
+    a near donor least relative to the target, so it predicts it best)."""
     s, e = gap
     lo, hi = max(0, s - 1), min(P.shape[0], e + 1)
-    best, best_sd = None, np.inf
+    best, best_d = None, np.inf
     for j in candidates:
         if j == i or np.isnan(P[lo:hi, j, 0]).any():
             continue
-        d = np.linalg.norm(P[:, i] - P[:, j], axis=-1)
-        sd = np.nanstd(d) if np.isfinite(d).sum() > 2 else np.inf
-        if sd < best_sd:
-            best, best_sd = j, sd
+        ends = [t for t in (s - 1, e) if 0 <= t < P.shape[0] and not np.isnan(P[t, i, 0])]
+        if not ends:
+            continue
+        d = float(np.mean([np.linalg.norm(P[t, i] - P[t, j]) for t in ends]))
+        if d < best_d:
+            best, best_d = j, d
     return best
 
 

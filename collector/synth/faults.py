@@ -28,6 +28,8 @@ class FaultConfig:
     gap_medium: tuple[int, int] = (11, 60)
     gap_long: tuple[int, int] = (61, 250)
     gap_mix: tuple[float, float, float] = (0.55, 0.30, 0.15)
+    max_gap_share: float = 0.2  # no gap longer than this share of its take
+    max_missing_share: float = 0.3  # no marker missing in more than this share of its take
     spikes_per_s: float = 0.08  # per take
     spike_m: tuple[float, float] = (0.03, 0.12)
     swaps_per_s: float = 0.04  # per take
@@ -80,9 +82,11 @@ def inject(
             kind = rng.choice(3, p=np.array(cfg.gap_mix) / sum(cfg.gap_mix))
             lo, hi = (cfg.gap_short, cfg.gap_medium, cfg.gap_long)[int(kind)]
             length = int(np.exp(rng.uniform(np.log(lo), np.log(hi + 1))))
-            if length >= T - 20:
-                continue
+            if length > cfg.max_gap_share * T:
+                continue  # a marker lost for most of a short take is a different problem
             s = int(rng.integers(0, T - length))
+            if (~valid[:, k]).sum() + length > cfg.max_missing_share * T:
+                continue
             valid[s : s + length, k] = False
     for k, m in enumerate(markers):
         for s, e in find_gaps(~valid[:, k]):
