@@ -90,6 +90,7 @@ class Mapping:
     feet: tuple[str, str] = ("left_foot", "right_foot")
     floor: float | str = 0.0
     height_m: float | None = None
+    rotations: str = "positions"  # BVH: "source" (the file's rotations, rest poses aligned) or "positions"
     path: str = ""
     raw: dict[str, Any] = field(default_factory=dict, repr=False)
 
@@ -260,7 +261,11 @@ def mapping_from_dict(data: Any, path: str | os.PathLike = "") -> Mapping:
             raise MappingError(path, f"{key} must be X, Y or Z (optionally signed), not {v!r}")
         axes[key] = v
     height = data.get("height_m")
+    rotations = data.get("rotations", "source" if source == "bvh" else "positions")
+    if rotations not in ("source", "positions") or (source == "markers" and rotations != "positions"):
+        raise MappingError(path, f"rotations must be \"source\" or \"positions\" (BVH only), not {rotations!r}")
     return Mapping(
+        rotations=rotations,
         source=source,
         joints=joints,
         sword=_blade_spec(data.get("sword"), "sword", path),
@@ -637,9 +642,67 @@ def map_bvh(clip: Any, mapping: Mapping, *, skeleton: Skeleton | None = None) ->
                 direct[name] = gpos[:, i]
     if missing:
         raise MappingError(origin, f"joints {', '.join(missing[:5])} named by the mapping {Path(mapping.path).name} are not in the BVH")
-    out = _solve(direct, {}, mapping, skeleton, {})
+    frames: dict[str, np.ndarray] = {}
+    if mapping.rotations == "source":
+        frames = _source_frames(clip, mapping, scale, A)
+    out = _solve(direct, frames, mapping, skeleton, {})
     out.info["units_scale"] = scale
+    out.info["rotations"] = mapping.rotations
     return out
+
+
+def _align(d: list[np.ndarray], e: list[np.ndarray]) -> np.ndarray:
+    """(3, 3) rotation S with S d_0 = e_0 exactly and S d_1 in the plane of e_0, e_1 (when a
+    second direction is given and not parallel to the first), else the smallest rotation."""
+    if len(d) >= 2:
+        spread_d = np.linalg.norm(np.cross(_unit(d[0]), _unit(d[1])))
+        spread_e = np.linalg.norm(np.cross(_unit(e[0]), _unit(e[1])))
+        if min(spread_d, spread_e) > 0.1:
+            Fd = frame_from_axes("x", d[0][None], "y", d[1][None])[0]
+            Fe = frame_from_axes("x", e[0][None], "y", e[1][None])[0]
+            return Fe @ Fd.T
+    return swing(np.asarray(d[0])[None], np.asarray(e[0])[None])[0]
+
+
+def _source_frames(clip: Any, mapping: Mapping, scale: float, A: np.ndarray) -> dict[str, np.ndarray]:
+    """Our joints' rotations from the BVH's global rotations: R = A R_bvh A^T S.
+
+    The constant S turns our rest pose onto the BVH's rest pose at that joint: the bone to the
+    next mapped joint down the main chain (or, for an end joint, the bone from its parent)
+    exactly, and the line between the side children (left minus right hip, shoulder) as the
+    second direction. S is the identity when the BVH's rest pose is ours, so the file's
+    rotations, twist included, come through unchanged.
+    """
+    _, gq = clip.fk()
+    T, Jb = gq.shape[:2]
+    Rb = Rotation.from_quat(gq.reshape(-1, 4)).as_matrix().reshape(T, Jb, 3, 3)
+    Rb = np.einsum("ij,tnjk,lk->tnil", A, Rb, A)  # the same rotations seen in the Y-up frame
+    rest_b = (clip.rest_positions() * scale) @ A.T
+    rest_o = default_skeleton().rest_positions()
+    names = list(clip.joints)
+    bvh_of = {JOINTS.index(n): _bvh_lookup(names, spec.names[0]) for n, spec in mapping.joints.items() if spec.names}
+    kids = _children()
+
+    def pair(a: int, b: int) -> tuple[np.ndarray, np.ndarray] | None:
+        d, e = rest_o[b] - rest_o[a], rest_b[bvh_of[b]] - rest_b[bvh_of[a]]
+        return (d, e) if np.linalg.norm(d) > 1e-6 and np.linalg.norm(e) > 1e-9 else None
+
+    frames: dict[str, np.ndarray] = {}
+    for j, k in bvh_of.items():
+        vecs = []
+        c = kids[j][0] if kids[j] else None
+        while c is not None and c not in bvh_of:  # down the main chain to a mapped joint
+            c = kids[c][0] if kids[c] else None
+        if c is not None:
+            vecs.append(pair(j, c))
+        elif PARENTS[j] in bvh_of:
+            vecs.append(pair(PARENTS[j], j))
+        if len(kids[j]) >= 3 and kids[j][1] in bvh_of and kids[j][2] in bvh_of:
+            vecs.append(pair(kids[j][2], kids[j][1]))  # right side -> left side
+        vecs = [v for v in vecs if v is not None]
+        S = _align([v[0] for v in vecs], [v[1] for v in vecs]) if vecs else np.eye(3)
+        frames[JOINTS[j]] = Rb[:, k] @ S
+    return frames
 
 
 def rotations_to_quat(R: np.ndarray) -> np.ndarray:

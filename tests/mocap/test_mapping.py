@@ -220,6 +220,13 @@ def test_real_bvh_maps_onto_the_24_joints(shared_data, name, mapping):
     np.testing.assert_allclose(np.linalg.norm(sword[:, 0] - sword[:, 1], axis=-1), 0.95, atol=1e-6)
     # the character faces +Z at the start: its left (+X) is where the left hip is
     assert pos[0, J["left_upleg"], 0] > pos[0, J["right_upleg"], 0]
+    # rotations from the file, aligned to our rest pose: each turns its rest bone onto the bone
+    rest = out.skeleton.rest_positions()
+    for a, b in (("left_arm", "left_forearm"), ("right_forearm", "right_hand"), ("left_leg", "left_foot"), ("neck", "head")):
+        bone = pos[:, J[b]] - pos[:, J[a]]
+        pred = Rotation.from_quat(rot[:, J[a]]).apply(rest[J[b]] - rest[J[a]])
+        cos = np.sum(bone * pred, axis=1) / np.linalg.norm(bone, axis=1) / np.linalg.norm(pred, axis=1)
+        assert np.degrees(np.arccos(np.clip(cos, -1, 1))).max() < 1.0, (name, a)
 
 
 def test_plug_in_gait_markers_map_onto_the_skeleton(shared_data):
@@ -254,3 +261,7 @@ def test_clip_to_bvh_and_back(tmp_path):
     back = map_bvh(clip, load_mapping("touche_skeleton"))
     np.testing.assert_allclose(back.joint_pos[0], pos[0], atol=1e-5)
     np.testing.assert_allclose(back.joint_pos[:, J["hips"], 1], pos[:, J["hips"], 1], atol=1e-5)
+    # the file's rotations come through (same rest pose: no alignment needed), twist included
+    d = Rotation.from_quat(back.joint_rot.reshape(-1, 4)) * Rotation.from_quat(out.joint_rot.reshape(-1, 4)).inv()
+    assert d.magnitude().max() < 1e-4
+    assert back.info["rotations"] == "source"
