@@ -105,9 +105,11 @@ def test_pattern_fill_from_a_donor():
     truth[:, 1] = truth[:, 0] + np.array([0.05, -0.02, 0.01])  # moves with M0
     P = truth.copy()
     P[150:230, 1] = np.nan
-    out, rep = clean(markers(P), {**NONE, "fill": ["pattern"], "donors": {"M1": "M0"}})
+    out, rep = clean(markers(P), {**NONE, "fill": ["pattern"], "donors": {"M1": "M0"}, "pattern_max_gap": 100})
     assert np.abs(out.positions[150:230, 1] - truth[150:230, 1]).max() < 1e-9
     assert rep["markers"]["M1"]["filled"]["pattern"] == 80
+    _, rep = clean(markers(P), {**NONE, "fill": ["pattern"], "donors": {"M1": "M0"}})  # default: up to 50 frames
+    assert rep["markers"]["M1"]["gaps_left"] == [[150, 230]]
 
 
 def test_long_gaps_left_and_reported():
