@@ -1,0 +1,34 @@
+"""The issue's bar, end to end (slow, ~3-4 min on 2 cores): sample -> augment x6 -> quick ->
+mid accuracy >= 0.90 on virtual players the training never saw (other seeds and heights)."""
+
+import pytest
+import torch
+
+from studio.cli import main
+from trainers.gesture import preset_config, train_gesture
+from trainers.gesture_eval import evaluate_run
+
+HELDOUT = {
+    "description": "held-out virtual players (test)",
+    "reps": 3,
+    "players": [
+        {"name": "ho01", "height_m": 1.50, "handedness": "right", "seed": 901},
+        {"name": "ho02", "height_m": 1.71, "handedness": "left", "seed": 902},
+        {"name": "ho03", "height_m": 2.02, "handedness": "right", "seed": 906},
+    ],
+}
+
+
+@pytest.mark.slow
+def test_quick_preset_reaches_the_bar_on_unseen_players(tmp_path):
+    sample = pytest.importorskip("collector.sample")
+    torch.set_num_threads(1)
+    data = sample.write_sample(tmp_path / "sample")
+    held = sample.write_sample(tmp_path / "heldout", HELDOUT)
+    aug = tmp_path / "x6.h5"
+    assert main(["augment", str(data), "--out", str(aug), "--factor", "6", "--seed", "0", "--no-progress"]) == 0
+    train_gesture(aug, tmp_path / "run", preset_config("quick"), progress=False, export_onnx=False)
+    report = evaluate_run(tmp_path / "run", held)
+    assert report["data"]["split"] == "all" and report["data"]["heights_m"] == [1.5, 1.71, 2.02]
+    assert report["mid_accuracy"] >= 0.90
+    assert report["events"]["f1"] >= 0.8
