@@ -79,6 +79,17 @@ def test_synthetic_take_to_mocap_file_with_a_known_answer(tmp_path, capsys):
     assert "walk 1" in capsys.readouterr().out
 
 
+def test_c3d_out_folder_for_several_files(tmp_path, capsys):
+    a, _ = write_take(tmp_path, "a.c3d", n=60)
+    b, _ = write_take(tmp_path, "b.c3d", n=60)
+    rc = main(["import-mocap", str(a), str(b), "--c3d-out", str(tmp_path / "clean"), "--quiet"])
+    assert rc == 0, capsys.readouterr()
+    assert sorted(p.name for p in (tmp_path / "clean").iterdir()) == ["a.c3d", "b.c3d"]
+    assert read_c3d(tmp_path / "clean" / "b.c3d").n_frames == 60
+    rc = main(["import-mocap", str(a), str(b), "--c3d-out", str(tmp_path / "one.c3d")])
+    assert rc == 2 and "give a folder" in capsys.readouterr().err
+
+
 def test_raw_reader_output_maps_like_cleaned_markers(tmp_path):
     from collector.mocap.mapping import map_markers
 
