@@ -522,6 +522,10 @@ def _marker_lookup(markers: Any, mapping: Mapping, origin: str) -> dict[str, int
     short = list(markers.short_labels)
     out: dict[str, int] = {}
     missing = []
+    ambiguous = [n for n in mapping.source_names() if not mapping.subject and n not in labels and short.count(n) > 1]
+    if ambiguous:
+        subs = sorted({markers.subjects[i] for i, s_ in enumerate(short) if s_ == ambiguous[0]})
+        raise MappingError(origin, f"marker {ambiguous[0]!r} belongs to several subjects ({', '.join(subs)}): set \"subject\" in the mapping")
     for name in mapping.source_names():
         cands = [f"{mapping.subject}:{name}"] if mapping.subject else []
         cands += [name]

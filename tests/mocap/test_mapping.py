@@ -141,6 +141,18 @@ def test_missing_markers_are_named():
         map_markers(sub, mapping)
 
 
+def test_subjects_pick_among_duplicate_labels():
+    markers, mapping, doc = _markers_and_mapping()
+    other = markers.replace(labels=[lab.replace("actor:", "ghost:") for lab in markers.labels], subjects=None)
+    both = Markers(np.concatenate([markers.positions, other.positions * 1.2], axis=1), markers.labels + other.labels, rate=30.0, units="m")
+    with pytest.raises(MappingError, match="several subjects \\(actor, ghost\\)"):
+        map_markers(both, mapping)
+    doc["subject"] = "actor"
+    np.testing.assert_allclose(map_markers(both, mapping_from_dict(doc, "s.json")).joint_pos[0], REST, atol=1e-9)
+    doc["subject"] = "ghost"  # the same pose, 1.2 times larger
+    np.testing.assert_allclose(map_markers(both, mapping_from_dict(doc, "s.json")).joint_pos[0], REST * 1.2, atol=1e-9)
+
+
 @pytest.mark.parametrize(
     "change, message",
     [
