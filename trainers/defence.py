@@ -7,7 +7,10 @@ interpolation at the player's blade tip (clamped to the region). Adam, learning 
 batches of 32, 300,000 steps, a regularisation factor of 100, loss = sum of squared
 differences of the normalised output vector.
 
-Layer outputs are blended instead of weights: ``Σ_k w_k (h W_k + b_k) = h (Σ_k w_k W_k) +
+The output is the next frame's pose (with ``residual``: predicted as a change from the current
+frame, read off the first input columns), clamped to the envelope of the training targets.
+Layer outputs are blended instead of
+weights: ``Σ_k w_k (h W_k + b_k) = h (Σ_k w_k W_k) +
 Σ_k w_k b_k``, as each layer is linear before its ReLU. ``touche.runtime.synthesis`` runs the
 same maths in numpy; ``trainers/defence_export.py`` puts it (blending included) into ONNX.
 
@@ -48,6 +51,7 @@ from touche.skeleton import Skeleton
 from trainers.loop import RunDir, train_loop
 
 PAPER_REGION_M = (1.2, 2.0, 0.7)  # width (X), height (Y), depth (Z)
+_RESUMABLE = ("steps", "eval_every", "checkpoint_every")
 
 
 @dataclass
@@ -56,6 +60,7 @@ class DefenceConfig:
     region_size: tuple[float, float, float] = PAPER_REGION_M
     region_lo: tuple[float, float, float] | None = None  # None: centred on the training tips
     hidden: tuple[int, ...] = (55, 55)
+    residual: bool = False  # predict the change from the current frame instead of the pose
     dropout: float = 0.3
     lr: float = 1e-4
     lr_final: float | None = None  # cosine decay to this rate; None keeps it constant
@@ -100,9 +105,10 @@ PRESETS: dict[str, DefenceConfig] = {
         lr=2e-3,
         lr_final=1e-4,
         batch=64,
-        steps=3000,
+        steps=3500,
         reg=10.0,
-        rollout_every=300,
+        rollout_every=200,
+        rollout_len=60,
         rollout_windows=96,
         eval_every=500,
         checkpoint_every=500,
@@ -147,8 +153,12 @@ class GridBlendedMLP(nn.Module):
         region_size: np.ndarray,
         dropout: float = 0.0,
         seed: int = 0,
+        blade_length: float = 1.0,
+        residual: bool = False,
     ) -> None:
         super().__init__()
+        self.blade_length = float(blade_length)
+        self.residual = bool(residual)
         self.grid = tuple(int(n) for n in grid)
         self.n_grid = int(np.prod(self.grid))
         self.dims = [int(n_in), *(int(h) for h in hidden), int(n_out)]
@@ -156,7 +166,8 @@ class GridBlendedMLP(nn.Module):
         gen = torch.Generator().manual_seed(seed)
         for i, (a, b) in enumerate(zip(self.dims[:-1], self.dims[1:])):
             # every grid point starts from the same weights and specialises with training
-            w0 = torch.randn(a, b, generator=gen) * math.sqrt(2.0 / a) * (1.0 if i < len(self.dims) - 2 else 0.5)
+            # the last layer starts small: the model starts close to "the pose stays as it is"
+            w0 = torch.randn(a, b, generator=gen) * math.sqrt(2.0 / a) * (1.0 if i < len(self.dims) - 2 else 0.1)
             self.register_parameter(f"W{i}", nn.Parameter(w0.expand(self.n_grid, a, b).clone()))
             self.register_parameter(f"b{i}", nn.Parameter(torch.zeros(self.n_grid, b)))
         self.register_buffer("region_lo", torch.as_tensor(np.asarray(region_lo), dtype=torch.float32))
@@ -202,9 +213,15 @@ class GridBlendedMLP(nn.Module):
         return h
 
     def forward(self, x: torch.Tensor, tip: torch.Tensor) -> torch.Tensor:
-        """(B, O) raw outputs of raw features x (B, F) and the player's blade tips (B, 3)."""
+        """(B, O) raw outputs of raw features x (B, F) and the player's blade tips (B, 3).
+
+        A residual model predicts the change from the current frame, whose encoding is the
+        first O input columns (``features.defence.residual_base``).
+        """
         z = (x - self.x_mean) / self.x_std
         y = self.forward_normalised(z, self.grid_weights(tip)) * self.y_std + self.y_mean
+        if self.residual:
+            y = y + x[:, : self.dims[-1]]
         return torch.minimum(torch.maximum(y, self.y_lo), self.y_hi)
 
     def set_normalisation(self, x_norm: F.Normalisation, y_norm: F.Normalisation) -> None:
@@ -242,6 +259,14 @@ class GridBlendedMLP(nn.Module):
             "model": MODEL_KIND,
             "features_version": F.FEATURES_VERSION,
             "n_joints": skeleton.n_joints,
+            "blade_length_m": self.blade_length,
+            "residual": self.residual,
+            "output": (
+                "next pose = current pose (the first n_outputs input columns) + de-normalised network output"
+                if self.residual
+                else "next pose = de-normalised network output"
+            )
+            + ", clamped to [y_lo, y_hi]",
             "skeleton": {"joints": list(skeleton.joints), "parents": list(skeleton.parents), "offsets": skeleton.offsets.tolist()},
             "fps": 30.0,
             "history": list(F.HISTORY),
@@ -264,9 +289,10 @@ class GridBlendedMLP(nn.Module):
         return DefenceNetwork(self.tensors(), self.meta(skeleton), source="model in training")
 
 
-def build_model(cfg: DefenceConfig, n_joints: int, region_lo: np.ndarray) -> GridBlendedMLP:
+def build_model(cfg: DefenceConfig, n_joints: int, region_lo: np.ndarray, blade_length: float = 1.0) -> GridBlendedMLP:
     return GridBlendedMLP(
-        F.n_inputs(n_joints), F.n_outputs(n_joints), cfg.hidden, cfg.grid, region_lo, np.asarray(cfg.region_size), cfg.dropout, cfg.seed
+        F.n_inputs(n_joints), F.n_outputs(n_joints), cfg.hidden, cfg.grid, region_lo, np.asarray(cfg.region_size),
+        cfg.dropout, cfg.seed, blade_length, cfg.residual,
     )
 
 
@@ -322,9 +348,7 @@ class ClipFrames:
 
     def targets(self, i: np.ndarray) -> np.ndarray:
         n = self.t[i] + 1
-        lead = n.shape
-        pose = np.concatenate([self.pos[n], self.axes[n]], axis=-1).reshape(lead + (-1,))
-        return np.concatenate([pose, self.sword[n].reshape(lead + (6,))], axis=-1)
+        return F.output_vector_axes(self.pos[n], self.axes[n], self.sword[n])
 
     def tips(self, i: np.ndarray) -> np.ndarray:
         return self.opp[self.t[i], 0]
@@ -424,18 +448,28 @@ def train(
     torch.manual_seed(cfg.seed)
     run = RunDir(out)
     skeleton, clips, split = load_defence(mocap, cfg.seed)
-    if run.has_checkpoint():
-        saved = run.checkpoint_meta().get("config", {})
-        if saved and saved != json.loads(json.dumps(cfg.to_dict())):
-            raise ToucheError(f"{run.path}: holds a run with another configuration; use a new --out or the same settings")
+    if run.has_checkpoint():  # resuming: the same settings, except that it may run for longer
+        saved = {k: v for k, v in run.checkpoint_meta().get("config", {}).items() if k not in _RESUMABLE}
+        now = {k: v for k, v in json.loads(json.dumps(cfg.to_dict())).items() if k not in _RESUMABLE}
+        if saved and saved != now:
+            diff = sorted(k for k in set(saved) | set(now) if saved.get(k) != now.get(k))
+            raise ToucheError(f"{run.path}: holds a run with other settings ({', '.join(diff)}); use a new --out or the same settings")
     train_data, test_data = ClipFrames.of(clips["train"]), ClipFrames.of(clips["test"])
     all_train = np.arange(len(train_data))
     x_clean = train_data.features_of(all_train, train_data.state(all_train))
     x_norm = F.Normalisation.fit(x_clean)
     y_train = train_data.targets(all_train)
+    n_out = y_train.shape[1]
+    # scaled like the targets themselves (so the loss weighs the pose as an absolute model's
+    # would; scaling by the tiny frame-to-frame changes would let the fed-back noise dominate),
+    # centred on the mean change from the current frame
     y_norm = F.Normalisation.fit(y_train)
+    if cfg.residual:
+        y_norm = F.Normalisation((y_train - x_clean[:, :n_out]).mean(axis=0).astype(np.float32), y_norm.std)
+    base = (lambda x: x[:, :n_out]) if cfg.residual else (lambda x: 0.0)
     region_lo = place_region(cfg, train_data.tips(all_train))
-    model = build_model(cfg, skeleton.n_joints, region_lo)
+    blade_length = float(np.median(np.linalg.norm(train_data.sword[:, 0] - train_data.sword[:, 1], axis=-1)))
+    model = build_model(cfg, skeleton.n_joints, region_lo, blade_length)
     model.set_normalisation(x_norm, y_norm)
     model.set_envelope(y_train)
     write_json(
@@ -470,7 +504,7 @@ def train(
             y = np.concatenate([y, train_data.targets(ei)])
             tips = np.concatenate([tips, train_data.tips(ei)])
         z = torch.as_tensor(x_norm.apply(x), dtype=torch.float32)
-        yz = torch.as_tensor(y_norm.apply(y), dtype=torch.float32)
+        yz = torch.as_tensor(y_norm.apply(y - base(x)), dtype=torch.float32)
         return z, torch.as_tensor(tips, dtype=torch.float32), yz
 
     def loss_fn(m: GridBlendedMLP, batch):
@@ -481,8 +515,9 @@ def train(
         return sse + pen, {"sse": float(sse.detach()), "penalty": float(pen.detach())}
 
     val_idx = np.random.default_rng(cfg.seed + 1).permutation(len(test_data))[:2000]
-    zv = torch.as_tensor(x_norm.apply(test_data.features_of(val_idx, test_data.state(val_idx))), dtype=torch.float32)
-    yv = torch.as_tensor(y_norm.apply(test_data.targets(val_idx)), dtype=torch.float32)
+    xv = test_data.features_of(val_idx, test_data.state(val_idx))
+    zv = torch.as_tensor(x_norm.apply(xv), dtype=torch.float32)
+    yv = torch.as_tensor(y_norm.apply(test_data.targets(val_idx) - base(xv)), dtype=torch.float32)
     tv = torch.as_tensor(test_data.tips(val_idx), dtype=torch.float32)
 
     def evaluate(m: GridBlendedMLP) -> dict[str, float]:
@@ -532,7 +567,8 @@ def load_trained(run_dir: str | Path) -> GridBlendedMLP:
     cfg = meta.get("config", {})
     dims = meta["layers"]
     model = GridBlendedMLP(dims[0], dims[-1], tuple(dims[1:-1]), tuple(meta["grid"]["shape"]),
-                           np.asarray(meta["grid"]["lo"]), np.asarray(meta["grid"]["size"]), float(cfg.get("dropout", 0.0)))
+                           np.asarray(meta["grid"]["lo"]), np.asarray(meta["grid"]["size"]), float(cfg.get("dropout", 0.0)),
+                           blade_length=float(meta["blade_length_m"]), residual=bool(meta.get("residual", False)))
     state = {k: torch.as_tensor(v) for k, v in tensors.items()}
     state["region_lo"], state["region_size"] = model.region_lo, model.region_size
     model.load_state_dict(state)

@@ -7,11 +7,16 @@ difference D (Equation 1, bones plus the blade). ``report.json``:
 
 * ``pose_difference`` {mean, median, std, n_frames} in m², beside the paper's
   (``paper``: mean 0.427, median 0.361, std 0.267, sword share 0.28);
+* ``baseline_hold_first_pose``: D of a character that holds the clip's first pose (a floor
+  for "reacting at all");
 * ``per_bone_share``: the fraction of D that each bone carries (the blade is ``sword``);
 * ``mpjpe_m``: mean per-joint position error;
 * ``blade_contact_rate``: the share of held-out attacks (the strikes of the held-out clips) in
   which the character's blade comes within 5 cm of the attacker's blade, with the same figure
-  for the clips themselves (``blade_contact_rate_ground_truth``);
+  for the clips themselves (``blade_contact_rate_ground_truth``). On the synthetic studio's
+  data a character that only holds its guard already scores high on this (the strikes sweep
+  through the guard), so the report adds the stricter ``blade_contact_rate_at_contact``:
+  within ±3 frames (0.1 s) of each strike's scheduled contact frame (clips with ``strikes``);
 * ``stability``: a 60 s rollout fed the held-out clips' opponent blades one after another:
   finite, near the floor, bones of the right length, no drift.
 
@@ -38,6 +43,7 @@ PAPER = {"mean": 0.427, "median": 0.361, "std": 0.267, "sword_share": 0.28, "uni
 CONTACT_M = 0.05
 FLOOR_TOLERANCE_M = 0.10
 BONE_TOLERANCE = 0.10  # mean relative bone-length error
+AT_CONTACT_FRAMES = 3  # ±0.1 s around a strike's scheduled contact
 
 
 def held_out_clips(net: DefenceNetwork, mocap: str | Path) -> tuple[list[MocapClip], str]:
@@ -59,6 +65,14 @@ def blade_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return closest_points_segments(a[:, 0], a[:, 1], b[:, 0], b[:, 1])[2]
 
 
+def contact_windows(clip: MocapClip, frames: int = AT_CONTACT_FRAMES) -> list[tuple[int, int]]:
+    """±``frames`` around each strike's scheduled contact (empty when the clip has no strikes)."""
+    strikes = clip.attrs.get("strikes")
+    if not isinstance(strikes, list):
+        return []
+    return [(max(int(s["contact"]) - frames, 0), min(int(s["contact"]) + frames + 1, clip.n_frames)) for s in strikes if "contact" in s]
+
+
 def attack_windows(clip: MocapClip) -> list[tuple[int, int]]:
     """[start, stop) frames of each attack of a defence clip (its ``strikes``, else the whole clip)."""
     strikes = clip.attrs.get("strikes")
@@ -72,14 +86,23 @@ def evaluate_clip(net: DefenceNetwork, skeleton: Skeleton, clip: MocapClip) -> d
     gt_pos, gt_sword = clip.joint_pos.astype(np.float64), clip.sword.astype(np.float64)
     per_bone = pose_difference(skeleton, r["joint_pos"][1:], r["sword"][1:], gt_pos[1:], gt_sword[1:], per_bone=True)
     mpjpe = np.linalg.norm(r["joint_pos"][1:] - gt_pos[1:], axis=-1).mean(axis=-1)
+    # the baseline of a character that holds its first pose (what "not reacting" scores)
+    static = pose_difference(skeleton, gt_pos[:1], gt_sword[:1], gt_pos[1:], gt_sword[1:])
     d_pred = blade_distance(r["sword"], clip.opponent_sword.astype(np.float64))
     d_gt = blade_distance(gt_sword, clip.opponent_sword.astype(np.float64))
+    d_static = blade_distance(np.repeat(gt_sword[:1], clip.n_frames, axis=0), clip.opponent_sword.astype(np.float64))
     wins = attack_windows(clip)
+    at = contact_windows(clip)
     return {
+        "at_contact": [bool(d_pred[a:b].min() <= CONTACT_M) for a, b in at],
+        "at_contact_gt": [bool(d_gt[a:b].min() <= CONTACT_M) for a, b in at],
+        "at_contact_static": [bool(d_static[a:b].min() <= CONTACT_M) for a, b in at],
         "per_bone": per_bone,
+        "static": static,
         "mpjpe": mpjpe,
         "contact": [bool(d_pred[a:b].min() <= CONTACT_M) for a, b in wins],
         "contact_gt": [bool(d_gt[a:b].min() <= CONTACT_M) for a, b in wins],
+        "contact_static": [bool(d_static[a:b].min() <= CONTACT_M) for a, b in wins],
         "closest": [float(d_pred[a:b].min()) for a, b in wins],
         "rollout": r,
     }
@@ -145,11 +168,20 @@ def evaluate_run(run_dir: str | Path, mocap: str | Path, out: str | Path | None 
         "n_clips": len(clips),
         "pose_difference": {"mean": float(d.mean()), "median": float(np.median(d)), "std": float(d.std()), "n_frames": int(d.size), "unit": "m^2"},
         "paper": PAPER,
+        "baseline_hold_first_pose": {
+            "mean": float(np.concatenate([r["static"] for r in results]).mean()),
+            "unit": "m^2",
+            "blade_contact_rate": float(np.mean([x for r in results for x in r["contact_static"]])),
+            "blade_contact_rate_at_contact": _rate([x for r in results for x in r["at_contact_static"]]),
+        },
         "per_bone_share": {n: float(s) for n, s in zip(names, share)},
         "mpjpe_m": float(np.concatenate([r["mpjpe"] for r in results]).mean()),
         "blade_contact_rate": float(np.mean(contact)),
         "blade_contact_rate_ground_truth": float(np.mean(contact_gt)),
         "contact_threshold_m": CONTACT_M,
+        "blade_contact_rate_at_contact": _rate([x for r in results for x in r["at_contact"]]),
+        "blade_contact_rate_at_contact_ground_truth": _rate([x for r in results for x in r["at_contact_gt"]]),
+        "at_contact_frames": AT_CONTACT_FRAMES,
         "n_attacks": len(contact),
         "clips": [
             {
@@ -172,6 +204,10 @@ def evaluate_run(run_dir: str | Path, mocap: str | Path, out: str | Path | None 
         plot_pose_difference(d, Path(plots) / "pose_difference.png")
         plot_training_curves(Path(run_dir), Path(plots) / "training_curves.png")
     return report
+
+
+def _rate(flags: list[bool]) -> float | None:
+    return float(np.mean(flags)) if flags else None
 
 
 # --- plots (matplotlib's Agg canvas; no global backend change) ------------------------------

@@ -98,13 +98,21 @@ def run_evaluate(args) -> int:
     pd, st = r["pose_difference"], r["stability"]
     print(
         f"pose difference mean {pd['mean']:.3f} m² (paper 0.427), median {pd['median']:.3f}, std {pd['std']:.3f} "
-        f"over {pd['n_frames']} frames of {r['n_clips']} held-out clips"
+        f"over {pd['n_frames']} frames of {r['n_clips']} held-out clips "
+        f"(holding the first pose: {r['baseline_hold_first_pose']['mean']:.3f})"
     )
     print(f"sword share {r['per_bone_share'].get('sword', 0.0):.0%} (paper 28%), MPJPE {r['mpjpe_m'] * 100:.1f} cm")
     print(
         f"blade contact {r['blade_contact_rate']:.0%} of {r['n_attacks']} held-out attacks "
-        f"(clips themselves {r['blade_contact_rate_ground_truth']:.0%})"
+        f"(clips themselves {r['blade_contact_rate_ground_truth']:.0%}, holding the first pose "
+        f"{r['baseline_hold_first_pose']['blade_contact_rate']:.0%})"
     )
+    if r.get("blade_contact_rate_at_contact") is not None:
+        print(
+            f"blade contact within ±{r['at_contact_frames']} frames of the strike's contact frame: "
+            f"{r['blade_contact_rate_at_contact']:.0%} (clips {r['blade_contact_rate_at_contact_ground_truth']:.0%}, "
+            f"holding the first pose {r['baseline_hold_first_pose']['blade_contact_rate_at_contact']:.0%})"
+        )
     print(f"{st['seconds']:.0f} s rollout {'stable' if st['stable'] else 'NOT stable'}: lowest joint "
           f"{st['lowest_joint_m']['min']:.3f}..{st['lowest_joint_m']['max']:.3f} m, root drift {st['root_drift_m']:.3f} m, "
           f"bone length error {st['bone_length_error']:.1%}")

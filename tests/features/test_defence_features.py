@@ -61,15 +61,19 @@ def test_history_repeats_the_first_frame_before_the_clip():
 
 def test_output_round_trip_and_batching():
     p, Q, sword, _ = _state(5, seed=3)
+    length = np.linalg.norm(sword[:, 0] - sword[:, 1], axis=-1)
+    sword[:, 1] = sword[:, 0] + (sword[:, 1] - sword[:, 0]) * (0.9 / length)[:, None]  # a rigid 0.9 m blade
     y = F.output_vector(p, Q, sword)
-    p2, Q2, s2 = F.decode_output(y, J)
+    np.testing.assert_allclose(y[:, -3:], F.blade_features(sword)[:, 3:])  # tip and direction
+    np.testing.assert_allclose(F.residual_base(F.clip_features(p, Q, sword, sword), J), y)  # laid out like the inputs
+    p2, Q2, s2 = F.decode_output(y, J, 0.9)
     np.testing.assert_allclose(p2, p)
     np.testing.assert_allclose(s2, sword)
     dots = np.abs(np.sum(Q2 * Q, axis=-1))
     np.testing.assert_allclose(dots, 1.0, atol=1e-9)
     # decoding repairs non-orthogonal axes into a rotation
     noisy = y + 0.05 * np.random.default_rng(0).standard_normal(y.shape)
-    _, axes, _ = F.decode_output_axes(noisy, J)
+    _, axes, _ = F.decode_output_axes(noisy, J, 0.9)
     x, yv = axes[..., :3], axes[..., 3:]
     np.testing.assert_allclose(np.linalg.norm(x, axis=-1), 1.0)
     np.testing.assert_allclose(np.sum(x * yv, axis=-1), 0.0, atol=1e-12)

@@ -19,10 +19,10 @@ SK = default_skeleton()
 J = SK.n_joints
 
 
-@pytest.fixture(scope="module")
-def model():
-    cfg = DefenceConfig(grid=(4, 4, 2), hidden=(55, 55))
-    m = build_model(cfg, J, np.array([-0.6, 0.2, 0.3]))
+@pytest.fixture(scope="module", params=[False, True], ids=["absolute", "residual"])
+def model(request):
+    cfg = DefenceConfig(grid=(4, 4, 2), hidden=(55, 55), residual=request.param)
+    m = build_model(cfg, J, np.array([-0.6, 0.2, 0.3]), blade_length=0.95)
     gen = torch.Generator().manual_seed(1)
     with torch.no_grad():
         for W, b in m.weights():  # make every grid point different
@@ -96,7 +96,7 @@ def test_bundle_round_trip_and_step(model, tmp_path):
     x = F.input_features(pose.joint_pos, pose.joint_rot, pose.sword, np.stack([pose.sword] * 2), opp, np.stack([opp] * 2))
     with torch.no_grad():
         y = model(torch.as_tensor(x[None], dtype=torch.float32), torch.as_tensor(opp[None, 0], dtype=torch.float32)).numpy()[0]
-    p, Q, sword = F.decode_output(y, J)
+    p, Q, sword = F.decode_output(y, J, model.blade_length)
     np.testing.assert_allclose(got.joint_pos, p, atol=1e-5)
     np.testing.assert_allclose(got.sword, sword, atol=1e-5)
     np.testing.assert_allclose(np.abs(np.sum(got.joint_rot * Q, axis=-1)), 1.0, atol=1e-5)

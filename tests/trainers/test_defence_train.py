@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
+import pytest
+import torch
 from scipy.spatial.transform import Rotation
 
 from touche.data import Dataset, MocapClip
@@ -26,11 +30,8 @@ def _blocking_clip(name: str, rng: np.random.Generator, n: int = 45) -> MocapCli
     ease = ease * ease * (3 - 2 * ease)
     guard = np.array([0.0, 1.1, 0.35])
     hands = guard + ease * (np.array([mid[0] * 0.5, mid[1] * 0.6 + 0.2, 0.4]) - guard)
-    across = np.cross(b - a, [0.0, 0.0, 1.0])
-    across = across / max(np.linalg.norm(across), 1e-6)
     d = ease * (mid - hands) / np.linalg.norm(mid - hands, axis=1, keepdims=True) + (1 - ease) * np.array([0.0, 0.8, 0.6])
-    d = d + 0.2 * across
-    d = d / np.linalg.norm(d, axis=1, keepdims=True)
+    d = d / np.linalg.norm(d, axis=1, keepdims=True)  # once raised, the blade passes through the midpoint
     sword = np.stack([hands + d, hands], axis=1)
     pos = np.repeat(rest[None], n, axis=0)
     sway = 0.03 * np.sin(2 * np.pi * 0.5 * t + rng.uniform(0, 6))
@@ -52,3 +53,89 @@ def make_mocap(path, n_clips: int = 12, seed: int = 0):
         for i in range(n_clips):
             ds.write_clip(_blocking_clip(f"defence_{i:02d}", rng))
     return path
+
+
+torch.set_num_threads(1)
+
+
+@pytest.fixture(scope="module")
+def fixture_mocap(tmp_path_factory):
+    return make_mocap(tmp_path_factory.mktemp("defence") / "mocap.h5")
+
+
+@pytest.fixture(scope="module")
+def smoke_run(fixture_mocap, tmp_path_factory):
+    from trainers.defence import PRESETS, train
+
+    out = tmp_path_factory.mktemp("run")
+    result = train(fixture_mocap, out, PRESETS["smoke"], progress=False)
+    return out, result
+
+
+def test_smoke_training_writes_a_bundle_log_and_checkpoint(smoke_run):
+    from touche.runtime.synthesis import DefenceNetwork
+
+    out, result = smoke_run
+    assert result["step"] == 20
+    for name in ("defence.safetensors", "defence.json", "defence.onnx", "checkpoint.json", "log.jsonl", "config.json"):
+        assert (out / name).is_file(), name
+    records = [json.loads(line) for line in (out / "log.jsonl").read_text().splitlines()]
+    assert any("val" in r and "rollout_pose_difference" in r["val"] for r in records)
+    assert all(np.isfinite(r["loss"]) for r in records if "loss" in r)
+    cfg = json.loads((out / "config.json").read_text())
+    assert len(cfg["split"]["train"]) == 10 and len(cfg["split"]["test"]) == 2  # 80/20 by clip
+    assert not set(cfg["split"]["train"]) & set(cfg["split"]["test"])
+    net = DefenceNetwork.load(out)
+    assert net.grid_shape == (2, 2, 2) and net.n_joints == 24
+
+
+def test_resume_continues_from_the_checkpoint(fixture_mocap, smoke_run, tmp_path):
+    import dataclasses
+    import shutil
+
+    from touche import ToucheError
+    from trainers.defence import PRESETS, train
+
+    out = tmp_path / "run"
+    shutil.copytree(smoke_run[0], out)
+    result = train(fixture_mocap, out, dataclasses.replace(PRESETS["smoke"], steps=25), progress=False, export_onnx=False)
+    assert result["step"] == 25
+    steps = [json.loads(line)["step"] for line in (out / "log.jsonl").read_text().splitlines()]
+    assert steps == sorted(steps) and steps[-1] == 25 and steps.count(20) == 2  # train + val record once
+    with pytest.raises(ToucheError, match=r"other settings \(lr\)"):
+        train(fixture_mocap, out, dataclasses.replace(PRESETS["smoke"], lr=0.5), progress=False)
+
+
+def test_learns_and_stays_stable_for_60_seconds(fixture_mocap, tmp_path):
+    import dataclasses
+
+    from trainers.defence import PRESETS, train
+    from trainers.defence_eval import evaluate_run
+
+    cfg = dataclasses.replace(PRESETS["smoke"], steps=300, eval_every=300, checkpoint_every=300, rollout_every=50)
+    train(fixture_mocap, tmp_path / "run", cfg, progress=False, export_onnx=False)
+    log = [json.loads(line) for line in (tmp_path / "run" / "log.jsonl").read_text().splitlines()]
+    sse = [r["sse"] for r in log if "sse" in r]
+    assert np.mean(sse[-5:]) < 0.5 * np.mean(sse[:3])  # it learns
+    report = evaluate_run(tmp_path / "run", fixture_mocap, tmp_path / "report.json", tmp_path / "plots")
+    st = report["stability"]
+    assert st["frames"] == 1800 and st["finite"]
+    assert st["stable"], st
+    assert abs(st["lowest_joint_m"]["min"]) < 0.1 and st["root_drift_m"] < 0.5
+    assert report["pose_difference"]["mean"] < 1.0
+    assert (tmp_path / "plots" / "pose_difference.png").stat().st_size > 1000
+    assert (tmp_path / "plots" / "training_curves.png").stat().st_size > 1000
+
+
+def test_report_has_the_issue_keys(smoke_run, fixture_mocap, tmp_path):
+    from trainers.defence_eval import evaluate_run
+
+    report = evaluate_run(smoke_run[0], fixture_mocap, tmp_path / "r.json")
+    saved = json.loads((tmp_path / "r.json").read_text())
+    assert set(saved["pose_difference"]) >= {"mean", "median", "std"}
+    assert saved["paper"]["mean"] == 0.427
+    assert set(saved["per_bone_share"]) >= {"sword", "right_hand", "left_hand"}
+    assert sum(saved["per_bone_share"].values()) == pytest.approx(1.0)
+    assert 0.0 <= saved["blade_contact_rate"] <= 1.0 and saved["n_attacks"] == 2  # no strikes: one per clip
+    assert saved["blade_contact_rate_ground_truth"] == 1.0  # the fixture's blade meets the tip
+    assert saved["mpjpe_m"] > 0 and report["n_clips"] == 2

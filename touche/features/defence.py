@@ -15,7 +15,10 @@ Paper ("Animation Synthesis"): the input of frame ``t`` is exactly these five gr
    of the joint positions), in character space, yaw 0 straight ahead (+Z) (2).
 
 The output is the next frame's pose: joint positions (J × 3, character space), orientations
-as rotated X and Y axes (J × 6) and the character's blade as tip and hilt (6).
+as rotated X and Y axes (J × 6) and the character's blade as tip position and direction (6; the
+hilt is ``tip - blade_length · direction``, the blade being rigid). It is laid out exactly like
+the first J × 9 + 6 input columns (the current pose and blade), so that a model can predict it
+as a change from the current frame (``residual_base``).
 
 Glossary: ``p`` (..., J, 3) joint positions, ``Q`` (..., J, 4) global joint rotations (x, y, z,
 w), ``blade`` (..., 2, 3) as [tip, hilt]; ``hist`` (..., 2, 2, 3) the blade 3 and 6 frames
@@ -31,7 +34,7 @@ from scipy.spatial.transform import Rotation
 
 from touche.geometry import blade_direction, closest_points_segments, yaw_pitch_towards
 
-FEATURES_VERSION = 1
+FEATURES_VERSION = 2
 HISTORY = (3, 6)  # frames back of group 3
 _EPS = 1e-9
 
@@ -122,25 +125,38 @@ def input_features_axes(p, axes, sword, sword_hist, opp, opp_hist) -> np.ndarray
 
 
 def output_vector(p: np.ndarray, Q: np.ndarray, sword: np.ndarray) -> np.ndarray:
-    """(..., J·9 + 6) target encoding of a pose: positions, X/Y axes, blade tip and hilt."""
+    """(..., J·9 + 6) target encoding of a pose: positions, X/Y axes, blade tip and direction."""
+    return output_vector_axes(p, rotation_axes(Q), sword)
+
+
+def output_vector_axes(p: np.ndarray, axes: np.ndarray, sword: np.ndarray) -> np.ndarray:
+    """:func:`output_vector` with the orientations given as (..., J, 6) X and Y axes."""
     p = np.asarray(p, dtype=np.float64)
     lead = p.shape[:-2]
-    pose = np.concatenate([p, rotation_axes(Q)], axis=-1).reshape(lead + (-1,))
-    return np.concatenate([pose, np.asarray(sword, dtype=np.float64).reshape(lead + (6,))], axis=-1)
+    pose = np.concatenate([p, np.asarray(axes, dtype=np.float64)], axis=-1).reshape(lead + (-1,))
+    return np.concatenate([pose, blade_features(sword)], axis=-1)
 
 
-def decode_output(y: np.ndarray, n_joints: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def residual_base(x: np.ndarray, n_joints: int) -> np.ndarray:
+    """(..., J·9 + 6) the current frame's output encoding, read off the input features."""
+    return np.asarray(x)[..., : n_outputs(n_joints)]
+
+
+def decode_output(y: np.ndarray, n_joints: int, blade_length: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Pose (p (..., J, 3), Q (..., J, 4), sword (..., 2, 3)) of output vectors (..., J·9 + 6)."""
-    p, axes, sword = decode_output_axes(y, n_joints)
+    p, axes, sword = decode_output_axes(y, n_joints, blade_length)
     return p, axes_to_quaternions(axes), sword
 
 
-def decode_output_axes(y: np.ndarray, n_joints: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def decode_output_axes(y: np.ndarray, n_joints: int, blade_length: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:func:`decode_output` with orientations as orthonormal (..., J, 6) X and Y axes."""
     y = np.asarray(y, dtype=np.float64)
     lead = y.shape[:-1]
     joints = y[..., : n_joints * 9].reshape(lead + (n_joints, 9))
-    return joints[..., 0:3], orthonormal_axes(joints[..., 3:9]), y[..., n_joints * 9 :].reshape(lead + (2, 3))
+    tip, d = y[..., n_joints * 9 : n_joints * 9 + 3], y[..., n_joints * 9 + 3 : n_joints * 9 + 6]
+    d = d / np.maximum(np.sqrt(np.sum(d * d, axis=-1, keepdims=True)), _EPS)
+    sword = np.stack([tip, tip - float(blade_length) * d], axis=-2)
+    return joints[..., 0:3], orthonormal_axes(joints[..., 3:9]), sword
 
 
 def history_indices(n: int, back: tuple[int, ...] = HISTORY) -> np.ndarray:

@@ -3,7 +3,8 @@
 The bundle (``defence.safetensors`` + ``defence.json``, written by ``trainers/defence.py``)
 holds, for each of the L layers, weights ``W{l}`` (K, in, out) and biases ``b{l}`` (K, out),
 one set per grid point, and the feature normalisation (``x_mean``, ``x_std``, ``y_mean``,
-``y_std``) and the envelope of the training targets (``y_lo``, ``y_hi``: outputs are clamped
+``y_std``; a ``residual`` model predicts the change from the current frame, so its raw output
+is ``residual_base(x) + y_norm.invert(network(z))``) and the envelope of the training targets (``y_lo``, ``y_hi``: outputs are clamped
 to it, a guard against a rare excursion leaving the body's range). For a frame with blending weights ``w`` (K,) at the player's blade tip
 (:mod:`touche.runtime.catmull_rom`), layer l computes ``Σ_k w_k (h W_k + b_k)``, which equals
 ``h (Σ_k w_k W_k) + Σ_k w_k b_k`` (blending the weights) because the layer is linear before its
@@ -80,6 +81,8 @@ class DefenceNetwork:
         try:
             self.meta = meta
             self.n_joints = int(meta["n_joints"])
+            self.blade_length = float(meta["blade_length_m"])
+            self.residual = bool(meta.get("residual", False))
             grid = meta["grid"]
             self.grid_shape = tuple(int(n) for n in grid["shape"])
             self.region_lo = np.asarray(grid["lo"], np.float64)
@@ -141,15 +144,21 @@ class DefenceNetwork:
 
     def predict(self, x: np.ndarray, tip: np.ndarray) -> np.ndarray:
         """(B, out) outputs of raw features x (B, in) with the player's tip (B, 3)."""
-        z = (np.asarray(x, np.float32) - self._x_mean) * self._x_inv
+        x = np.asarray(x, np.float32)
+        z = (x - self._x_mean) * self._x_inv
         y = self.y_norm.invert(self.forward_normalised(z, self.grid_weights(tip)))
+        if self.residual:
+            y = y + F.residual_base(x, self.n_joints)
         return np.clip(y, self._y_lo, self._y_hi)
 
     def predict_one(self, x: np.ndarray, tip: np.ndarray) -> np.ndarray:
         """(out,) outputs of one frame's raw features (in,): the runtime's fast path."""
-        z = ((np.asarray(x, np.float32) - self._x_mean) * self._x_inv)[None]
+        x = np.asarray(x, np.float32)
+        z = ((x - self._x_mean) * self._x_inv)[None]
         w = grid_weights_one(tip, self.region_lo, self.region_size, self.grid_shape).astype(np.float32)[None]
         y = self.y_norm.invert(self.forward_normalised(z, w)[0])
+        if self.residual:
+            y = y + F.residual_base(x, self.n_joints)
         return np.clip(y, self._y_lo, self._y_hi)
 
     def next_poses(self, p, axes, sword, sword_hist, opp, opp_hist) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -159,7 +168,7 @@ class DefenceNetwork:
         """
         x = F.input_features_axes(p, axes, sword, sword_hist, opp, opp_hist)
         y = self.predict(x, np.asarray(opp)[:, 0, :])
-        return F.decode_output_axes(y, self.n_joints)
+        return F.decode_output_axes(y, self.n_joints, self.blade_length)
 
 
 class DefenceSynthesizer:
@@ -193,7 +202,8 @@ class DefenceSynthesizer:
         opp_hist = np.stack([self._opp[i] for i in back])
         pose = self.pose
         x = F.input_features_axes(pose.joint_pos, pose.axes, pose.sword, sword_hist, opp, opp_hist)
-        p, axes, sword = F.decode_output_axes(self.network.predict_one(x, opp[0]), self.network.n_joints)
+        net = self.network
+        p, axes, sword = F.decode_output_axes(net.predict_one(x, opp[0]), net.n_joints, net.blade_length)
         self.pose = CharacterPose(p, None, sword, axes=axes)
         self._sword = self._sword[1:] + [self.pose.sword]
         return self.pose

@@ -1,0 +1,122 @@
+"""Time per frame of the defence runtime (numpy) against torch and ONNX on the same input.
+
+    .venv/bin/python bench/bench_defence.py [--run RUN] [--frames N]
+
+Without ``--run`` a model of the paper's size (4 × 4 × 2 grid, two hidden layers of 55) with
+random weights is timed (the cost does not depend on the weights). Prints µs per frame for:
+the network alone (numpy ``predict_one``, torch, onnxruntime), and a whole synthesis step
+(features of the fed-back pose + network + decoding), with and without producing quaternions,
+numpy vs the same step with torch as the network. Target: <= 200 µs per frame.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from touche.features import defence as F
+from touche.runtime.synthesis import CharacterPose, DefenceNetwork, DefenceSynthesizer
+from touche.skeleton import default_skeleton
+from trainers.defence import DefenceConfig, build_model, load_trained
+
+
+def _time(fn, frames: int, repeats: int = 5) -> float:
+    """Best of ``repeats`` mean µs per call over ``frames`` calls (the machine is shared)."""
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(frames):
+            fn()
+        best = min(best, (time.perf_counter() - t0) / frames * 1e6)
+    return best
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--run", help="a trained run folder (default: a random model of the paper's size)")
+    ap.add_argument("--frames", type=int, default=500)
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    sk = default_skeleton()
+    if args.run:
+        model = load_trained(args.run)
+        net = DefenceNetwork.load(args.run)
+    else:
+        model = build_model(DefenceConfig(), sk.n_joints, np.array([-0.6, 0.1, 0.3]))
+        with torch.no_grad():
+            for W, _b in model.weights():
+                W.add_(0.02 * torch.randn(W.shape))
+        model.eval()
+        net = model.to_numpy(sk)
+    pose = CharacterPose(sk.rest_positions(), np.tile([0.0, 0, 0, 1], (sk.n_joints, 1)), np.array([[0.1, 1.5, 0.8], [0.0, 1.0, 0.3]]))
+    opp = np.array([[0.1, 1.3, 0.6], [0.2, 1.5, 1.5]])
+    x = F.input_features(pose.joint_pos, pose.joint_rot, pose.sword, np.stack([pose.sword] * 2), opp, np.stack([opp] * 2))
+    xt, tipt = torch.as_tensor(x[None], dtype=torch.float32), torch.as_tensor(opp[None, 0], dtype=torch.float32)
+    with torch.no_grad():
+        diff = float(np.max(np.abs(net.predict_one(x, opp[0]) - model(xt, tipt).numpy()[0])))
+    n = args.frames
+    print(f"defence network: grid {net.grid_shape}, layers {model.dims}, {net.n_grid} parameter sets")
+    print(f"numpy vs torch, same input: max |difference| {diff:.2e}")
+
+    # --- the network alone ---------------------------------------------------------------
+    t_np = _time(lambda: net.predict_one(x, opp[0]), n)
+
+    def torch_once():
+        with torch.no_grad():
+            return model(xt, tipt)
+
+    t_torch = _time(torch_once, n)
+    t_onnx = None
+    try:
+        import onnxruntime as ort
+
+        from trainers.defence_export import export_onnx
+
+        with tempfile.TemporaryDirectory() as tmp:
+            path = export_onnx(model, tmp)
+            opts = ort.SessionOptions()
+            opts.intra_op_num_threads = 1
+            sess = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
+            feeds = {"features": x[None].astype(np.float32), "tip": opp[None, 0].astype(np.float32)}
+            t_onnx = _time(lambda: sess.run(["pose"], feeds), n)
+    except ImportError:
+        pass
+    print("network only (µs/frame):")
+    print(f"  numpy        {t_np:8.1f}")
+    print(f"  torch        {t_torch:8.1f}   numpy is {t_torch / t_np:.2f}x faster" if t_np < t_torch else f"  torch        {t_torch:8.1f}   numpy is {t_np / t_torch:.2f}x slower")
+    if t_onnx is not None:
+        print(f"  onnxruntime  {t_onnx:8.1f}   ratio numpy/onnx {t_np / t_onnx:.2f}")
+
+    # --- a whole synthesis step ----------------------------------------------------------
+    synth = DefenceSynthesizer(net, pose)
+    for _ in range(30):
+        synth.step(opp)
+    t_step = _time(lambda: synth.step(opp), n)
+    t_step_q = _time(lambda: synth.step(opp).joint_rot, n)
+
+    class TorchNet:  # the same step with torch as the network
+        n_joints = net.n_joints
+
+        def predict_one(self, xx, tip):
+            with torch.no_grad():
+                return model(torch.as_tensor(xx[None], dtype=torch.float32), torch.as_tensor(tip[None], dtype=torch.float32)).numpy()[0]
+
+    synth_t = DefenceSynthesizer(net, pose)
+    synth_t.network = TorchNet()
+    t_step_torch = _time(lambda: synth_t.step(opp), n)
+    print("synthesis step: features + network + decoding (µs/frame):")
+    print(f"  numpy runtime              {t_step:8.1f}   (target <= 200)")
+    print(f"  numpy runtime + quaternions {t_step_q:7.1f}")
+    print(f"  same step, torch network   {t_step_torch:8.1f}   ratio torch/numpy {t_step_torch / t_step:.2f}")
+
+
+if __name__ == "__main__":
+    main()
