@@ -1,0 +1,72 @@
+"""The sampler in its own process, through the Qt-free RecordModel: loss mid-take, commands, death."""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+
+import pytest
+
+from collector.sampler import RecordModel, SamplerError
+from collector.session import SessionConfig, Subject
+from touche.data import Dataset, FrameFlag, SegmentFlag
+
+
+def _wait(model, cond, timeout=60.0):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        model.poll()
+        if cond():
+            return True
+        time.sleep(0.02)
+    raise AssertionError(f"timed out; state {model.status}")
+
+
+def test_device_lost_mid_take_is_flagged_and_the_session_finishes(tmp_path):
+    out = tmp_path / "lost.h5"
+    # the first take of seed 0 with classes (3, 6) is pressed around 2.1-2.5 s of stream time
+    model = RecordModel(source="simulated", options={"disconnect_at": 2.3, "lost_for_s": 1.0},
+                        config=SessionConfig(reps=1, classes=(3, 6), countdown_s=1.0), out_path=out, speed=3.0,
+                        priority="normal")
+    states = set()
+    model.subscribe(lambda m, changed: states.add(m.status.state))
+    model.start()
+    try:
+        _wait(model, lambda: model.status.state == "finished")
+    finally:
+        model.close()
+    assert "lost" in states
+    assert model.status.takes_done == 2 and model.status.lost > 0
+    with Dataset.open(out) as ds:
+        ds.check()
+        (s,) = list(ds.streams())
+    flags = s.segments["flags"]
+    assert flags[0] & SegmentFlag.DEVICE_LOST
+    assert (s.frame_flags & FrameFlag.DEVICE_LOST).sum() >= 80
+    assert s.segments["prompted"][1] == s.segments["prompted"][0]  # the lost class is asked again
+
+
+def test_commands_reach_the_sampler_and_a_killed_sampler_is_reported(tmp_path):
+    out = tmp_path / "k.h5"
+    model = RecordModel(config=SessionConfig(reps=3, countdown_s=0.3), subject=Subject("s02"), out_path=out,
+                        speed=2.0, priority="normal")
+    with pytest.raises(SamplerError, match="choose the file"):
+        RecordModel().start()
+    model.start()
+    try:
+        _wait(model, lambda: model.status.takes_done >= 1)
+        model.redo()
+        _wait(model, lambda: any(k["flags"] & SegmentFlag.REDO for k in model.takes))
+        assert model.status.takes_done == 0 or model.takes[0]["flags"] & SegmentFlag.REDO
+        model.pause()
+        _wait(model, lambda: model.status.state == "paused")
+        model.resume()
+        _wait(model, lambda: model.status.state != "paused")
+        os.kill(model._proc.pid, signal.SIGKILL)
+        _wait(model, lambda: model.status.state == "error", timeout=20)
+        assert "touche recover" in model.status.error and str(out) in model.status.error
+    finally:
+        model.close()
+    with pytest.raises(SamplerError, match="already exists"):
+        model.start()
