@@ -89,9 +89,9 @@ def main() -> int:
     args = ap.parse_args()
     if not args.three_d:
         os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
-    from PySide6 import QtWidgets
+    from touche.ui.application import application
 
-    app = QtWidgets.QApplication.instance() or QtWidgets.QApplication([])
+    app = application([])
     import pyqtgraph as pg
 
     from labeler.ui.window import LabelerWindow

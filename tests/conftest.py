@@ -15,3 +15,13 @@ def shared_data() -> Path:
     if not SHARED_DATA.is_dir():
         pytest.skip(f"third-party test data not found at {SHARED_DATA}")
     return SHARED_DATA
+
+
+def pytest_configure(config) -> None:
+    # Every GL view of the process shares one set of OpenGL resources, as in the app (see
+    # touche.ui.scene.share_gl_contexts); must happen before the QApplication exists.
+    try:
+        from touche.ui.scene import share_gl_contexts
+    except ImportError:  # Qt not installed: the Qt tests skip themselves
+        return
+    share_gl_contexts()

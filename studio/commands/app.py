@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import sys
-
 
 def register(sub) -> None:
     p = sub.add_parser("app", help="open the Touché Studio window", description=__doc__)
@@ -19,11 +17,12 @@ def run(args) -> int:
 
     if args.file:
         Dataset.open(args.file).close()  # a bad file fails here, in one line
-    from PySide6 import QtCore, QtWidgets
+    from PySide6 import QtCore
 
     from studio.app import StudioWindow
+    from touche.ui.application import application
 
-    app = QtWidgets.QApplication.instance() or QtWidgets.QApplication(sys.argv[:1])
+    app = application()
     window = StudioWindow(args.file, with_3d=not args.no_3d, page=args.page)
     window.show()
     if args.screenshot:

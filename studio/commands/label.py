@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import sys
-
 
 def register(sub) -> None:
     p = sub.add_parser("label", help="inspect, correct and quality-check a dataset in the Labeler window",
@@ -18,11 +16,10 @@ def run(args) -> int:
 
     if args.file:
         Dataset.open(args.file).close()  # a bad file fails here, in one line, before any window
-    from PySide6 import QtWidgets
-
     from labeler.ui.window import LabelerWindow
+    from touche.ui.application import application
 
-    app = QtWidgets.QApplication.instance() or QtWidgets.QApplication(sys.argv[:1])
+    app = application()
     window = LabelerWindow(args.file, with_3d=not args.no_3d)
     window.show()
     return int(app.exec())

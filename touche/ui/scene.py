@@ -23,6 +23,19 @@ JOINT_COLOR = (0.40, 0.90, 0.60, 1.0)
 AXIS_LEN = 0.12
 
 
+def share_gl_contexts() -> None:
+    """Let every GL view of the process share OpenGL resources; call before the QApplication.
+
+    pyqtgraph caches each GL item's compiled shader program on the item's class, so a second
+    view (another page, another window) would otherwise use a program that belongs to the
+    first view's context ("invalid value" from glUseProgram).
+    """
+    from PySide6 import QtCore
+
+    if QtCore.QCoreApplication.instance() is None:
+        QtCore.QCoreApplication.setAttribute(QtCore.Qt.ApplicationAttribute.AA_ShareOpenGLContexts)
+
+
 def to_view(p: np.ndarray) -> np.ndarray:
     """Y-up project coordinates (..., 3) -> pyqtgraph's Z-up coordinates."""
     p = np.asarray(p, dtype=np.float64)
