@@ -217,7 +217,7 @@ def _check_values(g: h5py.Group, kind: str) -> str | None:
         if problem:
             return f"{g.name}: {problem}"
         if n <= 4 * CHECK_CHUNK_ROWS:
-            label, progress = labels_from_segments(n, seg)
+            label, _ = labels_from_segments(n, seg)
             if not np.array_equal(label, g["label"][()]):
                 return f"{g.name}/label does not follow the segment table"
             edited = bool(_decode_attr(g.attrs.get(PROGRESS_EDITED_ATTR, False)))
