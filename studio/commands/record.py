@@ -94,6 +94,9 @@ def run(args) -> int:
     from collector.session import Session, SessionConfig, Subject
 
     realtime, factor = _speed(args.speed)
+    if (not realtime or factor != 1.0) and args.source not in ("simulated", "replay"):
+        raise ToucheError(f"--speed {args.speed} needs a source that can go faster than live (simulated, replay), "
+                          f"not {args.source}")
     config = SessionConfig(
         reps=args.reps, seed=args.seed, countdown_s=args.countdown, rest_every=args.rest_every, rest_s=args.rest,
         min_press_s=args.min_press, max_press_s=args.max_press, blade_m=args.blade,

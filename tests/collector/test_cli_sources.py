@@ -32,6 +32,7 @@ def test_record_errors_are_one_line(tmp_path, capsys):
         (["record", "--speed", "fast", "--out", str(tmp_path / "d.h5")], "--speed"),
         (["record", "--height", "3.1", "--out", str(tmp_path / "e.h5")], "height"),
         (["record", "--source", "hid", "--out", str(tmp_path / "f.h5")], "--hid-button"),
+        (["record", "--source", "udp", "--speed", "max", "--out", str(tmp_path / "g.h5")], "faster than live"),
     ]
     for argv, needle in cases:
         assert cli(argv) == 2, argv
