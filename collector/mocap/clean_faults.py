@@ -173,7 +173,15 @@ def _fits(frame: np.ndarray, cluster: list[int], ref: np.ndarray, tolerance: flo
     return not bool(np.nan_to_num(np.abs(d - ref) > tolerance, nan=False).any())
 
 
-def find_swaps(P: np.ndarray, clusters: list[list[int]], tolerance: float, min_frames: int = 1) -> list[dict]:
+def _fits_swapped(P, t, i, j, clusters, refs, owner, tolerance) -> bool:
+    frame = P[t].copy()
+    frame[[i, j]] = P[t, [j, i]]
+    return all(_fits(frame, clusters[ci], refs[ci], tolerance) for ci in {owner[i], owner[j]})
+
+
+def find_swaps(
+    P: np.ndarray, clusters: list[list[int]], tolerance: float, min_frames: int = 1, max_bridge: int = 10
+) -> list[dict]:
     """Label swaps: runs of frames where exchanging two markers restores their clusters' shape.
 
     Only clusters of three or more markers can be judged. In a frame where some rigid distance
@@ -232,9 +240,21 @@ def find_swaps(P: np.ndarray, clusters: list[list[int]], tolerance: float, min_f
                 if _fits(frame, clusters[ci], refs[ci], tolerance) and _fits(frame, clusters[cj], refs[cj], tolerance):
                     a, b = sorted((i, j))
                     swapped_at.setdefault((a, b), []).append(t)
+    owner = {m: ci for ci, c in enumerate(clusters) for m in c}
     out = []
     for (i, j), fr in swapped_at.items():
-        f = np.array(sorted(set(fr)))
+        f = sorted(set(fr))
+        # bridge short stretches where the swap could not be judged (say the one marker that
+        # tells the pair apart was hidden) but fits as well swapped as not
+        bridged = [f[0]]
+        for t in f[1:]:
+            gap = range(bridged[-1] + 1, t)
+            if 0 < len(gap) <= max_bridge and all(
+                _fits_swapped(P, u, i, j, clusters, refs, owner, tolerance) for u in gap
+            ):
+                bridged.extend(gap)
+            bridged.append(t)
+        f = np.array(bridged)
         breaks = np.flatnonzero(np.diff(f) > 1)
         starts = np.concatenate([[0], breaks + 1])
         stops = np.concatenate([breaks + 1, [len(f)]])

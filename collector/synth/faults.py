@@ -4,7 +4,8 @@ Applied to true marker trajectories (T, M, 3) in metres: occlusion gaps of varie
 (more on the hands and both blades, which the other arm and the opponent hide), label swaps
 (the two markers of a segment's pair, or the two hands' markers on the shared grip), spikes
 (one or two frames thrown off by a ghost reflection), then measurement noise on everything.
-Spikes and swaps are placed where the markers involved are seen, a few frames around, so a
+Spikes and swaps are placed where the markers involved (for a swap, every marker of the
+segments involved) are seen, a few frames around, and never on top of each other, so a
 cleaner can in principle find every one of them.
 """
 
@@ -102,9 +103,11 @@ def inject(
             if n >= T - 20:
                 break
             s = int(rng.integers(10, T - n - 10))
-            if _seen(valid, [i, j], s - 8, s + n + 8) and not busy[s - 8 : s + n + 8][:, [i, j]].any():
+            # the segments involved must be seen (a hidden segment hides the swap) and untouched
+            mates = [k for k, m in enumerate(markers) if m.frame in (markers[i].frame, markers[j].frame)]
+            if _seen(valid, mates, s - 8, s + n + 8) and not busy[s - 8 : s + n + 8][:, mates].any():
                 out[s : s + n, [i, j]] = out[s : s + n, [j, i]]
-                busy[s - 8 : s + n + 8, [i, j]] = True
+                busy[s - 8 : s + n + 8, mates] = True
                 swaps.append([markers[i].label, markers[j].label, s, s + n])
                 break
     spikes: list[list] = []
