@@ -199,10 +199,16 @@ class RecordPage(QtWidgets.QWidget):
         self.blade.setSingleStep(0.05)
         self.blade.setSuffix(" m")
         self.out_path = QtWidgets.QLineEdit()
+        browse = QtWidgets.QToolButton()
+        browse.setText("…")
+        browse.clicked.connect(self.choose_file)
+        file_row = QtWidgets.QHBoxLayout()
+        file_row.addWidget(self.out_path)
+        file_row.addWidget(browse)
         f.addRow("takes per class", self.reps)
         f.addRow("seed", self.seed)
         f.addRow("blade", self.blade)
-        f.addRow("file", self.out_path)
+        f.addRow("file", file_row)
         v.addWidget(ses)
         buttons = QtWidgets.QGridLayout()
         self.start_button = QtWidgets.QPushButton("Start (Ctrl+Return)")
@@ -254,6 +260,12 @@ class RecordPage(QtWidgets.QWidget):
         reason = item.data(QtCore.Qt.ItemDataRole.UserRole + 1) if item is not None else ""
         self.source_reason.setText(reason or "")
         self.source_reason.setVisible(bool(reason))
+
+    def choose_file(self) -> None:
+        path, _ = QtWidgets.QFileDialog.getSaveFileName(self, "Record into", self.out_path.text(),
+                                                        "Gestures files (*.h5)")
+        if path:
+            self.out_path.setText(path if path.endswith(".h5") else path + ".h5")
 
     def refresh_usb(self) -> None:
         self.usb.setText(self.model.usb_report())

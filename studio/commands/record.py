@@ -39,6 +39,8 @@ def register(sub) -> None:
     p.add_argument("--hid-button", default=None, metavar="VID:PID[:BYTE.BIT]",
                    help="use a HID button box / pedal as the gesture button (e.g. 05f3:00ff:0.0)")
     p.add_argument("--video", default=None, metavar="CAMERA", help="also record the room camera (opencv index) beside the file")
+    p.add_argument("--priority", choices=("normal", "high", "realtime"), default="normal",
+                   help="ask the OS to favour the sampler: high (nice -10) or realtime (SCHED_FIFO); default normal")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=run)
 
@@ -104,6 +106,12 @@ def run(args) -> int:
     subject = Subject(name=args.subject, height_m=args.height, handedness=args.handedness, notes=args.notes)
     session = Session(config=config, subject=subject)
     device = build_device(args)
+    if realtime and args.priority != "normal":
+        from collector.sampler import raise_priority
+
+        got = raise_priority(args.priority)
+        if got != args.priority and not args.quiet:
+            print(f"sampler priority: asked {args.priority}, got {got}", flush=True)
     clock = ScaledClock(factor) if factor != 1.0 else time.monotonic
     stopping = {"now": False}
 
