@@ -6,9 +6,12 @@ import itertools
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from collector.session import Session, SessionConfig, SessionError, Subject, balanced_order
-from touche.data import SegmentFlag
+from touche.data import SegmentFlag, make_segments
+from touche.data.gestures import check_segments
 
 
 def test_balanced_order_is_seeded_and_balanced():
@@ -138,3 +141,41 @@ def test_config_is_validated():
         SessionConfig(min_press_s=2.0, max_press_s=1.0)
     with pytest.raises(SessionError):
         SessionConfig(classes=(0, 1))
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    presses=st.lists(st.tuples(st.integers(1, 40), st.integers(1, 400)), min_size=0, max_size=40),
+    losses=st.lists(st.tuples(st.integers(0, 3000), st.integers(1, 60)), max_size=3),
+    seed=st.integers(0, 5),
+)
+def test_any_button_sequence_gives_a_valid_balanced_segment_table(presses, losses, seed):
+    """Random gaps and press lengths, random device losses: the takes always make a valid table."""
+    cfg = SessionConfig(reps=2, classes=(1, 4, 7), seed=seed, countdown_s=0.2, gap_s=0.1, rest_every=4, rest_s=0.3)
+    s = Session(config=cfg)
+    n = 3200
+    button = np.zeros(n, bool)
+    i = 0
+    for gap, length in presses:
+        i += gap
+        button[i : i + length] = True
+        i += length
+    ok = np.ones(n, bool)
+    for a, k in losses:
+        ok[a : a + k] = False
+    events = s.start(0.0)
+    for f in range(n):
+        events += s.step(f, f / 90.0, bool(button[f]), bool(ok[f]))
+    events += s.stop(n)
+    takes = [e.take for e in events if e.kind == "take"]
+    seg = make_segments([(k.start, k.stop, k.label, k.prompted, k.flags) for k in takes])
+    assert check_segments(seg, n) is None
+    for k in takes:
+        assert button[k.start] and ok[k.start]
+        assert k.label == k.prompted  # no generator: the prompted class
+        if not k.flags & (SegmentFlag.DEVICE_LOST | SegmentFlag.INCOMPLETE):
+            assert not button[k.stop] or not ok[k.stop] or k.stop == n
+    good = np.bincount([k.label for k in takes if k.good], minlength=9)
+    assert good.max() <= 2
+    if s.good_takes == 6:
+        assert good[[1, 4, 7]].tolist() == [2, 2, 2]
