@@ -84,7 +84,21 @@ def _import(out: Path) -> int:
     for r in failed:
         print(f"  failed: {r.error}")
     ok = len(results) - len(failed)
+    if ok:
+        _copy_splits(out / "ground_truth.h5", out / "mocap.h5")
     print(
         f"{out / 'mocap.h5'}: {ok} clips imported, {len(failed)} failed ({time.perf_counter() - t0:.1f} s); see touche info {out / 'mocap.h5'}"
     )
     return 1 if failed else 0
+
+
+def _copy_splits(src: Path, dst: Path) -> None:
+    """Give the imported file the ground truth's train/test split (same clip names)."""
+    from touche.data import Dataset
+
+    with Dataset.open(src) as gt:
+        splits = gt.splits()
+    with Dataset.edit(dst) as ds:
+        names = set(ds.names())
+        for split, members in splits.items():
+            ds.set_split(split, [m for m in members if m in names])
