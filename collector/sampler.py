@@ -193,6 +193,7 @@ def sampler_main(spec: dict[str, Any], ring_path: str) -> int:
     factor = float(spec.get("speed", 1.0))
     clock = ScaledClock(factor) if factor != 1.0 else time.monotonic
     recorder_ref: dict[str, Any] = {}
+    parent = os.getppid()
 
     def on_block(i0: int, cols: dict) -> None:
         ring.write_block(i0, cols)
@@ -208,6 +209,8 @@ def sampler_main(spec: dict[str, Any], ring_path: str) -> int:
         )
         seen["cmd"], new = ring.take_commands(seen["cmd"])
         commands.extend(new)
+        if i0 % 90 < len(cols["t"]) and os.getppid() != parent:  # the GUI died: end the session cleanly
+            commands.append("stop")
 
     def on_event(ev) -> None:
         if ev.kind in ("take", "flags") and ev.take is not None:
@@ -248,6 +251,9 @@ def sampler_main(spec: dict[str, Any], ring_path: str) -> int:
         return 2
     finally:
         ring.close()
+        if os.getppid() != parent:  # nobody will clean up after us
+            for p in (Path(ring_path), Path(ring_path).with_suffix(".json"), Path(ring_path).with_suffix(".err")):
+                p.unlink(missing_ok=True)
 
 
 # --- the model the Record page views -----------------------------------------------------------

@@ -70,3 +70,47 @@ def test_commands_reach_the_sampler_and_a_killed_sampler_is_reported(tmp_path):
         model.close()
     with pytest.raises(SamplerError, match="already exists"):
         model.start()
+
+
+def test_a_sampler_whose_gui_died_finishes_the_file_and_exits(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    out = tmp_path / "orphan.h5"
+    code = (
+        "import sys, time\n"
+        "from collector.sampler import RecordModel\n"
+        "from collector.session import SessionConfig\n"
+        f"m = RecordModel(config=SessionConfig(reps=20), out_path={str(out)!r}, priority='normal')\n"
+        "m.start()\n"
+        "print(m._proc.pid, m._ring.path, flush=True)\n"
+        "time.sleep(60)\n"
+    )
+    root = Path(__file__).resolve().parents[2]
+    gui = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True, cwd=root,
+                           env=dict(os.environ, PYTHONPATH=str(root)))
+    try:
+        pid, ring = gui.stdout.readline().split()
+        sampler_pid = int(pid)
+        time.sleep(2.0)
+        gui.kill()
+        gui.wait(timeout=10)
+        end = time.monotonic() + 20
+        while time.monotonic() < end:
+            try:
+                os.kill(sampler_pid, 0)
+            except ProcessLookupError:
+                break
+            time.sleep(0.1)
+        else:
+            os.kill(sampler_pid, signal.SIGKILL)
+            raise AssertionError("the orphaned sampler kept running")
+    finally:
+        if gui.poll() is None:
+            gui.kill()
+        gui.stdout.close()
+    with Dataset.open(out) as ds:
+        ds.check()
+        assert ds.attrs["recording"] == "complete"
+    assert not Path(ring).exists()  # the shared ring is not left behind
