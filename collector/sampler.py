@@ -22,11 +22,13 @@ import gc
 import json
 import os
 import queue
+import signal
 import subprocess
 import sys
 import tempfile
 import threading
 import time
+import weakref
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -194,6 +196,7 @@ def sampler_main(spec: dict[str, Any], ring_path: str) -> int:
     clock = ScaledClock(factor) if factor != 1.0 else time.monotonic
     recorder_ref: dict[str, Any] = {}
     parent = os.getppid()
+    signal.signal(signal.SIGTERM, lambda *_: commands.append("stop"))  # terminate = finish the file
 
     def on_block(i0: int, cols: dict) -> None:
         ring.write_block(i0, cols)
@@ -388,21 +391,14 @@ class RecordModel:
                 [sys.executable, "-m", "collector.sampler", str(spec_path), str(ring_path)],
                 stdout=subprocess.PIPE, stderr=err, text=True, env=env,
             )
+        self._finalizer = weakref.finalize(self, _cleanup, self._proc, ring_path)
         self.takes = []
         self._last_count = 0
         self.status = RecordStatus(state="starting", takes_total=len(self.config.classes) * self.config.reps,
                                    path=str(self.out_path))
-        self._reader = threading.Thread(target=self._read_events, args=(self._proc.stdout,), daemon=True)
+        self._reader = threading.Thread(target=_read_events, args=(self._proc.stdout, self._events), daemon=True)
         self._reader.start()
         self._notify({"state", "status"})
-
-    def _read_events(self, stream) -> None:
-        for line in stream:
-            try:
-                self._events.put(json.loads(line))
-            except json.JSONDecodeError:
-                continue
-        stream.close()
 
     def command(self, name: str) -> None:
         if self._ring is not None and self.running:
@@ -515,11 +511,9 @@ class RecordModel:
 
     def close_ring(self) -> None:
         if self._ring is not None:
-            path = self._ring.path
             self._ring.close()
             self._ring = None
-            for p in (path, path.with_suffix(".json"), path.with_suffix(".err")):
-                p.unlink(missing_ok=True)
+            self._finalizer()
 
     def close(self) -> None:
         """Stop the sampler if it runs and release the shared ring."""
@@ -529,6 +523,28 @@ class RecordModel:
             self._reader.join(timeout=2)
         self.poll()
         self.close_ring()
+
+
+def _read_events(stream, events: queue.Queue) -> None:
+    """The sampler's JSON lines into a queue (a function: the thread must not keep the model alive)."""
+    for line in stream:
+        try:
+            events.put(json.loads(line))
+        except json.JSONDecodeError:
+            continue
+    stream.close()
+
+
+def _cleanup(proc: subprocess.Popen, ring_path: Path) -> None:
+    """When a model is dropped without ``close()``: let the sampler finish its file, remove the ring."""
+    if proc.poll() is None:
+        proc.terminate()  # the sampler ends the session cleanly on SIGTERM
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+    for p in (ring_path, ring_path.with_suffix(".json"), ring_path.with_suffix(".err")):
+        p.unlink(missing_ok=True)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -114,3 +114,19 @@ def test_a_sampler_whose_gui_died_finishes_the_file_and_exits(tmp_path):
         ds.check()
         assert ds.attrs["recording"] == "complete"
     assert not Path(ring).exists()  # the shared ring is not left behind
+
+
+def test_a_model_dropped_without_close_lets_the_sampler_finish_its_file(tmp_path):
+    import gc
+
+    out = tmp_path / "dropped.h5"
+    model = RecordModel(config=SessionConfig(reps=20), out_path=out, priority="normal")
+    model.start()
+    _wait(model, lambda: model.status.frames > 30)
+    proc, ring = model._proc, model._ring.path
+    del model
+    gc.collect()
+    assert proc.poll() is not None  # the finaliser waited for it
+    assert not ring.exists()
+    with Dataset.open(out) as ds:
+        assert ds.attrs["recording"] == "complete"
