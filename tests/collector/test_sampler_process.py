@@ -122,7 +122,7 @@ def test_a_model_dropped_without_close_lets_the_sampler_finish_its_file(tmp_path
     out = tmp_path / "dropped.h5"
     model = RecordModel(config=SessionConfig(reps=20), out_path=out, priority="normal")
     model.start()
-    _wait(model, lambda: model.status.frames > 30)
+    _wait(model, lambda m=model: m.status.frames > 30)
     proc, ring = model._proc, model._ring.path
     del model
     gc.collect()
