@@ -353,6 +353,8 @@ def record_to_file(
     subj = session.subject
     meta = {"notes": subj.notes, "blade_m": session.config.blade_m, "session_seed": session.config.seed,
             "reps": session.config.reps}
+    if subj.arm_length_m:
+        meta["arm_length_m"] = float(subj.arm_length_m)
     meta.update(attrs or {})
     device.open()
     try:

@@ -362,6 +362,8 @@ class RecordModel:
             opts.setdefault("handedness", self.subject.handedness)
             opts.setdefault("seed", self.config.seed)
             opts.setdefault("blade_m", self.config.blade_m)
+            if self.subject.arm_length_m:
+                opts.setdefault("arm_length_m", self.subject.arm_length_m)
         return {
             "source": self.source, "options": opts, "hid_button": self.hid_button,
             "subject": dataclasses.asdict(self.subject), "config": dataclasses.asdict(self.config),

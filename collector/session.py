@@ -54,6 +54,8 @@ class Subject:
             raise SessionError(f"subject height {self.height_m} m is outside 1.0..2.4 m")
         if self.handedness not in HANDEDNESS:
             raise SessionError(f"handedness must be 'right' or 'left', not {self.handedness!r}")
+        if self.arm_length_m is not None and not 0.4 <= float(self.arm_length_m) <= 1.2:
+            raise SessionError(f"arm length {self.arm_length_m} m is outside 0.4..1.2 m")
 
 
 @dataclass(frozen=True)

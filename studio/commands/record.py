@@ -19,6 +19,7 @@ def register(sub) -> None:
     p.add_argument("--subject", default="s01", help="subject id (default s01)")
     p.add_argument("--height", type=float, default=1.75, help="subject height in metres (default 1.75)")
     p.add_argument("--handedness", choices=("right", "left"), default="right")
+    p.add_argument("--arm-length", type=float, default=None, help="arm length in metres (default 0.44 × height)")
     p.add_argument("--notes", default="", help="free notes stored with the stream")
     p.add_argument("--reps", type=int, default=5, help="good takes per class (default 5)")
     p.add_argument("--seed", type=int, default=0, help="seed of the prompt order (and of the virtual player)")
@@ -66,7 +67,7 @@ def build_device(args):
     source = args.source
     if source == "simulated":
         dev = open_device("simulated", height_m=args.height, handedness=args.handedness, seed=args.seed,
-                          blade_m=args.blade)
+                          blade_m=args.blade, arm_length_m=args.arm_length)
     elif source == "replay":
         if not args.replay_file:
             raise ToucheError("--source replay needs --replay-file FILE")
@@ -103,7 +104,8 @@ def run(args) -> int:
         reps=args.reps, seed=args.seed, countdown_s=args.countdown, rest_every=args.rest_every, rest_s=args.rest,
         min_press_s=args.min_press, max_press_s=args.max_press, blade_m=args.blade,
     )
-    subject = Subject(name=args.subject, height_m=args.height, handedness=args.handedness, notes=args.notes)
+    subject = Subject(name=args.subject, height_m=args.height, handedness=args.handedness, notes=args.notes,
+                      arm_length_m=args.arm_length)
     session = Session(config=config, subject=subject)
     device = build_device(args)
     if realtime and args.priority != "normal":

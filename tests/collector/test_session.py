@@ -128,7 +128,8 @@ def test_rest_breaks():
     assert prompt_frames[2] >= 100 + 2.0 * 90 - 1  # the third prompt waits for the break
 
 
-@pytest.mark.parametrize("bad", [dict(name=""), dict(name="a b"), dict(height_m=3.0), dict(handedness="both")])
+@pytest.mark.parametrize("bad", [dict(name=""), dict(name="a b"), dict(height_m=3.0), dict(handedness="both"),
+                                 dict(arm_length_m=2.0)])
 def test_subject_is_validated(bad):
     with pytest.raises(SessionError):
         Subject(**{"name": "s01", **bad})

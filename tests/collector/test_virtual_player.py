@@ -83,3 +83,15 @@ def test_quaternions_are_continuous(stream):
     for pose in (stream.head, stream.left, stream.right):
         q = pose[:, 3:].astype(np.float64)
         assert np.all(np.einsum("ij,ij->i", q[1:], q[:-1]) > 0.9)
+
+
+def test_height_and_arm_length_scale_the_motion():
+    def reach(**kw):
+        s = generate_stream("vp", subject="vp", handedness="right", reps=1, seed=2, **kw)
+        return np.ptp(s.right[:, :3], axis=0).max(), np.median(s.head[:, 1])
+
+    short_reach, short_eye = reach(height_m=1.55)
+    tall_reach, tall_eye = reach(height_m=1.95)
+    long_arms, _ = reach(height_m=1.55, arm_length_m=0.9)
+    assert tall_eye - short_eye > 0.3
+    assert tall_reach > short_reach and long_arms > 1.15 * short_reach
