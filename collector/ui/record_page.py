@@ -11,6 +11,7 @@ a 30 Hz timer.
 from __future__ import annotations
 
 import math
+import time
 from pathlib import Path
 
 import numpy as np
@@ -38,6 +39,11 @@ STATE_TEXT = {
     "finished": "Session complete: saved",
     "error": "Error",
 }
+
+
+def default_out_path(subject: str) -> str:
+    """A fresh file name to suggest: ``~/touche-recordings/SUBJECT_YYYYmmdd_HHMMSS.h5``."""
+    return str(Path.home() / "touche-recordings" / f"{subject}_{time.strftime('%Y%m%d_%H%M%S')}.h5")
 
 
 class PromptWidget(QtWidgets.QWidget):
@@ -252,7 +258,7 @@ class RecordPage(QtWidgets.QWidget):
         self.reps.setValue(c.reps)
         self.seed.setValue(c.seed)
         self.blade.setValue(c.blade_m)
-        self.out_path.setText(str(m.out_path or ""))
+        self.out_path.setText(str(m.out_path) if m.out_path else default_out_path(s.name))
         self.hid_button.setText(m.hid_button or "")
 
     def _source_changed(self) -> None:
