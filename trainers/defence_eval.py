@@ -44,6 +44,7 @@ CONTACT_M = 0.05
 FLOOR_TOLERANCE_M = 0.10
 BONE_TOLERANCE = 0.10  # mean relative bone-length error
 AT_CONTACT_FRAMES = 3  # ±0.1 s around a strike's scheduled contact
+ATTACK_SPEED = 1.0  # m/s of the attacker's tip: faster is part of an attack
 
 
 def held_out_clips(net: DefenceNetwork, mocap: str | Path) -> tuple[list[MocapClip], str]:
@@ -65,20 +66,54 @@ def blade_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return closest_points_segments(a[:, 0], a[:, 1], b[:, 0], b[:, 1])[2]
 
 
-def contact_windows(clip: MocapClip, frames: int = AT_CONTACT_FRAMES) -> list[tuple[int, int]]:
-    """±``frames`` around each strike's scheduled contact (empty when the clip has no strikes)."""
-    strikes = clip.attrs.get("strikes")
-    if not isinstance(strikes, list):
+def detect_attacks(opponent_sword: np.ndarray, fps: float, speed: float = ATTACK_SPEED, gap: int = 10, min_len: int = 6) -> list[tuple[int, int]]:
+    """[start, stop) frames of the attacks in a clip, found from the attacker's tip speed.
+
+    An attack is a run of frames where the tip moves faster than ``speed`` (m/s), runs closer
+    than ``gap`` frames being one attack (wind-up, strike, recoil), at least ``min_len`` long.
+    """
+    tip = np.asarray(opponent_sword, np.float64)[:, 0]
+    if len(tip) < 2:
         return []
-    return [(max(int(s["contact"]) - frames, 0), min(int(s["contact"]) + frames + 1, clip.n_frames)) for s in strikes if "contact" in s]
+    v = np.linalg.norm(np.diff(tip, axis=0), axis=1) * fps
+    active = np.concatenate([v > speed, [False]])
+    idx = np.flatnonzero(active)
+    if not len(idx):
+        return []
+    runs, start, last = [], idx[0], idx[0]
+    for i in idx[1:]:
+        if i - last > gap:
+            runs.append((start, last + 1))
+            start = i
+        last = i
+    runs.append((start, last + 1))
+    return [(int(a), int(b)) for a, b in runs if b - a >= min_len]
 
 
-def attack_windows(clip: MocapClip) -> list[tuple[int, int]]:
-    """[start, stop) frames of each attack of a defence clip (its ``strikes``, else the whole clip)."""
+def attack_windows(clip: MocapClip) -> tuple[list[tuple[int, int]], str]:
+    """[start, stop) frames of each attack of a defence clip, and where they came from.
+
+    The clip's ``strikes`` (start to end frame) when it has them (the synthetic fighter's
+    ground truth), else :func:`detect_attacks` (imported or real takes).
+    """
     strikes = clip.attrs.get("strikes")
     if isinstance(strikes, list) and strikes:
-        return [(int(s["start"]), min(int(s["end"]) + 1, clip.n_frames)) for s in strikes]
-    return [(0, clip.n_frames)]
+        return [(int(s["start"]), min(int(s["end"]) + 1, clip.n_frames)) for s in strikes], "strikes"
+    found = detect_attacks(clip.opponent_sword, clip.fps)
+    return (found, "detected") if found else ([(0, clip.n_frames)], "clip")
+
+
+def contact_frames(clip: MocapClip, windows: list[tuple[int, int]], d_gt: np.ndarray) -> list[int | None]:
+    """The frame of each attack where the clip's own blades meet (its ``strikes``' contact frame,
+    else the closest approach of the clip's blades within 5 cm), None when they do not meet."""
+    strikes = clip.attrs.get("strikes")
+    if isinstance(strikes, list) and strikes and all("contact" in s for s in strikes):
+        return [int(s["contact"]) for s in strikes]
+    out: list[int | None] = []
+    for a, b in windows:
+        k = a + int(np.argmin(d_gt[a:b]))
+        out.append(k if d_gt[k] <= CONTACT_M else None)
+    return out
 
 
 def evaluate_clip(net: DefenceNetwork, skeleton: Skeleton, clip: MocapClip) -> dict[str, Any]:
@@ -91,9 +126,11 @@ def evaluate_clip(net: DefenceNetwork, skeleton: Skeleton, clip: MocapClip) -> d
     d_pred = blade_distance(r["sword"], clip.opponent_sword.astype(np.float64))
     d_gt = blade_distance(gt_sword, clip.opponent_sword.astype(np.float64))
     d_static = blade_distance(np.repeat(gt_sword[:1], clip.n_frames, axis=0), clip.opponent_sword.astype(np.float64))
-    wins = attack_windows(clip)
-    at = contact_windows(clip)
+    wins, source = attack_windows(clip)
+    k = AT_CONTACT_FRAMES
+    at = [(max(c - k, 0), min(c + k + 1, clip.n_frames)) for c in contact_frames(clip, wins, d_gt) if c is not None]
     return {
+        "attacks_from": source,
         "at_contact": [bool(d_pred[a:b].min() <= CONTACT_M) for a, b in at],
         "at_contact_gt": [bool(d_gt[a:b].min() <= CONTACT_M) for a, b in at],
         "at_contact_static": [bool(d_static[a:b].min() <= CONTACT_M) for a, b in at],
@@ -183,6 +220,7 @@ def evaluate_run(run_dir: str | Path, mocap: str | Path, out: str | Path | None 
         "blade_contact_rate_at_contact_ground_truth": _rate([x for r in results for x in r["at_contact_gt"]]),
         "at_contact_frames": AT_CONTACT_FRAMES,
         "n_attacks": len(contact),
+        "attacks_from": sorted({r["attacks_from"] for r in results}),
         "clips": [
             {
                 "name": c.name,
