@@ -7,6 +7,8 @@ the pipeline (``clean.py``) can report frames filled per method and per marker.
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 from scipy.interpolate import make_interp_spline, make_smoothing_spline
 
@@ -66,12 +68,44 @@ def fill_spline(
     x = ctx.astype(np.float64)
     q = np.arange(s, e, dtype=np.float64)
     if kind == "gcv" and len(ctx) >= 5:
-        P[s:e, i] = make_smoothing_spline(x, P[ctx, i])(q)  # one GCV choice for the three axes
+        P[s:e, i] = _gcv_fill(tuple((ctx - s).tolist()), e - s, P[ctx, i])
     else:
         k = int(min(5, len(ctx) - 1))
         k -= 1 - k % 2  # odd degrees keep the not-a-knot interpolation symmetric
         P[s:e, i] = make_interp_spline(x, P[ctx, i], k=k)(q)
     return e - s
+
+
+# smoothing weights tried by the GCV search (x in frames); the spline's penalty is lam * int f''^2
+GCV_LAMBDAS = np.logspace(-4, 5, 28)
+
+
+@lru_cache(maxsize=4096)
+def _smoothers(rel_ctx: tuple[int, ...], length: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Hat matrices H (K, n, n), gap evaluators E (K, L, n) and traces of a context pattern.
+
+    A smoothing spline is linear in the data, so fitting it to the identity gives the matrices
+    once per pattern of context frames; gaps of the same shape (most of them) share them.
+    """
+    x = np.asarray(rel_ctx, dtype=np.float64)
+    n = len(x)
+    q = np.arange(length, dtype=np.float64)
+    eye = np.eye(n)
+    H = np.empty((len(GCV_LAMBDAS), n, n))
+    E = np.empty((len(GCV_LAMBDAS), length, n))
+    for k, lam in enumerate(GCV_LAMBDAS):
+        spl = make_smoothing_spline(x, eye, lam=lam)
+        H[k], E[k] = spl(x), spl(q)
+    return H, E, np.trace(H, axis1=1, axis2=2)
+
+
+def _gcv_fill(rel_ctx: tuple[int, ...], length: int, y: np.ndarray) -> np.ndarray:
+    """(L, 3) the gap from the GCV-best smoothing spline of the context samples y (n, 3)."""
+    H, E, tr = _smoothers(rel_ctx, length)
+    n = len(rel_ctx)
+    rss = np.sum((y[None] - H @ y[None]) ** 2, axis=(1, 2))
+    gcv = n * rss / np.maximum(n - tr, 1e-9) ** 2
+    return E[int(np.argmin(gcv))] @ y
 
 
 # --- linear (the baseline the benchmark compares against) ----------------------------------
