@@ -118,3 +118,26 @@ def test_fifteen_minutes_quickly():
     _, cl = generate_clips(15, 0)
     assert sum(c.duration for c in cl) >= 15 * 60
     assert {c.kind for c in cl} == set(CLIP_KINDS)
+
+
+def test_no_flips_in_rotations(clips):
+    """Global rotations turn smoothly: no joint spins faster than 20 rad/s (no twist flips)."""
+    sk, cl = clips
+    for c in cl:
+        for j in range(sk.n_joints):
+            r = Rotation.from_quat(c.joint_rot[:, j])
+            w = (r[1:] * r[:-1].inv()).magnitude() * c.fps
+            assert w.max() < 20.0, (c.name, sk.joints[j], float(w.max()))
+        dots = np.sum(c.joint_rot[1:] * c.joint_rot[:-1], axis=-1)
+        assert dots.min() > 0  # continuous signs, ready for slerp
+
+
+def test_root_turns_with_the_hips(clips):
+    sk, cl = clips
+    hips = sk.index("hips")
+    for c in cl[:5]:
+        fwd = Rotation.from_quat(c.joint_rot[:, hips]).apply([0.0, 0.0, 1.0])
+        yaw = np.arctan2(fwd[:, 0], fwd[:, 2])
+        root_fwd = Rotation.from_quat(c.joint_rot[:, 0]).apply([0.0, 0.0, 1.0])
+        assert np.allclose(root_fwd[:, 1], 0.0, atol=1e-6)
+        assert np.allclose(np.arctan2(root_fwd[:, 0], root_fwd[:, 2]), yaw, atol=1e-5)
