@@ -103,7 +103,7 @@ def main() -> None:
     t_step_q = _time(lambda: synth.step(opp).joint_rot, n)
 
     class TorchNet:  # the same step with torch as the network
-        n_joints = net.n_joints
+        n_joints, blade_length = net.n_joints, net.blade_length
 
         def predict_one(self, xx, tip):
             with torch.no_grad():

@@ -113,11 +113,12 @@ def input_features_axes(p, axes, sword, sword_hist, opp, opp_hist) -> np.ndarray
     p = np.asarray(p, dtype=np.float64)
     lead = p.shape[:-2]
     pose = np.concatenate([p, np.asarray(axes, dtype=np.float64)], axis=-1).reshape(lead + (-1,))
-    blades = np.concatenate([blade_features(sword), blade_features(opp)], axis=-1)
-    traj = np.concatenate(
-        [blade_features(sword_hist).reshape(lead + (-1,)), blade_features(opp_hist).reshape(lead + (-1,))], axis=-1
-    )
     sword, opp = np.asarray(sword, dtype=np.float64), np.asarray(opp, dtype=np.float64)
+    # all six blades in one call: now (character, opponent), then character t-3, t-6, opponent t-3, t-6
+    every = np.concatenate([sword[..., None, :, :], opp[..., None, :, :], sword_hist, opp_hist], axis=-3)
+    bf = blade_features(every)  # (..., 6, 6)
+    blades = bf[..., 0:2, :].reshape(lead + (12,))
+    traj = bf[..., 2:6, :].reshape(lead + (24,))
     c1, c2, dist = closest_points_segments(sword[..., 0, :], sword[..., 1, :], opp[..., 0, :], opp[..., 1, :])
     closest = np.concatenate([c1, c2, dist[..., None]], axis=-1)
     view = yaw_pitch_towards(centre_of_gravity(p), opp[..., 0, :])
