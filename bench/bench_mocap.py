@@ -36,7 +36,7 @@ from collector.synth.studio import write_studio
 from touche.data import Dataset
 from touche.geometry import closest_points_segments
 
-METHODS = ("spline", "rigid", "pattern")
+METHODS = ("spline", "rigid", "pattern", "two_markers")
 
 
 def main() -> int:
@@ -102,13 +102,13 @@ def main() -> int:
     print(
         "\ngap filling at the capture rate (RMSE over the filled samples, against linear interpolation of the same samples)"
     )
-    print(f"  {'method':<8} {'samples':>8} {'RMSE mm':>9} {'linear mm':>10} {'linear/method':>14}")
+    print(f"  {'method':<11} {'samples':>8} {'RMSE mm':>9} {'linear mm':>10} {'linear/method':>14}")
     for k in METHODS:
         if not sq[k]:
-            print(f"  {k:<8} {0:>8}")
+            print(f"  {k:<11} {0:>8}")
             continue
         r, rl = np.sqrt(np.mean(sq[k])) * 1e3, np.sqrt(np.mean(sq_lin[k])) * 1e3 if sq_lin[k] else float("nan")
-        print(f"  {k:<8} {len(sq[k]):>8,} {r:>9.2f} {rl:>10.2f} {rl / r:>13.1f}x")
+        print(f"  {k:<11} {len(sq[k]):>8,} {r:>9.2f} {rl:>10.2f} {rl / r:>13.1f}x")
     print(
         f"  every cleaned sample against the truth: RMSE {np.sqrt(np.mean(marker_sq)) * 1e3:.2f} mm (noise {info['fault_config']['noise_m'] * 1e3:.1f} mm per axis)"
     )

@@ -15,7 +15,9 @@ Steps, in this order, each optional (``CleanConfig``) and each recorded in the r
 5. ``gaps``: each gap filled by the first method of ``fill`` that accepts it: ``spline``
    (up to ``spline_max_gap`` frames, Nexus's context rule, a GCV smoothing spline), ``rigid`` (Kabsch from >= 3
    markers of the same cluster valid over the gap), ``pattern`` (a donor marker of the same
-   cluster). What no method accepts stays NaN and is reported.
+   cluster, short gaps), ``two_markers`` (only two members left: carried by the smallest
+   rotation of their line, for markers near that line such as a blade's). What no method
+   accepts stays NaN and is reported.
 6. ``filter``: zero-lag Butterworth low-pass (``scipy.signal.sosfiltfilt``) on each run of
    valid samples. ``filter_order`` is the **total** order of the zero-lag filter: it runs
    forwards and backwards at half that order per pass, and ``lowpass_hz`` is corrected so the
@@ -42,11 +44,11 @@ from scipy.signal import butter, sosfiltfilt
 from scipy.spatial.transform import Rotation, Slerp
 
 from collector.mocap.clean_faults import apply_swaps, find_clusters, find_spikes, find_swaps
-from collector.mocap.clean_gaps import choose_donor, fill_pattern, fill_rigid, fill_spline, find_gaps
+from collector.mocap.clean_gaps import choose_donor, fill_pattern, fill_rigid, fill_spline, fill_two_donors, find_gaps
 from collector.mocap.markers import UNIT_SCALE_TO_M, Markers
 from touche import ToucheError
 
-FILL_METHODS = ("spline", "rigid", "pattern")
+FILL_METHODS = ("spline", "rigid", "pattern", "two_markers")
 
 
 class CleaningError(ToucheError):
@@ -83,6 +85,7 @@ class CleanConfig:
     rigid_max_gap: int | None = None
     pattern_max_gap: int = 50  # translation-only: good for short gaps, poor once the segment turns
     donors: dict[str, str] = field(default_factory=dict)  # marker -> donor for pattern fill
+    two_markers_max_offset: float = 0.06  # two-donor fill only for markers this close to the donors' line
     # 6. low-pass filter
     lowpass_hz: float | None = 10.0
     filter_order: int = 4  # total order of the zero-lag filter (2 per pass)
@@ -362,6 +365,9 @@ def clean(markers: Markers, config: CleanConfig | dict | None = None) -> tuple[M
                     elif method == "rigid":
                         c = cluster_of.get(m)
                         n = fill_rigid(P, m, gap, c, cfg.rigid_min_markers, cfg.rigid_max_gap) if c else 0
+                    elif method == "two_markers":
+                        c = cluster_of.get(m)
+                        n = fill_two_donors(P, m, gap, c, cfg.two_markers_max_offset) if c else 0
                     else:
                         cand = [donors[m]] if m in donors else [j for j in cluster_of.get(m, []) if j != m]
                         d = choose_donor(P, m, gap, cand) if cand else None
@@ -453,6 +459,7 @@ def _summary(per, labels, T, rate_in, rate_out, T_out, swaps, dropped) -> dict[s
         "filled_spline": filled["spline"],
         "filled_rigid": filled["rigid"],
         "filled_pattern": filled["pattern"],
+        "filled_two_markers": filled["two_markers"],
         "spikes_found": spikes,
         "spikes_fixed": tot("spikes_fixed"),
         "swaps_found": len(swaps),
@@ -470,7 +477,8 @@ def format_report(report: dict[str, Any], max_markers: int = 12) -> str:
         f"{report.get('source') or 'markers'}: {s['markers']} markers, {s['frames']:,} frames at {s['rate_in']:g} Hz"
         f" -> {s['frames_out']:,} at {s['rate_out']:g} Hz",
         f"  gaps {s['gaps']} in {s['markers_with_gaps']} markers (longest {s['longest_gap']} fr, {s['missing_before']:,} samples missing)",
-        f"  filled spline {s['filled_spline']:,}, rigid {s['filled_rigid']:,}, pattern {s['filled_pattern']:,}; "
+        f"  filled spline {s['filled_spline']:,}, rigid {s['filled_rigid']:,}, pattern {s['filled_pattern']:,}, "
+        f"two markers {s['filled_two_markers']:,}; "
         f"spikes {s['spikes_found']} found, {s['spikes_fixed']} fixed; swaps {s['swaps_found']} found and fixed",
         f"  left missing {s['missing_after']:,} samples in {s['gaps_left']} gaps",
     ]

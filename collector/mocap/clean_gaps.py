@@ -210,3 +210,46 @@ def fill_rigid(
     else:
         P[s:e, i] = preds[0]
     return e - s
+
+
+def fill_two_donors(P: np.ndarray, i: int, gap: tuple[int, int], cluster: list[int], max_offset: float = 0.06) -> int:
+    """Fill marker ``i`` from the two members of its cluster valid over the gap.
+
+    Two markers fix the segment but for its roll about their line: the target is carried by
+    the smallest rotation turning the donors' line from a reference frame (just before the
+    gap, else just after) to each frame. Exact when the segment does not roll about that line,
+    off by (distance from the line) x (roll) otherwise, so it is used only for targets within
+    ``max_offset`` of the line (a blade's markers lie along it). Returns the frames filled.
+    """
+    s, e = gap
+    n = P.shape[0]
+    donors = [j for j in cluster if j != i and not np.isnan(P[s:e, j, 0]).any()]
+    if len(donors) < 2:
+        return 0
+    # the pair furthest apart gives the best-defined line
+    a, b = max(
+        ((x, y) for k, x in enumerate(donors) for y in donors[k + 1 :]),
+        key=lambda xy: np.nanmedian(np.linalg.norm(P[:, xy[0]] - P[:, xy[1]], axis=-1)),
+    )
+    refs = [r for r in (s - 1, e) if 0 <= r < n and not np.isnan(P[r, [i, a, b], 0]).any()]
+    if not refs:
+        return 0
+    r = refs[0]
+    u_r = P[r, b] - P[r, a]
+    L = np.linalg.norm(u_r)
+    if L < 1e-6:
+        return 0
+    u_r /= L
+    off = P[r, i] - P[r, a]
+    if np.linalg.norm(off - (off @ u_r) * u_r) > max_offset:
+        return 0
+    u = P[s:e, b] - P[s:e, a]
+    u /= np.maximum(np.linalg.norm(u, axis=-1, keepdims=True), 1e-12)
+    axis = np.cross(u_r, u)
+    sin = np.linalg.norm(axis, axis=-1)
+    cos = u @ u_r
+    k = np.where(sin[:, None] > 1e-12, axis / np.maximum(sin[:, None], 1e-12), 0.0)
+    # Rodrigues: rotate ``off`` about k by the angle between u_r and u
+    rot = off * cos[:, None] + np.cross(k, off) * sin[:, None] + k * (k @ off)[:, None] * (1 - cos[:, None])
+    P[s:e, i] = P[s:e, a] + rot
+    return e - s

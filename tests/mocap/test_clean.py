@@ -278,3 +278,18 @@ def test_report_is_json_and_summarised():
     ):
         assert isinstance(rep["summary"][key], int)
     assert rep["steps"] == ["units", "labels", "swaps", "spikes", "gaps", "filter", "resample"]
+
+
+def test_two_marker_fill_along_a_blade():
+    """Two donors carry a marker near their line exactly while the blade swings without rolling."""
+    T = 300
+    t = np.arange(T) / RATE
+    local = np.array([[0.0, 0.0, 0.0], [0.0, 0.01, 0.55], [0.0, 0.0, 1.0]])  # hilt, middle, tip
+    swing = Rotation.from_rotvec(np.column_stack([1.2 * np.sin(2 * t), np.zeros(T), np.zeros(T)]))  # about X, no roll
+    truth = np.stack([swing.apply(p) + np.array([0.0, 1.2, 0.3]) for p in local], axis=1)
+    P = truth.copy()
+    P[100:200, 2] = np.nan  # the tip, for a second
+    out, rep = clean(markers(P), {**NONE, "clusters": [["M0", "M1", "M2"]], "fill": ["two_markers"]})
+    assert rep["markers"]["M2"]["filled"]["two_markers"] == 100
+    assert np.abs(out.positions[100:200, 2] - truth[100:200, 2]).max() < 1e-9
+    assert rep["summary"]["filled_two_markers"] == 100
