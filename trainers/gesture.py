@@ -246,7 +246,9 @@ def load_split_streams(path: str | os.PathLike, cfg: GestureConfig) -> dict[str,
         splits = dataset_splits(ds, cfg.splits, seed=cfg.seed)
         out: dict[str, list[StreamData]] = {}
         for split in ("train", "val", "test"):
-            out[split] = [prepare_stream(ds.read_stream(n), cfg) for n in splits.get(split, [])]
+            streams = (ds.read_stream(n) for n in splits.get(split, []))
+            # a stream a curator marked bad as a whole (labeler: attribute flags = ["bad"]) is skipped
+            out[split] = [prepare_stream(s, cfg) for s in streams if "bad" not in (s.attrs.get("flags") or [])]
     if not out["train"]:
         raise ToucheError(f"{path}: no training streams (the train split is empty)")
     return out

@@ -152,3 +152,16 @@ def test_cli_train_evaluate_export(toy_file, tmp_path, capsys):
     assert len(err) == 1 and "junk.h5" in err[0]
     assert main(["evaluate", "gesture", str(tmp_path / "norun"), str(held)]) == 2
     assert "norun" in capsys.readouterr().err
+
+
+def test_streams_marked_bad_by_a_curator_are_skipped(tmp_path):
+    from trainers.gesture import load_split_streams
+
+    path = tmp_path / "bad.h5"
+    with Dataset.create(path, "gestures") as ds:
+        for i in range(3):
+            s = toy_stream(f"toy{i}", seed=i, n_gestures=4)
+            ds.write_stream(s.replace(attrs={"flags": ["bad"]}) if i == 1 else s)
+        ds.set_split("train", ["toy0", "toy1", "toy2"])
+    loaded = load_split_streams(path, GestureConfig(window=64, batch_size=8))
+    assert [s.name for s in loaded["train"]] == ["toy0", "toy2"]
