@@ -460,11 +460,10 @@ def train(
     x_norm = F.Normalisation.fit(x_clean)
     y_train = train_data.targets(all_train)
     n_out = y_train.shape[1]
-    # scaled like the targets themselves (so the loss weighs the pose as an absolute model's
-    # would; scaling by the tiny frame-to-frame changes would let the fed-back noise dominate),
-    # centred on the mean change from the current frame
     y_norm = F.Normalisation.fit(y_train)
     if cfg.residual:
+        # centred on the mean change from the current frame but scaled like the targets
+        # themselves: scaled by the tiny frame-to-frame changes, the fed-back noise dominates
         y_norm = F.Normalisation((y_train - x_clean[:, :n_out]).mean(axis=0).astype(np.float32), y_norm.std)
     base = (lambda x: x[:, :n_out]) if cfg.residual else (lambda x: 0.0)
     region_lo = place_region(cfg, train_data.tips(all_train))

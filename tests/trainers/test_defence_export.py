@@ -111,3 +111,22 @@ def test_bad_bundle_is_one_clear_error(tmp_path, model):
         DefenceNetwork.load(tmp_path)
     with pytest.raises(BundleError, match="no trained 'defence' model"):
         DefenceNetwork.load(tmp_path.parent)
+
+
+def test_gradients_reach_only_the_blended_grid_points(model):
+    from touche.runtime.catmull_rom import grid_points
+
+    pts = grid_points(model.region_lo.numpy(), model.region_size.numpy(), model.grid)
+    x, _ = _inputs(model, 3)
+    tip = torch.as_tensor(np.repeat(pts[5:6], 3, axis=0), dtype=torch.float32)  # exactly on grid point 5
+    model.zero_grad()
+    model.train(False)
+    model(x, tip).pow(2).sum().backward()
+    g = model.W0.grad.abs().sum(dim=(1, 2))
+    others = torch.cat([g[:5], g[6:]])
+    assert g[5] > 0 and others.max() < 1e-5 * g[5]  # (float32 tip: neighbours get ~1e-7 of the weight)
+    model.zero_grad()
+    tip = tip + torch.tensor([0.05, 0.05, 0.05])  # between points: several sets learn, smoothly weighted
+    model(x, tip).pow(2).sum().backward()
+    assert torch.count_nonzero(model.W0.grad.abs().sum(dim=(1, 2))) > 1
+    model.zero_grad()

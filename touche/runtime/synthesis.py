@@ -108,6 +108,7 @@ class DefenceNetwork:
         self._bias = [b for _, b in layers]
         self._out = [W.shape[2] for W, _ in layers]
         self._x_mean, self._x_inv = self.x_norm.mean, (1.0 / self.x_norm.std).astype(np.float32)
+        self._y_mean, self._y_std = self.y_norm.mean, self.y_norm.std
 
     @classmethod
     def load(cls, run_dir: str | os.PathLike) -> DefenceNetwork:
@@ -152,14 +153,22 @@ class DefenceNetwork:
         return np.clip(y, self._y_lo, self._y_hi)
 
     def predict_one(self, x: np.ndarray, tip: np.ndarray) -> np.ndarray:
-        """(out,) outputs of one frame's raw features (in,): the runtime's fast path."""
+        """(out,) outputs of one frame's raw features (in,): the runtime's fast path.
+
+        The same maths as :meth:`predict` on vectors, without the batch axis's overhead.
+        """
         x = np.asarray(x, np.float32)
-        z = ((x - self._x_mean) * self._x_inv)[None]
-        w = grid_weights_one(tip, self.region_lo, self.region_size, self.grid_shape).astype(np.float32)[None]
-        y = self.y_norm.invert(self.forward_normalised(z, w)[0])
+        h = (x - self._x_mean) * self._x_inv
+        w = grid_weights_one(tip, self.region_lo, self.region_size, self.grid_shape).astype(np.float32)
+        last = len(self._cat) - 1
+        for i, (cat, b, n_out) in enumerate(zip(self._cat, self._bias, self._out)):
+            h = w @ (h @ cat).reshape(self.n_grid, n_out) + w @ b
+            if i < last:
+                np.maximum(h, 0.0, out=h)
+        y = h * self._y_std + self._y_mean
         if self.residual:
-            y = y + F.residual_base(x, self.n_joints)
-        return np.clip(y, self._y_lo, self._y_hi)
+            y += x[: y.shape[0]]
+        return np.minimum(np.maximum(y, self._y_lo), self._y_hi)
 
     def next_poses(self, p, axes, sword, sword_hist, opp, opp_hist) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Batched next poses (p, axes, sword) from the state of frame t, orientations as X/Y axes.
@@ -177,6 +186,7 @@ class DefenceSynthesizer:
     def __init__(self, network: DefenceNetwork, pose: CharacterPose) -> None:
         self.network = network
         self._depth = max(F.HISTORY) + 1
+        self._back = tuple(self._depth - 1 - b for b in F.HISTORY)  # list positions of t-3, t-6
         self.reset(pose)
 
     def reset(self, pose: CharacterPose) -> None:
@@ -197,9 +207,9 @@ class DefenceSynthesizer:
             self._opp = [opp] * self._depth
         else:
             self._opp = self._opp[1:] + [opp]
-        back = [self._depth - 1 - b for b in F.HISTORY]
-        sword_hist = np.stack([self._sword[i] for i in back])
-        opp_hist = np.stack([self._opp[i] for i in back])
+        i3, i6 = self._back
+        sword_hist = np.array([self._sword[i3], self._sword[i6]])
+        opp_hist = np.array([self._opp[i3], self._opp[i6]])
         pose = self.pose
         x = F.input_features_axes(pose.joint_pos, pose.axes, pose.sword, sword_hist, opp, opp_hist)
         net = self.network
