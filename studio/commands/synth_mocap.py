@@ -85,20 +85,32 @@ def _import(out: Path) -> int:
         print(f"  failed: {r.error}")
     ok = len(results) - len(failed)
     if ok:
-        _copy_splits(out / "ground_truth.h5", out / "mocap.h5")
+        _copy_truth(out / "ground_truth.h5", out / "mocap.h5")
     print(
         f"{out / 'mocap.h5'}: {ok} clips imported, {len(failed)} failed ({time.perf_counter() - t0:.1f} s); see touche info {out / 'mocap.h5'}"
     )
     return 1 if failed else 0
 
 
-def _copy_splits(src: Path, dst: Path) -> None:
-    """Give the imported file the ground truth's train/test split (same clip names)."""
+TRUTH_ATTRS = ("strikes", "contacts", "strike", "distance_m")
+
+
+def _copy_truth(src: Path, dst: Path) -> None:
+    """Give the imported file the ground truth's splits and the generator's clip attributes
+    (``strikes``, ``contacts``, ...: frames at 30 fps, which the import keeps), so models
+    trained on the imported clips can be scored at the scheduled contacts."""
     from touche.data import Dataset
 
     with Dataset.open(src) as gt:
         splits = gt.splits()
+        extra = {c.name: {k: c.attrs[k] for k in TRUTH_ATTRS if k in c.attrs} for c in gt.clips()}
     with Dataset.edit(dst) as ds:
         names = set(ds.names())
+        for name in names:
+            if extra.get(name):
+                clip = ds.read_clip(name)
+                ds.write_clip(
+                    clip.replace(attrs={**clip.attrs, **extra[name], "ground_truth": "ground_truth.h5"}), overwrite=True
+                )
         for split, members in splits.items():
             ds.set_split(split, [m for m in members if m in names])

@@ -157,5 +157,10 @@ def test_cli_synth_then_info(tmp_path, capsys):
     text = capsys.readouterr().out
     for kind in CLIP_KINDS:
         assert f"{kind} " in text
+    with Dataset.open(out / "mocap.h5") as got, Dataset.open(out / "ground_truth.h5") as gt:
+        assert got.splits() == gt.splits()
+        d = got.read_clip("defence_000")
+        assert d.attrs["contacts"] == gt.read_clip("defence_000").attrs["contacts"]
+        assert d.cleaning["summary"]["markers"] == 72
     assert main(["synth-mocap", "--out", str(out), "--minutes", "0.2"]) == 2
     assert "is not empty" in capsys.readouterr().err
