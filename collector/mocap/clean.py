@@ -72,6 +72,7 @@ class CleanConfig:
     clusters: list[list[str]] | None = None  # None: found from rigid distances
     rigid_tolerance: float = 0.015  # metres a rigid distance may break before a swap is suspected
     cluster_tolerance: float = 0.006  # metres a distance may stray to count as rigid (finding clusters)
+    cluster_max_size_m: float = 1.3  # no rigid partners further apart than this (a blade is ~1 m)
     # 4. spikes
     spikes: bool = True
     max_speed: float = 25.0  # m/s
@@ -321,7 +322,7 @@ def clean(markers: Markers, config: CleanConfig | dict | None = None) -> tuple[M
         clusters = [c for c in clusters if len(c) >= 2]
         report["clusters_from"] = "config"
     else:
-        clusters = find_clusters(P, cfg.cluster_tolerance) if M >= 3 else []
+        clusters = find_clusters(P, cfg.cluster_tolerance, cfg.cluster_max_size_m) if M >= 3 else []
         report["clusters_from"] = "rigid distances"
     report["clusters"] = [[labels[i] for i in c] for c in clusters]
     cluster_of = {i: c for c in clusters for i in c}
@@ -489,6 +490,7 @@ def format_report(report: dict[str, Any], max_markers: int = 12) -> str:
         f = v["filled"]
         lines.append(
             f"    {lab:<20} gaps {v['gaps']:>3} (longest {v['longest_gap']:>4}) spline {f['spline']:>5} rigid {f['rigid']:>5} "
-            f"pattern {f['pattern']:>5} spikes {len(v['spikes']):>2} swaps {len(v['swaps']):>2} left {v['missing_after']:>5}"
+            f"pattern {f['pattern']:>5} two {f['two_markers']:>5} spikes {len(v['spikes']):>2} swaps {len(v['swaps']):>2} "
+            f"left {v['missing_after']:>5}"
         )
     return "\n".join(lines)

@@ -110,7 +110,7 @@ def pair_distances(P: np.ndarray) -> np.ndarray:
 def find_clusters(
     P: np.ndarray,
     tolerance: float,
-    max_size_m: float = 0.6,
+    max_size_m: float = 1.3,
     max_frames: int = 1000,
     min_frames: int = 10,
     share: float = 0.9,
@@ -119,7 +119,7 @@ def find_clusters(
 
     The spread of a pair is how far its distance strays from its median in ``share`` of the
     frames where both are seen (a robust measure: swaps and spikes in the other frames do not
-    count). Pairs seen together in fewer than half the frames (or ``min_frames``), or further
+    count). Pairs seen together in fewer than a fifth of the frames (or ``min_frames``), or further
     apart than ``max_size_m``, are not partners. Clusters come from complete-linkage
     clustering of the spreads cut at ``tolerance``, so every pair inside a cluster is rigid
     (no chaining across joints); single markers are left out. Long clips are subsampled.
@@ -138,7 +138,7 @@ def find_clusters(
     dev = np.sort(np.where(both, np.abs(D - med[None]), np.inf), axis=0)
     spread = np.take_along_axis(dev, np.floor(share * (n_b - 1)).astype(int)[None], axis=0)[0]
     med = np.where(n_both > 0, med, np.nan)
-    ok = (n_both >= max(min_frames, 0.5 * D.shape[0])) & (np.nan_to_num(med, nan=np.inf) < max_size_m)
+    ok = (n_both >= max(min_frames, 0.2 * D.shape[0])) & (np.nan_to_num(med, nan=np.inf) < max_size_m)
     big = 1e3
     S = np.where(ok, np.nan_to_num(spread, nan=big), big)
     S = np.maximum(S, S.T)
