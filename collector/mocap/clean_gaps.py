@@ -108,16 +108,6 @@ def _gcv_fill(rel_ctx: tuple[int, ...], length: int, y: np.ndarray) -> np.ndarra
     return E[int(np.argmin(gcv))] @ y
 
 
-# --- linear (the baseline the benchmark compares against) ----------------------------------
-def fill_linear(P: np.ndarray, i: int, gap: tuple[int, int]) -> int:
-    s, e = gap
-    if not interior(gap, P.shape[0]):
-        return 0
-    w = (np.arange(s, e) - (s - 1)) / (e - (s - 1))
-    P[s:e, i] = P[s - 1, i] * (1 - w[:, None]) + P[e, i] * w[:, None]
-    return e - s
-
-
 # --- pattern fill from a donor -------------------------------------------------------------
 def fill_pattern(P: np.ndarray, i: int, donor: int, gap: tuple[int, int], max_gap: int) -> int:
     """Nexus's pattern fill: the target's linear interpolation plus the donor's deviation from

@@ -7,7 +7,7 @@ length T, vectors are (T, 3). Every function works on whole clips at once (frame
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial.transform import Rotation, Slerp
+from scipy.spatial.transform import Rotation
 
 _EPS = 1e-9
 
@@ -98,26 +98,6 @@ def interpolate_keys(frames: np.ndarray, keys: list[tuple[int, np.ndarray]]) -> 
     w = np.where(j > i, smoothstep5((f - kf[i]) / span), 0.0)
     w = w.reshape((-1,) + (1,) * (kv.ndim - 1))
     return kv[i] * (1 - w) + kv[j] * w
-
-
-def interpolate_rotation_keys(frames: np.ndarray, keys: list[tuple[int, Rotation]]) -> Rotation:
-    """Rotations at ``frames`` from keys, slerped with minimum-jerk timing."""
-    kf = np.array([k for k, _ in keys], dtype=np.float64)
-    rots = Rotation.concatenate([r for _, r in keys])
-    f = np.asarray(frames, dtype=np.float64)
-    if len(kf) == 1:
-        return Rotation.concatenate([rots] * len(f)) if len(f) > 1 else rots
-    i = np.clip(np.searchsorted(kf, f, side="right") - 1, 0, len(kf) - 2)
-    span = np.maximum(kf[i + 1] - kf[i], 1e-9)
-    w = smoothstep5((f - kf[i]) / span)
-    warped = kf[i] + w * span  # monotone: min-jerk timing inside each segment
-    return Slerp(kf, rots)(np.clip(warped, kf[0], kf[-1]))
-
-
-def aligned_rotation(v: np.ndarray, axis: tuple[float, float, float] = (0.0, 0.0, 1.0)) -> Rotation:
-    """A rotation taking ``axis`` onto each unit ``v`` (roll arbitrary but continuous in v)."""
-    v = unit(np.atleast_2d(v))
-    return partial_rotation(np.broadcast_to(np.asarray(axis, dtype=np.float64), v.shape), v, 1.0)
 
 
 def soft_clip(x: np.ndarray, lo: float, hi: float) -> np.ndarray:
