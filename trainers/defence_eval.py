@@ -16,7 +16,9 @@ difference D (Equation 1, bones plus the blade). ``report.json``:
   for the clips themselves (``blade_contact_rate_ground_truth``). On the synthetic studio's
   data a character that only holds its guard already scores high on this (the strikes sweep
   through the guard), so the report adds the stricter ``blade_contact_rate_at_contact``:
-  within ±3 frames (0.1 s) of each strike's scheduled contact frame (clips with ``strikes``);
+  within ±3 frames (0.1 s) of each strike's scheduled contact frame (clips with ``strikes``),
+  with the median lag of the model's closest approach after that frame and the median
+  distance between the blades at it;
 * ``stability``: a 60 s rollout fed the held-out clips' opponent blades one after another:
   finite, near the floor, bones of the right length, no drift.
 
@@ -128,8 +130,13 @@ def evaluate_clip(net: DefenceNetwork, skeleton: Skeleton, clip: MocapClip) -> d
     d_static = blade_distance(np.repeat(gt_sword[:1], clip.n_frames, axis=0), clip.opponent_sword.astype(np.float64))
     wins, source = attack_windows(clip)
     k = AT_CONTACT_FRAMES
-    at = [(max(c - k, 0), min(c + k + 1, clip.n_frames)) for c in contact_frames(clip, wins, d_gt) if c is not None]
+    contacts = contact_frames(clip, wins, d_gt)
+    at = [(max(c - k, 0), min(c + k + 1, clip.n_frames)) for c in contacts if c is not None]
+    # when the model's blade comes closest, relative to the clip's contact frame, and how far it is then
+    lag = [a + int(np.argmin(d_pred[a:b])) - c for (a, b), c in zip(wins, contacts) if c is not None and a <= c < b]
     return {
+        "lag": lag,
+        "at_contact_distance": [float(d_pred[c]) for c in contacts if c is not None],
         "attacks_from": source,
         "at_contact": [bool(d_pred[a:b].min() <= CONTACT_M) for a, b in at],
         "at_contact_gt": [bool(d_gt[a:b].min() <= CONTACT_M) for a, b in at],
@@ -219,6 +226,8 @@ def evaluate_run(run_dir: str | Path, mocap: str | Path, out: str | Path | None 
         "blade_contact_rate_at_contact": _rate([x for r in results for x in r["at_contact"]]),
         "blade_contact_rate_at_contact_ground_truth": _rate([x for r in results for x in r["at_contact_gt"]]),
         "at_contact_frames": AT_CONTACT_FRAMES,
+        "closest_approach_lag_frames_median": _median([x for r in results for x in r["lag"]]),
+        "blade_distance_at_contact_m_median": _median([x for r in results for x in r["at_contact_distance"]]),
         "n_attacks": len(contact),
         "attacks_from": sorted({r["attacks_from"] for r in results}),
         "clips": [
@@ -242,6 +251,10 @@ def evaluate_run(run_dir: str | Path, mocap: str | Path, out: str | Path | None 
         plot_pose_difference(d, Path(plots) / "pose_difference.png")
         plot_training_curves(Path(run_dir), Path(plots) / "training_curves.png")
     return report
+
+
+def _median(values: list[float]) -> float | None:
+    return float(np.median(values)) if values else None
 
 
 def _rate(flags: list[bool]) -> float | None:

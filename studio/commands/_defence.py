@@ -113,6 +113,11 @@ def run_evaluate(args) -> int:
             f"{r['blade_contact_rate_at_contact']:.0%} (clips {r['blade_contact_rate_at_contact_ground_truth']:.0%}, "
             f"holding the first pose {r['baseline_hold_first_pose']['blade_contact_rate_at_contact']:.0%})"
         )
+    if r.get("closest_approach_lag_frames_median") is not None:
+        print(
+            f"the model's blade comes closest {r['closest_approach_lag_frames_median']:+.0f} frames from the contact "
+            f"frame (median); the blades are {r['blade_distance_at_contact_m_median'] * 100:.1f} cm apart at it"
+        )
     print(f"{st['seconds']:.0f} s rollout {'stable' if st['stable'] else 'NOT stable'}: lowest joint "
           f"{st['lowest_joint_m']['min']:.3f}..{st['lowest_joint_m']['max']:.3f} m, root drift {st['root_drift_m']:.3f} m, "
           f"bone length error {st['bone_length_error']:.1%}")
