@@ -21,7 +21,7 @@ def _trend_weights(offsets: tuple[int, ...]) -> np.ndarray:
     return np.linalg.pinv(X)[0]
 
 
-_WIDE = (-3, -2, -1, 1, 2, 3)
+_WIDE = (-3, -2, 2, 3)  # skipping the next neighbours: a two- or three-frame spike does not bend it
 _NARROW = (-2, -1, 1, 2)
 
 
@@ -44,14 +44,15 @@ def find_spikes(
 ) -> dict[int, list[int]]:
     """Samples whose acceleration or speed is implausible, per marker: {marker: [frames]}.
 
-    Acceleration: a sample is compared with the quadratic trend of its six neighbours (four
-    near a gap); leaving that trend by ``d`` takes a second difference of ``2 d rate^2``, the
-    acceleration of a one-frame excursion, and above ``max_accel`` the sample is a suspect; it
-    is a spike when it also leaves the median of its 7-frame window by as much (so that its
-    neighbours, whose trend it bends, are spared, and spikes of up to three frames are found).
-    Speed: both one-frame speeds above ``max_speed`` in opposite directions (out and back),
-    or, beside a gap, the one speed to the one neighbour. Found samples are removed and the
-    search repeats (``max_iter`` times), peeling spikes of two or three frames frame by frame.
+    Acceleration: a sample is compared with the quadratic trend of the frames two and three
+    before and after it (one and two near a gap); skipping its next neighbours keeps a spike
+    of two or three frames from bending its own trend. Leaving that trend by ``d`` takes a
+    second difference of ``2 d rate^2``, the acceleration of a one-frame excursion; above
+    ``max_accel`` the sample is a suspect, and it is a spike when it also leaves the median of
+    its 7-frame window (detrended by the line through the window's ends) by as much, which
+    spares the neighbours whose trend it bends. Speed: both one-frame speeds above
+    ``max_speed`` in opposite directions (out and back), or, beside a gap, the one speed to
+    the one neighbour. Found samples are removed and the search repeats (``max_iter`` times).
     """
     X = P.copy()
     out: dict[int, list[int]] = {}
@@ -68,16 +69,23 @@ def find_spikes(
         by_acc = acc > max_accel
         if by_acc.any():
             # which of the suspects left the trend themselves, and which were bent by one:
-            # a spike also leaves the median of its 7-frame window (robust to 3 bad frames)
+            # a spike also leaves the median of its 7-frame window (robust to 3 bad frames),
             ts, ms = np.nonzero(by_acc)
             win = np.arange(-3, 4)
             rows = np.clip(ts[:, None] + win[None], 0, T - 1)
             w = X[rows, ms[:, None]]  # (n, 7, 3)
             w[(ts[:, None] + win[None] < 0) | (ts[:, None] + win[None] >= T)] = np.nan
+            # detrended by the line through the window's ends, so fast steady motion does not
+            # bias the median (it would by a frame's travel)
+            line = w[:, :1] + (w[:, 6:] - w[:, :1]) * (np.arange(7) / 6.0)[None, :, None]
+            ends_suspect = by_acc[np.clip(ts - 3, 0, T - 1), ms] | by_acc[np.clip(ts + 3, 0, T - 1), ms]
+            line[ends_suspect] = 0.0  # a suspect at an end would bend the line: plain median there
+            line = np.where(np.isnan(line), 0.0, line)
+            r = w - line
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", RuntimeWarning)
-                med = np.nanmedian(w, axis=1)
-            hampel = 2.0 * np.linalg.norm(X[ts, ms] - med, axis=-1) * rate * rate
+                med = np.nanmedian(r, axis=1)
+            hampel = 2.0 * np.linalg.norm(r[:, 3] - med, axis=-1) * rate * rate
             by_acc[ts, ms] = np.nan_to_num(hampel, nan=0.0) > max_accel
         v = (X[1:] - X[:-1]) * rate  # velocity from t to t+1
         sp = np.nan_to_num(np.linalg.norm(v, axis=-1), nan=0.0)
