@@ -17,8 +17,8 @@ difference D (Equation 1, bones plus the blade). ``report.json``:
   data a character that only holds its guard already scores high on this (the strikes sweep
   through the guard), so the report adds the stricter ``blade_contact_rate_at_contact``:
   within ±3 frames (0.1 s) of each strike's scheduled contact frame (clips with ``strikes``),
-  with the median lag of the model's closest approach after that frame and the median
-  distance between the blades at it;
+  with the median lag of the model's closest approach within ±10 frames of that frame and the
+  median distance between the blades at it;
 * ``stability``: a 60 s rollout fed the held-out clips' opponent blades one after another:
   finite, near the floor, bones of the right length, no drift.
 
@@ -46,6 +46,7 @@ CONTACT_M = 0.05
 FLOOR_TOLERANCE_M = 0.10
 BONE_TOLERANCE = 0.10  # mean relative bone-length error
 AT_CONTACT_FRAMES = 3  # ±0.1 s around a strike's scheduled contact
+LAG_FRAMES = 10  # the closest approach is looked for within ±1/3 s of the contact
 ATTACK_SPEED = 1.0  # m/s of the attacker's tip: faster is part of an attack
 
 
@@ -132,8 +133,13 @@ def evaluate_clip(net: DefenceNetwork, skeleton: Skeleton, clip: MocapClip) -> d
     k = AT_CONTACT_FRAMES
     contacts = contact_frames(clip, wins, d_gt)
     at = [(max(c - k, 0), min(c + k + 1, clip.n_frames)) for c in contacts if c is not None]
-    # when the model's blade comes closest, relative to the clip's contact frame, and how far it is then
-    lag = [a + int(np.argmin(d_pred[a:b])) - c for (a, b), c in zip(wins, contacts) if c is not None and a <= c < b]
+    # when, within ±LAG_FRAMES of the clip's contact frame, the model's blade comes closest (the
+    # whole window would find the guard, where the synthetic fighters' blades rest crossed)
+    lag = []
+    for c in contacts:
+        if c is not None:
+            lo = max(c - LAG_FRAMES, 0)
+            lag.append(lo + int(np.argmin(d_pred[lo : c + LAG_FRAMES + 1])) - c)
     return {
         "lag": lag,
         "at_contact_distance": [float(d_pred[c]) for c in contacts if c is not None],
