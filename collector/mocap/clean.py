@@ -17,7 +17,8 @@ Steps, in this order, each optional (``CleanConfig``) and each recorded in the r
    markers of the same cluster valid over the gap), ``pattern`` (a donor marker of the same
    cluster, short gaps), ``two_markers`` (only two members left: carried by the smallest
    rotation of their line, for markers near that line such as a blade's). What no method
-   accepts stays NaN and is reported.
+   accepts is tried once more by rigid-body fill from any markers that stayed rigid with it
+   over the take (``rigid_partners``); the rest stays NaN and is reported.
 6. ``filter``: zero-lag Butterworth low-pass (``scipy.signal.sosfiltfilt``) on each run of
    valid samples. ``filter_order`` is the **total** order of the zero-lag filter: it runs
    forwards and backwards at half that order per pass, and ``lowpass_hz`` is corrected so the
@@ -43,7 +44,7 @@ from scipy.interpolate import CubicSpline
 from scipy.signal import butter, sosfiltfilt
 from scipy.spatial.transform import Rotation, Slerp
 
-from collector.mocap.clean_faults import apply_swaps, find_clusters, find_spikes, find_swaps
+from collector.mocap.clean_faults import apply_swaps, find_clusters, find_spikes, find_swaps, pair_spreads
 from collector.mocap.clean_gaps import choose_donor, fill_pattern, fill_rigid, fill_spline, fill_two_donors, find_gaps
 from collector.mocap.markers import UNIT_SCALE_TO_M, Markers
 from touche import ToucheError
@@ -83,6 +84,7 @@ class CleanConfig:
     spline_min_context: int = 5  # Nexus: at least 5 valid frames on each side
     spline_kind: str = "gcv"  # "gcv": cubic smoothing spline, GCV-chosen (Woltring's idea); "quintic": interpolating
     rigid_min_markers: int = 3
+    rigid_partners: bool = True  # last resort: Kabsch from any markers rigid with it in this take
     rigid_max_gap: int | None = None
     pattern_max_gap: int = 50  # translation-only: good for short gaps, poor once the segment turns
     donors: dict[str, str] = field(default_factory=dict)  # marker -> donor for pattern fill
@@ -377,6 +379,8 @@ def clean(markers: Markers, config: CleanConfig | dict | None = None) -> tuple[M
                         per[labels[m]]["filled"][method] += n
                         per[labels[m]]["fills"].append([gap[0], gap[1], method])
                         res[gap[0] : gap[1], m] = 0.0  # C3D: residual 0 = interpolated
+        if "rigid" in cfg.fill and cfg.rigid_partners:
+            _fill_from_partners(P, res, per, labels, cfg)
         steps.append("gaps")
     missing_after = np.isnan(P[..., 0])
     res[missing_after] = -1.0
@@ -441,6 +445,27 @@ def clean(markers: Markers, config: CleanConfig | dict | None = None) -> tuple[M
         meta={**markers.meta, "cleaned": True, "up_axis_in": cfg.up_axis},
     )
     return cleaned, report
+
+
+def _fill_from_partners(P: np.ndarray, res: np.ndarray, per: dict, labels: list[str], cfg: CleanConfig) -> None:
+    """Rigid-body fill of the gaps still open from markers of *any* cluster that kept a constant
+    distance to the marker over the take (a marker on a hinge axis is rigid with both
+    segments; two planted feet with each other). Counted as ``rigid``."""
+    open_gaps = [(m, g) for m in range(P.shape[1]) for g in find_gaps(np.isnan(P[:, m, 0]))]
+    if not open_gaps:
+        return
+    rows = sorted({m for m, _ in open_gaps})
+    S = pair_spreads(P, cfg.cluster_max_size_m, rows=rows)
+    for m, gap in open_gaps:
+        s = S[rows.index(m)]
+        partners = [int(j) for j in np.argsort(s) if j != m and s[j] <= cfg.cluster_tolerance]
+        if len(partners) < cfg.rigid_min_markers:
+            continue
+        n = fill_rigid(P, m, gap, [m, *partners], cfg.rigid_min_markers, cfg.rigid_max_gap)
+        if n:
+            per[labels[m]]["filled"]["rigid"] += n
+            per[labels[m]]["fills"].append([gap[0], gap[1], "rigid"])
+            res[gap[0] : gap[1], m] = 0.0
 
 
 def _summary(per, labels, T, rate_in, rate_out, T_out, swaps, dropped) -> dict[str, Any]:

@@ -115,6 +115,39 @@ def pair_distances(P: np.ndarray) -> np.ndarray:
     return np.linalg.norm(P[:, :, None, :] - P[:, None, :, :], axis=-1)
 
 
+def pair_spreads(
+    P: np.ndarray,
+    max_size_m: float = 1.3,
+    max_frames: int = 1000,
+    min_frames: int = 10,
+    share: float = 0.9,
+    rows: list[int] | None = None,
+) -> np.ndarray:
+    """(R, M) robust spread of each pair's distance, metres (1000 where the pair cannot be
+    partners: seen together too rarely or too far apart), for markers ``rows`` (all when None)
+    against every marker. See :func:`find_clusters`."""
+    T = P.shape[0]
+    step = max(1, T // max_frames)
+    Q = P[::step]
+    R = Q if rows is None else Q[:, rows]
+    D = np.linalg.norm(R[:, :, None, :] - Q[:, None, :, :], axis=-1)
+    both = ~np.isnan(D)
+    n_both = both.sum(axis=0)
+    # robust per-pair statistics without nan-aware sorting: missing samples sort last
+    Ds = np.sort(np.where(both, D, np.inf), axis=0)
+    n_b = np.maximum(n_both, 1)
+    med = np.take_along_axis(Ds, ((n_b - 1) // 2)[None], axis=0)[0]
+    dev = np.sort(np.where(both, np.abs(D - med[None]), np.inf), axis=0)
+    spread = np.take_along_axis(dev, np.floor(share * (n_b - 1)).astype(int)[None], axis=0)[0]
+    med = np.where(n_both > 0, med, np.nan)
+    ok = (n_both >= max(min_frames, 0.2 * D.shape[0])) & (np.nan_to_num(med, nan=np.inf) < max_size_m)
+    S = np.where(ok, np.nan_to_num(spread, nan=1e3), 1e3)
+    if rows is None:
+        S = np.maximum(S, S.T)
+        np.fill_diagonal(S, 0.0)
+    return S
+
+
 def find_clusters(
     P: np.ndarray,
     tolerance: float,
@@ -135,22 +168,7 @@ def find_clusters(
     T, M = P.shape[:2]
     if M < 2 or T < 2:
         return []
-    step = max(1, T // max_frames)
-    D = pair_distances(P[::step])
-    both = ~np.isnan(D)
-    n_both = both.sum(axis=0)
-    # robust per-pair statistics without nan-aware sorting: missing samples sort last
-    Ds = np.sort(np.where(both, D, np.inf), axis=0)
-    n_b = np.maximum(n_both, 1)
-    med = np.take_along_axis(Ds, ((n_b - 1) // 2)[None], axis=0)[0]
-    dev = np.sort(np.where(both, np.abs(D - med[None]), np.inf), axis=0)
-    spread = np.take_along_axis(dev, np.floor(share * (n_b - 1)).astype(int)[None], axis=0)[0]
-    med = np.where(n_both > 0, med, np.nan)
-    ok = (n_both >= max(min_frames, 0.2 * D.shape[0])) & (np.nan_to_num(med, nan=np.inf) < max_size_m)
-    big = 1e3
-    S = np.where(ok, np.nan_to_num(spread, nan=big), big)
-    S = np.maximum(S, S.T)
-    np.fill_diagonal(S, 0.0)
+    S = pair_spreads(P, max_size_m, max_frames, min_frames, share)
     Z = linkage(squareform(S, checks=False), method="complete")
     labels = fcluster(Z, t=tolerance, criterion="distance")
     clusters = [sorted(np.flatnonzero(labels == k).tolist()) for k in np.unique(labels)]

@@ -293,3 +293,16 @@ def test_two_marker_fill_along_a_blade():
     assert rep["markers"]["M2"]["filled"]["two_markers"] == 100
     assert np.abs(out.positions[100:200, 2] - truth[100:200, 2]).max() < 1e-9
     assert rep["summary"]["filled_two_markers"] == 100
+
+
+def test_rigid_fill_from_partners_outside_the_cluster():
+    """A marker whose own cluster is too small is filled from markers rigid with it anyway."""
+    truth = rigid_body()
+    P = truth.copy()
+    P[150:260, 1] = np.nan
+    cfg = {**NONE, "clusters": [["M0", "M1"], ["M2", "M3"]], "fill": ["rigid"]}
+    out, rep = clean(markers(P), cfg)
+    assert rep["markers"]["M1"]["filled"]["rigid"] == 110
+    assert np.abs(out.positions[150:260, 1] - truth[150:260, 1]).max() < 1e-9
+    _, rep = clean(markers(P), {**cfg, "rigid_partners": False})
+    assert rep["markers"]["M1"]["gaps_left"] == [[150, 260]]
