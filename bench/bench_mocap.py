@@ -36,7 +36,7 @@ from collector.synth.studio import write_studio
 from touche.data import Dataset
 from touche.geometry import closest_points_segments
 
-METHODS = ("spline", "rigid", "pattern", "two_markers")
+METHODS = ("spline", "rigid", "pattern", "two_markers", "partners")
 
 
 def main() -> int:

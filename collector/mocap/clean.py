@@ -311,7 +311,7 @@ def clean(markers: Markers, config: CleanConfig | dict | None = None) -> tuple[M
             "missing": int(missing_before[:, m].sum()),
             "spikes": [],
             "swaps": [],
-            "filled": {k: 0 for k in FILL_METHODS},
+            "filled": {k: 0 for k in (*FILL_METHODS, "partners")},
             "fills": [],
         }
 
@@ -450,7 +450,7 @@ def clean(markers: Markers, config: CleanConfig | dict | None = None) -> tuple[M
 def _fill_from_partners(P: np.ndarray, res: np.ndarray, per: dict, labels: list[str], cfg: CleanConfig) -> None:
     """Rigid-body fill of the gaps still open from markers of *any* cluster that kept a constant
     distance to the marker over the take (a marker on a hinge axis is rigid with both
-    segments; two planted feet with each other). Counted as ``rigid``."""
+    segments; two planted feet with each other). Reported as method ``partners``."""
     open_gaps = [(m, g) for m in range(P.shape[1]) for g in find_gaps(np.isnan(P[:, m, 0]))]
     if not open_gaps:
         return
@@ -463,14 +463,14 @@ def _fill_from_partners(P: np.ndarray, res: np.ndarray, per: dict, labels: list[
             continue
         n = fill_rigid(P, m, gap, [m, *partners], cfg.rigid_min_markers, cfg.rigid_max_gap)
         if n:
-            per[labels[m]]["filled"]["rigid"] += n
-            per[labels[m]]["fills"].append([gap[0], gap[1], "rigid"])
+            per[labels[m]]["filled"]["partners"] += n
+            per[labels[m]]["fills"].append([gap[0], gap[1], "partners"])
             res[gap[0] : gap[1], m] = 0.0
 
 
 def _summary(per, labels, T, rate_in, rate_out, T_out, swaps, dropped) -> dict[str, Any]:
     tot = lambda key: int(sum(v[key] for v in per.values()))  # noqa: E731
-    filled = {k: int(sum(v["filled"][k] for v in per.values())) for k in FILL_METHODS}
+    filled = {k: int(sum(v["filled"][k] for v in per.values())) for k in (*FILL_METHODS, "partners")}
     spikes = int(sum(len(v["spikes"]) for v in per.values()))
     return {
         "markers": len(labels),
@@ -486,6 +486,7 @@ def _summary(per, labels, T, rate_in, rate_out, T_out, swaps, dropped) -> dict[s
         "filled_rigid": filled["rigid"],
         "filled_pattern": filled["pattern"],
         "filled_two_markers": filled["two_markers"],
+        "filled_partners": filled["partners"],
         "spikes_found": spikes,
         "spikes_fixed": tot("spikes_fixed"),
         "swaps_found": len(swaps),
@@ -504,7 +505,7 @@ def format_report(report: dict[str, Any], max_markers: int = 12) -> str:
         f" -> {s['frames_out']:,} at {s['rate_out']:g} Hz",
         f"  gaps {s['gaps']} in {s['markers_with_gaps']} markers (longest {s['longest_gap']} fr, {s['missing_before']:,} samples missing)",
         f"  filled spline {s['filled_spline']:,}, rigid {s['filled_rigid']:,}, pattern {s['filled_pattern']:,}, "
-        f"two markers {s['filled_two_markers']:,}; "
+        f"two markers {s['filled_two_markers']:,}, partners {s['filled_partners']:,}; "
         f"spikes {s['spikes_found']} found, {s['spikes_fixed']} fixed; swaps {s['swaps_found']} found and fixed",
         f"  left missing {s['missing_after']:,} samples in {s['gaps_left']} gaps",
     ]

@@ -302,7 +302,7 @@ def test_rigid_fill_from_partners_outside_the_cluster():
     P[150:260, 1] = np.nan
     cfg = {**NONE, "clusters": [["M0", "M1"], ["M2", "M3"]], "fill": ["rigid"]}
     out, rep = clean(markers(P), cfg)
-    assert rep["markers"]["M1"]["filled"]["rigid"] == 110
+    assert rep["markers"]["M1"]["filled"]["partners"] == 110 and rep["summary"]["filled_partners"] == 110
     assert np.abs(out.positions[150:260, 1] - truth[150:260, 1]).max() < 1e-9
     _, rep = clean(markers(P), {**cfg, "rigid_partners": False})
     assert rep["markers"]["M1"]["gaps_left"] == [[150, 260]]
