@@ -443,8 +443,11 @@ def train(
     *,
     progress: bool = True,
     export_onnx: bool = True,
+    threads: int | None = None,
 ) -> dict[str, Any]:
     """Train on the defence clips of ``mocap`` into the run folder ``out``; writes the bundle."""
+    if threads:
+        torch.set_num_threads(max(1, int(threads)))
     torch.manual_seed(cfg.seed)
     run = RunDir(out)
     skeleton, clips, split = load_defence(mocap, cfg.seed)

@@ -67,13 +67,10 @@ def _parse_sets(items: list[str]) -> dict:
 
 
 def run_train(args) -> int:
-    import torch
-
     from trainers.defence import PRESETS, DefenceConfig, summary_line, train
 
     if not Path(args.mocap).is_file():
         raise ToucheError(f"{args.mocap}: no such file")
-    torch.set_num_threads(max(1, int(args.threads)))
     d = dataclasses.asdict(PRESETS[args.preset])
     d.update(_parse_sets(args.set))
     for key in ("steps", "seed"):
@@ -84,7 +81,7 @@ def run_train(args) -> int:
     except TypeError as e:
         raise ToucheError(f"bad defence config: {e}") from None
     t0 = time.perf_counter()
-    result = train(args.mocap, args.out, cfg, progress=not args.no_progress)
+    result = train(args.mocap, args.out, cfg, progress=not args.no_progress, threads=args.threads)
     print(summary_line(result))
     print(f"defence model written to {args.out} in {time.perf_counter() - t0:.0f} s")
     return 0
