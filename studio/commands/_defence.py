@@ -7,10 +7,10 @@ imported inside the command functions only (evaluation needs none: it runs the n
 from __future__ import annotations
 
 import dataclasses
-import json
 import time
 from pathlib import Path
 
+from studio.commands._options import add_training_arguments, parse_key_values
 from touche import ToucheError
 
 
@@ -23,13 +23,8 @@ def register_train(sub) -> None:
         "checkpoint. Writes RUN/defence.safetensors, defence.json and defence.onnx.",
     )
     p.add_argument("mocap", help="mocap .h5 (schema v1)")
-    p.add_argument("--out", required=True, help="run folder: checkpoints, log.jsonl, the model bundle")
-    p.add_argument("--preset", default="quick", choices=["quick", "paper", "smoke"], help="training preset (default: quick)")
-    p.add_argument("--steps", type=int, help="override the preset's number of steps")
-    p.add_argument("--seed", type=int, help="override the seed (split, batches, initialisation)")
-    p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override any config field (JSON value), repeatable")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_training_arguments(p, seed_help="override the seed (split, batches, initialisation)", threads_default=1,
+                           threads_help="torch CPU threads (default 1)")
     p.set_defaults(func=run_train)
 
 
@@ -53,18 +48,6 @@ def register_export(sub) -> None:
     p.set_defaults(func=run_export)
 
 
-def _parse_sets(items: list[str]) -> dict:
-    out = {}
-    for item in items:
-        key, sep, value = item.partition("=")
-        if not sep:
-            raise ToucheError(f"--set {item!r}: expected KEY=VALUE")
-        try:
-            out[key] = json.loads(value)
-        except ValueError:
-            out[key] = value
-    return out
-
 
 def run_train(args) -> int:
     from trainers.defence import PRESETS, DefenceConfig, summary_line, train
@@ -72,7 +55,7 @@ def run_train(args) -> int:
     if not Path(args.mocap).is_file():
         raise ToucheError(f"{args.mocap}: no such file")
     d = dataclasses.asdict(PRESETS[args.preset])
-    d.update(_parse_sets(args.set))
+    d.update(parse_key_values(args.set, "--set"))
     for key in ("steps", "seed"):
         if getattr(args, key) is not None:
             d[key] = getattr(args, key)

@@ -6,10 +6,10 @@ imported inside the command functions only.
 
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 
+from studio.commands._options import add_training_arguments, parse_key_values
 from touche import ToucheError
 
 
@@ -22,13 +22,8 @@ def register_train(sub) -> None:
         "on the same RUN resumes from its last checkpoint.",
     )
     p.add_argument("data", help="gestures .h5 (schema v1)")
-    p.add_argument("--out", required=True, help="run folder: checkpoints, log.jsonl, the model bundle")
-    p.add_argument("--preset", default="quick", choices=["quick", "paper", "smoke"], help="training preset (default: quick)")
-    p.add_argument("--steps", type=int, help="override the preset's number of steps")
-    p.add_argument("--seed", type=int, help="override the seed (batches, initialisation)")
-    p.add_argument("--threads", type=int, help="torch CPU threads (default: the preset's)")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override any config field (JSON value), repeatable")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_training_arguments(p, seed_help="override the seed (batches, initialisation)", threads_default=None,
+                           threads_help="torch CPU threads (default: the preset's)")
     p.set_defaults(func=run_train)
 
 
@@ -54,25 +49,13 @@ def register_export(sub) -> None:
     p.set_defaults(func=run_export)
 
 
-def _parse_sets(items: list[str]) -> dict:
-    out = {}
-    for item in items:
-        key, sep, value = item.partition("=")
-        if not sep:
-            raise ToucheError(f"--set {item!r}: expected KEY=VALUE")
-        try:
-            out[key] = json.loads(value)
-        except ValueError:
-            out[key] = value
-    return out
-
 
 def run_train(args) -> int:
     from trainers.gesture import preset_config, train_gesture
 
     if not Path(args.data).is_file():
         raise ToucheError(f"{args.data}: no such file")
-    overrides = _parse_sets(args.set)
+    overrides = parse_key_values(args.set, "--set")
     for key in ("steps", "seed", "threads"):
         if getattr(args, key) is not None:
             overrides[key] = getattr(args, key)

@@ -12,7 +12,7 @@ import json
 import sys
 from pathlib import Path
 
-from touche import ToucheError
+from studio.commands._options import parse_key_values
 
 
 def register(sub) -> None:
@@ -34,18 +34,6 @@ def register(sub) -> None:
     p.add_argument("--quiet", action="store_true", help="print only errors and the last line")
     p.set_defaults(func=run)
 
-
-def _parse_clean(items: list[str]) -> dict:
-    out = {}
-    for item in items:
-        key, sep, value = item.partition("=")
-        if not sep:
-            raise ToucheError(f"--clean {item!r}: expected KEY=VALUE")
-        try:
-            out[key.strip()] = json.loads(value)
-        except json.JSONDecodeError:
-            out[key.strip()] = value
-    return out
 
 
 def run(args) -> int:
@@ -74,7 +62,7 @@ def run(args) -> int:
             opts.fps = glob["fps"]
     if args.clean_config:  # target_rate follows --fps, up_axis the mapping
         opts.clean_options.update(clean_options_from(args.clean_config))
-    opts.clean_options.update(_parse_clean(args.clean))
+    opts.clean_options.update(parse_key_values(args.clean, "--clean"))
     if args.mapping:
         opts.mapping = load_mapping(args.mapping)
     if not takes:
