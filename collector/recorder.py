@@ -31,18 +31,9 @@ from touche.data.schema import FrameFlag
 IDENTITY = np.array([0, 0, 0, 0, 0, 0, 1.0])
 
 
-class SessionWriter(LiveStreamWriter):
-    """The live writer plus what a session needs: changing a written segment's flags (redo)."""
-
-    def set_segment_flags(self, index: int, flags: int) -> None:
-        written = self._seg.shape[0]
-        if index < written:
-            row = self._seg[index]
-            row["flags"] = int(flags)
-            self._seg[index] = row
-        else:
-            i = index - written
-            self._seg_buffer[i] = self._seg_buffer[i][:4] + (int(flags),)
+# The live writer already does what a session needs (changing a written segment's flags on a
+# redo); the name stays for the recorder's callers.
+SessionWriter = LiveStreamWriter
 
 
 class MemorySink:

@@ -94,3 +94,19 @@ def test_recover_cli_on_complete_file(tmp_path):
                  np.ones((5, 3)), np.zeros(5))
     r = subprocess.run([sys.executable, "-m", "studio", "recover", str(path)], capture_output=True, text=True, timeout=60)
     assert r.returncode == 0 and "nothing to recover" in r.stdout
+
+
+def test_flags_of_written_and_buffered_segments_can_change(tmp_path):
+    path = tmp_path / "redo.h5"
+    with LiveStreamWriter(path, "take", flush_interval=1e9) as w:
+        w.append(np.arange(100) / 90, np.tile(POSE, (100, 1)), np.tile(POSE, (100, 1)), np.tile(POSE, (100, 1)),
+                 np.ones((100, 3)), np.zeros(100))
+        w.add_segment(10, 20, 1)
+        w.flush()
+        w.add_segment(30, 40, 2)  # still buffered
+        assert w.n_segments == 2
+        w.set_segment_flags(0, SegmentFlag.REDO)
+        w.set_segment_flags(1, SegmentFlag.TOO_SHORT)
+    with Dataset.open(path) as ds:
+        seg = ds.read_stream("take").segments
+    assert seg["flags"].tolist() == [int(SegmentFlag.REDO), int(SegmentFlag.TOO_SHORT)]

@@ -122,6 +122,21 @@ class LiveStreamWriter:
         if self._clock() - self._last_flush >= self.flush_interval:
             self.flush()
 
+    def set_segment_flags(self, index: int, flags: int) -> None:
+        """Change the flags of segment ``index`` (written or still buffered), e.g. on a redo."""
+        written = self._seg.shape[0]
+        if index < written:
+            row = self._seg[index]
+            row["flags"] = int(flags)
+            self._seg[index] = row
+        else:
+            i = index - written
+            self._seg_buffer[i] = self._seg_buffer[i][:4] + (int(flags),)
+
+    @property
+    def n_segments(self) -> int:
+        return int(self._seg.shape[0]) + len(self._seg_buffer)
+
     def flush(self) -> None:
         if self._n_buffered:
             n0, k = self._n_written, self._n_buffered
