@@ -402,7 +402,9 @@ def rollout_states(net: DefenceNetwork, data: ClipFrames, cfg: DefenceConfig, rn
 # --- splits ---------------------------------------------------------------------------------
 def defence_split(ds: Dataset, seed: int = 0) -> dict[str, list[str]]:
     """Train and test defence clips: the file's splits when it has them, else 80/20 by clip."""
-    defence = [n for n in ds.names() if ds.info(n).get("kind") == "defence"]
+    # clips a curator marked bad (labeler: attribute flags = ["bad"]) are left out
+    infos = {n: ds.info(n) for n in ds.names()}
+    defence = [n for n, i in infos.items() if i.get("kind") == "defence" and "bad" not in (i.get("flags") or [])]
     if not defence:
         raise ToucheError(f"{ds.path}: has no defence clips")
     splits = ds.splits()

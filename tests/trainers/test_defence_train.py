@@ -139,3 +139,16 @@ def test_report_has_the_issue_keys(smoke_run, fixture_mocap, tmp_path):
     assert 0.0 <= saved["blade_contact_rate"] <= 1.0 and saved["n_attacks"] == 2  # no strikes: one per clip
     assert saved["blade_contact_rate_ground_truth"] == 1.0  # the fixture's blade meets the tip
     assert saved["mpjpe_m"] > 0 and report["n_clips"] == 2
+
+
+def test_clips_marked_bad_by_a_curator_are_left_out(tmp_path):
+    from trainers.defence import defence_split
+
+    path = make_mocap(tmp_path / "m.h5", n_clips=6)
+    with Dataset.edit(path) as ds:
+        clip = ds.read_clip("defence_03")
+        ds.write_clip(clip.replace(attrs={**clip.attrs, "flags": ["bad"]}), overwrite=True)
+    with Dataset.open(path) as ds:
+        split = defence_split(ds)
+    assert "defence_03" not in split["train"] + split["test"]
+    assert len(split["train"]) + len(split["test"]) == 5
