@@ -220,6 +220,39 @@ def closest_points_segments(p1, q1, p2, q2) -> tuple[np.ndarray, np.ndarray, np.
     return c1, c2, np.linalg.norm(c1 - c2, axis=-1)
 
 
+def closest_points_segment_pair(p1, q1, p2, q2) -> tuple[list[float], list[float], float]:
+    """:func:`closest_points_segments` of one pair of segments, on plain floats.
+
+    The same branches as the vectorised version, without numpy's per-call overhead (a few µs
+    instead of ~50): for the runtime's per-frame step. Arguments are sequences of 3 floats;
+    returns (c1, c2, distance) with the points as lists.
+    """
+    p1x, p1y, p1z = float(p1[0]), float(p1[1]), float(p1[2])
+    p2x, p2y, p2z = float(p2[0]), float(p2[1]), float(p2[2])
+    d1x, d1y, d1z = float(q1[0]) - p1x, float(q1[1]) - p1y, float(q1[2]) - p1z
+    d2x, d2y, d2z = float(q2[0]) - p2x, float(q2[1]) - p2y, float(q2[2]) - p2z
+    rx, ry, rz = p1x - p2x, p1y - p2y, p1z - p2z
+    a = d1x * d1x + d1y * d1y + d1z * d1z
+    e = d2x * d2x + d2y * d2y + d2z * d2z
+    f = d2x * rx + d2y * ry + d2z * rz
+    c = d1x * rx + d1y * ry + d1z * rz
+    b = d1x * d2x + d1y * d2y + d1z * d2z
+    denom = a * e - b * b
+    s = min(max((b * f - c * e) / denom, 0.0), 1.0) if denom > _EPS else 0.0
+    if a <= _EPS:
+        s = 0.0
+    t = (b * s + f) / e if e > _EPS else 0.0
+    t_clamped = min(max(t, 0.0), 1.0)
+    if t < 0.0 or t > 1.0:  # t outside [0, 1]: clamp and recompute s
+        s = min(max((t_clamped * b - c) / a, 0.0), 1.0) if a > _EPS else 0.0
+    t = t_clamped
+    if a <= _EPS:  # first segment a point
+        t = min(max(f / e, 0.0), 1.0) if e > _EPS else 0.0
+    c1 = [p1x + d1x * s, p1y + d1y * s, p1z + d1z * s]
+    c2 = [p2x + d2x * t, p2y + d2y * t, p2z + d2z * t]
+    return c1, c2, math.sqrt((c1[0] - c2[0]) ** 2 + (c1[1] - c2[1]) ** 2 + (c1[2] - c2[2]) ** 2)
+
+
 def yaw_pitch_towards(origin: np.ndarray, target: np.ndarray, frame: np.ndarray | None = None) -> np.ndarray:
     """(..., 2) yaw and pitch that turn a view from ``origin`` towards ``target``.
 

@@ -94,3 +94,68 @@ def test_normalisation_stored_and_floored():
     back = F.Normalisation.from_tensors(n.tensors("x"), "x")
     np.testing.assert_allclose(back.invert(back.apply(x)), x, atol=1e-5)
     assert abs(float(np.mean(n.apply(x)[:, 0]))) < 1e-5
+
+
+# --- the runtime's one-frame path equals the batch definition -------------------------------
+@pytest.fixture(scope="module")
+def defence_clip():
+    from collector.synth.fighter import generate_clips
+
+    _, clips = generate_clips(0.05, seed=0)
+    return next(c for c in clips if c.kind == "defence")
+
+
+def test_closest_points_segment_pair_equals_vectorised():
+    from touche.geometry import closest_points_segment_pair, closest_points_segments
+
+    rng = np.random.default_rng(7)
+    cases = [rng.standard_normal((4, 3)) for _ in range(300)]
+    a, b = np.array([0.0, 0, 0]), np.array([1.0, 0, 0])
+    cases += [
+        np.array([a, b, [0.5, 1, 0], [1.5, 1, 0]]),  # parallel
+        np.array([a, b, [2.0, 1, 0], [3.0, 1, 0]]),  # parallel, apart along the line
+        np.array([a, a, [-1.0, 1, 0], [1.0, 1, 0]]),  # first a point
+        np.array([a, b, [0.3, 1, 0], [0.3, 1, 0]]),  # second a point
+        np.array([a, a, [0.0, 2, 0], [0.0, 2, 0]]),  # both points
+        np.array([a, b, [3.0, -1, 0], [3.0, 1, 0]]),  # t inside, s clamped
+        np.array([a, b, [0.5, 1, 0], [0.5, 3, 0]]),  # t clamped
+    ]
+    for p1, q1, p2, q2 in cases:
+        c1, c2, d = closest_points_segment_pair(p1, q1, p2, q2)
+        w1, w2, wd = closest_points_segments(p1, q1, p2, q2)
+        np.testing.assert_allclose(c1, w1, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(c2, w2, rtol=1e-12, atol=1e-12)
+        assert d == pytest.approx(float(wd), rel=1e-12, abs=1e-12)
+
+
+def test_one_frame_features_equal_batch_on_real_frames(defence_clip):
+    c = defence_clip
+    x = F.clip_features(c.joint_pos, c.joint_rot, c.sword, c.opponent_sword)
+    axes = F.rotation_axes(c.joint_rot)
+    h = F.history_indices(len(x))
+    buf = np.empty(x.shape[1])
+    for t in range(0, len(x), 7):
+        (a, b) = h[t]
+        hist = F.blade_features_one(c.sword[a]) + F.blade_features_one(c.sword[b])
+        hist += F.blade_features_one(c.opponent_sword[a]) + F.blade_features_one(c.opponent_sword[b])
+        got = F.input_features_one(c.joint_pos[t], axes[t], c.sword[t], c.opponent_sword[t], hist, buf)
+        assert got is buf
+        np.testing.assert_allclose(got, x[t], rtol=1e-6, atol=1e-9)
+        given = F.input_features_one(
+            c.joint_pos[t], axes[t], c.sword[t], c.opponent_sword[t], hist,
+            sword_f=F.blade_features_one(c.sword[t]), opp_f=F.blade_features_one(c.opponent_sword[t]),
+        )
+        np.testing.assert_array_equal(given, got)
+    np.testing.assert_allclose(F.blade_features_one(c.sword[3]), F.blade_features(c.sword[3]), rtol=1e-12)
+
+
+def test_one_frame_decoding_equals_batch(defence_clip):
+    c = defence_clip
+    y = F.output_vector(c.joint_pos, c.joint_rot, c.sword)
+    y = y + 0.05 * np.random.default_rng(1).standard_normal(y.shape)  # axes no longer orthonormal
+    p, axes, sword = F.decode_output_axes(y, J, 0.9)
+    for t in range(0, len(y), 11):
+        p1, axes1, sword1 = F.decode_output_one(y[t], J, 0.9)
+        np.testing.assert_allclose(p1, p[t], rtol=1e-12)
+        np.testing.assert_allclose(axes1, axes[t], rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(sword1, sword[t], rtol=1e-9, atol=1e-12)

@@ -27,16 +27,18 @@ earlier. Everything is vectorised over leading axes.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from touche.geometry import blade_direction, closest_points_segments, yaw_pitch_towards
+from touche.geometry import blade_direction, closest_points_segment_pair, closest_points_segments, yaw_pitch_towards
 
 FEATURES_VERSION = 2
 HISTORY = (3, 6)  # frames back of group 3
 _EPS = 1e-9
+_GEOMETRY_EPS = 1e-12  # touche.geometry's floor, used by blade_direction
 
 
 def n_inputs(n_joints: int) -> int:
@@ -158,6 +160,63 @@ def decode_output_axes(y: np.ndarray, n_joints: int, blade_length: float) -> tup
     d = d / np.maximum(np.sqrt(np.sum(d * d, axis=-1, keepdims=True)), _EPS)
     sword = np.stack([tip, tip - float(blade_length) * d], axis=-2)
     return joints[..., 0:3], orthonormal_axes(joints[..., 3:9]), sword
+
+
+# --- one frame, fast: the runtime's per-frame path ------------------------------------------
+# The same maths as the batch functions above, on one frame with few numpy calls (the batch
+# functions cost tens of µs per call in overhead alone). Tests check they equal the batch ones.
+def blade_features_one(blade) -> list[float]:
+    """:func:`blade_features` of one (2, 3) [tip, hilt] blade, as 6 floats."""
+    (tx, ty, tz), (hx, hy, hz) = np.asarray(blade, dtype=np.float64).tolist()
+    dx, dy, dz = tx - hx, ty - hy, tz - hz
+    n = max(math.sqrt(dx * dx + dy * dy + dz * dz), _GEOMETRY_EPS)
+    return [tx, ty, tz, dx / n, dy / n, dz / n]
+
+
+def input_features_one(p, axes, sword, opp, hist, out: np.ndarray | None = None, *, sword_f=None, opp_f=None) -> np.ndarray:
+    """(F,) :func:`input_features_axes` of one frame.
+
+    ``p`` (J, 3), ``axes`` (J, 6), ``sword`` and ``opp`` (2, 3) as there; ``hist`` the 24
+    blade features of group 3 (character t-3, t-6, opponent t-3, t-6, each
+    :func:`blade_features_one` of that blade), which a caller keeps from earlier frames
+    instead of recomputing. ``sword_f``/``opp_f`` are the current blades' features when the
+    caller has them already. Writes into ``out`` (F,) float64 when given.
+    """
+    p = np.asarray(p, dtype=np.float64)
+    nj = p.shape[0]
+    if out is None:
+        out = np.empty(n_inputs(nj))
+    pose = out[: nj * 9].reshape(nj, 9)
+    pose[:, 0:3] = p
+    pose[:, 3:9] = axes
+    sword, opp = np.asarray(sword, dtype=np.float64), np.asarray(opp, dtype=np.float64)
+    sf = blade_features_one(sword) if sword_f is None else list(sword_f)
+    of = blade_features_one(opp) if opp_f is None else list(opp_f)
+    (s_tip, s_hilt), (o_tip, o_hilt) = sword.tolist(), opp.tolist()
+    c1, c2, dist = closest_points_segment_pair(s_tip, s_hilt, o_tip, o_hilt)
+    cx, cy, cz = p.mean(axis=0).tolist()  # centre_of_gravity
+    dx, dy, dz = o_tip[0] - cx, o_tip[1] - cy, o_tip[2] - cz  # yaw_pitch_towards, world frame
+    view = [math.atan2(dx, dz), math.atan2(dy, math.hypot(dx, dz))]
+    out[nj * 9 :] = sf + of + list(hist) + c1 + c2 + [dist] + view
+    return out
+
+
+def decode_output_one(y, n_joints: int, blade_length: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`decode_output_axes` of one output vector (J·9 + 6,)."""
+    y = np.asarray(y, dtype=np.float64)
+    joints = y[: n_joints * 9].reshape(n_joints, 3, 3)  # position, X axis, Y axis
+    p = joints[:, 0].copy()
+    # orthonormal_axes: Gram-Schmidt, X kept
+    X, Y = joints[:, 1], joints[:, 2]
+    x = X / np.maximum(np.sqrt(np.einsum("ij,ij->i", X, X)), _EPS)[:, None]
+    yv = Y - np.einsum("ij,ij->i", x, Y)[:, None] * x
+    yv /= np.maximum(np.sqrt(np.einsum("ij,ij->i", yv, yv)), _EPS)[:, None]
+    axes = np.concatenate([x, yv], axis=1)
+    tx, ty, tz, dx, dy, dz = y[n_joints * 9 : n_joints * 9 + 6].tolist()
+    n = max(math.sqrt(dx * dx + dy * dy + dz * dz), _EPS)
+    length = float(blade_length)
+    sword = np.array([[tx, ty, tz], [tx - length * (dx / n), ty - length * (dy / n), tz - length * (dz / n)]])
+    return p, axes, sword
 
 
 def history_indices(n: int, back: tuple[int, ...] = HISTORY) -> np.ndarray:

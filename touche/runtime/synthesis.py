@@ -109,6 +109,13 @@ class DefenceNetwork:
         self._out = [W.shape[2] for W, _ in layers]
         self._x_mean, self._x_inv = self.x_norm.mean, (1.0 / self.x_norm.std).astype(np.float32)
         self._y_mean, self._y_std = self.y_norm.mean, self.y_norm.std
+        # predict_one: every layer's biases side by side (K, Σ out), blended in one product
+        self._bias_cat = np.ascontiguousarray(np.concatenate(self._bias, axis=1))
+        ends = np.cumsum(self._out)
+        self._bias_slices = [slice(int(e - n), int(e)) for e, n in zip(ends, self._out)]
+        self._region = (self.region_lo.tolist(), self.region_size.tolist())
+        # predict_one: room for the rows of a hidden layer's matrix whose input is not zero
+        self._rows = [np.empty_like(cat) for cat in self._cat[1:]]
 
     @classmethod
     def load(cls, run_dir: str | os.PathLike) -> DefenceNetwork:
@@ -158,17 +165,27 @@ class DefenceNetwork:
         The same maths as :meth:`predict` on vectors, without the batch axis's overhead.
         """
         x = np.asarray(x, np.float32)
-        h = (x - self._x_mean) * self._x_inv
-        w = grid_weights_one(tip, self.region_lo, self.region_size, self.grid_shape).astype(np.float32)
+        h = x - self._x_mean
+        h *= self._x_inv
+        w = grid_weights_one(tip, *self._region, self.grid_shape).astype(np.float32)
+        wb = w @ self._bias_cat  # Σ_k w_k b_k of every layer
         last = len(self._cat) - 1
-        for i, (cat, b, n_out) in enumerate(zip(self._cat, self._bias, self._out)):
-            h = w @ (h @ cat).reshape(self.n_grid, n_out) + w @ b
+        for i, (cat, sl, n_out) in enumerate(zip(self._cat, self._bias_slices, self._out)):
+            if i > 0:
+                # after the ReLU about half the inputs are 0: only the other rows of the matrix
+                # are read (the product is memory bound), which gives the same sum
+                nz = np.flatnonzero(h)
+                cat = np.take(cat, nz, axis=0, out=self._rows[i - 1][: nz.shape[0]], mode="clip")
+                h = h[nz]
+            h = w @ (h @ cat).reshape(self.n_grid, n_out)
+            h += wb[sl]
             if i < last:
                 np.maximum(h, 0.0, out=h)
-        y = h * self._y_std + self._y_mean
+        h *= self._y_std
+        h += self._y_mean
         if self.residual:
-            y += x[: y.shape[0]]
-        return np.minimum(np.maximum(y, self._y_lo), self._y_hi)
+            h += x[: h.shape[0]]
+        return np.minimum(np.maximum(h, self._y_lo), self._y_hi)
 
     def next_poses(self, p, axes, sword, sword_hist, opp, opp_hist) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Batched next poses (p, axes, sword) from the state of frame t, orientations as X/Y axes.
@@ -187,35 +204,39 @@ class DefenceSynthesizer:
         self.network = network
         self._depth = max(F.HISTORY) + 1
         self._back = tuple(self._depth - 1 - b for b in F.HISTORY)  # list positions of t-3, t-6
+        self._x = np.empty(F.n_inputs(network.n_joints))  # the input features, rewritten each frame
         self.reset(pose)
 
     def reset(self, pose: CharacterPose) -> None:
         """Start again from ``pose``; the blades' history repeats the first frame."""
         self.pose = pose
-        self._sword = [np.asarray(pose.sword, np.float64)] * self._depth  # newest last
-        self._opp: list[np.ndarray] = []
+        # the blades' features (tip, direction) of the last frames, newest last: group 3 of the
+        # inputs is read off these instead of being recomputed each frame
+        self._sword_f = [F.blade_features_one(pose.sword)] * self._depth
+        self._opp_f: list[list[float]] = []
 
     def set_pose(self, pose: CharacterPose) -> None:
         """Replace the current pose (the pose shown, e.g. blended with a clip) without losing history."""
         self.pose = pose
-        self._sword[-1] = np.asarray(pose.sword, np.float64)
+        self._sword_f[-1] = F.blade_features_one(pose.sword)
 
     def step(self, player_blade: np.ndarray) -> CharacterPose:
         """Feed the player's blade (2, 3) of the current frame; returns the pose of the next frame."""
         opp = np.asarray(player_blade, np.float64).reshape(2, 3)
-        if not self._opp:
-            self._opp = [opp] * self._depth
+        of = F.blade_features_one(opp)
+        if not self._opp_f:
+            self._opp_f = [of] * self._depth
         else:
-            self._opp = self._opp[1:] + [opp]
+            self._opp_f = self._opp_f[1:] + [of]
         i3, i6 = self._back
-        sword_hist = np.array([self._sword[i3], self._sword[i6]])
-        opp_hist = np.array([self._opp[i3], self._opp[i6]])
+        sf, ofs = self._sword_f, self._opp_f
+        hist = sf[i3] + sf[i6] + ofs[i3] + ofs[i6]
         pose = self.pose
-        x = F.input_features_axes(pose.joint_pos, pose.axes, pose.sword, sword_hist, opp, opp_hist)
+        x = F.input_features_one(pose.joint_pos, pose.axes, pose.sword, opp, hist, self._x, sword_f=sf[-1], opp_f=of)
         net = self.network
-        p, axes, sword = F.decode_output_axes(net.predict_one(x, opp[0]), net.n_joints, net.blade_length)
+        p, axes, sword = F.decode_output_one(net.predict_one(x, opp[0]), net.n_joints, net.blade_length)
         self.pose = CharacterPose(p, None, sword, axes=axes)
-        self._sword = self._sword[1:] + [self.pose.sword]
+        self._sword_f = sf[1:] + [F.blade_features_one(sword)]
         return self.pose
 
 
