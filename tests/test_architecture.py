@@ -48,9 +48,13 @@ def test_module_stays_in_its_room(path):
         assert top != "pickle", f"{path} imports pickle"
 
 
+ALLOW_PICKLE = "allow_pickle" + "=True"  # spelled in two parts so that this file does not match itself
+TORCH_LOAD = "torch." + "load("
+
+
 def test_no_unsafe_loading():
     for path in _modules():
         text = (ROOT / path).read_text(encoding="utf-8")
-        assert "allow_pickle=True" not in text.replace(" ", ""), path
-        if "torch.load(" in text:
-            assert "weights_only=True" in text, f"{path} calls torch.load without weights_only=True"
+        assert ALLOW_PICKLE not in text.replace(" ", ""), path
+        if TORCH_LOAD in text:
+            assert "weights_only" + "=True" in text, f"{path} loads torch files without weights_only"
