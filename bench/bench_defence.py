@@ -6,7 +6,9 @@ Without ``--run`` a model of the paper's size (4 × 4 × 2 grid, two hidden laye
 random weights is timed (the cost does not depend on the weights). Prints µs per frame for:
 the network alone (numpy ``predict_one``, torch, onnxruntime), and a whole synthesis step
 (features of the fed-back pose + network + decoding), with and without producing quaternions,
-numpy vs the same step with torch as the network. Target: <= 200 µs per frame.
+numpy vs the same step with torch as the network, and vs a baseline step written with the
+batch feature, network and decoding functions (the runtime's path before its one-frame
+functions). Target: <= 200 µs per frame.
 """
 
 from __future__ import annotations
@@ -112,8 +114,24 @@ def main() -> None:
     synth_t = DefenceSynthesizer(net, pose)
     synth_t.network = TorchNet()
     t_step_torch = _time(lambda: synth_t.step(opp), n)
+
+    # baseline: the same step written with the batch functions (features, predict, decoding) on
+    # a batch of one, as the runtime did before its one-frame path
+    hist = {"sword": [pose.sword] * 7, "opp": [opp] * 7, "pose": pose}
+
+    def batch_step():
+        hist["opp"] = hist["opp"][1:] + [opp]
+        s, o, ps = hist["sword"], hist["opp"], hist["pose"]
+        xb = F.input_features_axes(ps.joint_pos, ps.axes, ps.sword, np.array([s[3], s[0]]), opp, np.array([o[3], o[0]]))
+        p, axes, sword = F.decode_output_axes(net.predict(xb[None], opp[None, 0])[0], net.n_joints, net.blade_length)
+        hist["pose"] = CharacterPose(p, None, sword, axes=axes)
+        hist["sword"] = s[1:] + [sword]
+
+    t_step_batch = _time(batch_step, n)
+    t_np_batch = _time(lambda: net.predict(x[None], opp[None, 0]), n)
     print("synthesis step: features + network + decoding (µs/frame):")
     print(f"  numpy runtime              {t_step:8.1f}   (target <= 200)")
+    print(f"  baseline: batch functions  {t_step_batch:8.1f}   runtime is {t_step_batch / t_step:.2f}x faster (network alone, batch of one: {t_np_batch:.1f})")
     print(f"  numpy runtime + quaternions {t_step_q:7.1f}")
     print(f"  same step, torch network   {t_step_torch:8.1f}   ratio torch/numpy {t_step_torch / t_step:.2f}")
 

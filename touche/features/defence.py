@@ -194,7 +194,7 @@ def input_features_one(p, axes, sword, opp, hist, out: np.ndarray | None = None,
     of = blade_features_one(opp) if opp_f is None else list(opp_f)
     (s_tip, s_hilt), (o_tip, o_hilt) = sword.tolist(), opp.tolist()
     c1, c2, dist = closest_points_segment_pair(s_tip, s_hilt, o_tip, o_hilt)
-    cx, cy, cz = p.mean(axis=0).tolist()  # centre_of_gravity
+    cx, cy, cz = (np.add.reduce(p, axis=0) / nj).tolist()  # centre_of_gravity (its mean, without the wrapper)
     dx, dy, dz = o_tip[0] - cx, o_tip[1] - cy, o_tip[2] - cz  # yaw_pitch_towards, world frame
     view = [math.atan2(dx, dz), math.atan2(dy, math.hypot(dx, dz))]
     out[nj * 9 :] = sf + of + list(hist) + c1 + c2 + [dist] + view

@@ -174,7 +174,7 @@ class DefenceNetwork:
             if i > 0:
                 # after the ReLU about half the inputs are 0: only the other rows of the matrix
                 # are read (the product is memory bound), which gives the same sum
-                nz = np.flatnonzero(h)
+                nz = h.nonzero()[0]
                 cat = np.take(cat, nz, axis=0, out=self._rows[i - 1][: nz.shape[0]], mode="clip")
                 h = h[nz]
             h = w @ (h @ cat).reshape(self.n_grid, n_out)
