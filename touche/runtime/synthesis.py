@@ -162,7 +162,8 @@ class DefenceNetwork:
     def predict_one(self, x: np.ndarray, tip: np.ndarray) -> np.ndarray:
         """(out,) outputs of one frame's raw features (in,): the runtime's fast path.
 
-        The same maths as :meth:`predict` on vectors, without the batch axis's overhead.
+        The same maths as :meth:`predict` on vectors, without the batch axis's overhead. It
+        writes into scratch buffers of the network: one thread at a time per network.
         """
         x = np.asarray(x, np.float32)
         h = x - self._x_mean
