@@ -313,6 +313,7 @@ class RecordModel:
         self._reader: threading.Thread | None = None
         self._stderr_path: Path | None = None
         self._last_count = 0
+        self._alive = False  # the sampler process ran at the last poll
 
     # --- observers -----------------------------------------------------------------------------
     def subscribe(self, callback: Callable[[RecordModel, set[str]], None]) -> None:
@@ -400,6 +401,7 @@ class RecordModel:
                                    path=str(self.out_path))
         self._reader = threading.Thread(target=_read_events, args=(self._proc.stdout, self._events), daemon=True)
         self._reader.start()
+        self._alive = True
         self._notify({"state", "status"})
 
     def command(self, name: str) -> None:
@@ -501,6 +503,10 @@ class RecordModel:
             if self.out_path is not None and self.out_path.exists():
                 st.error += f"; run `touche recover {self.out_path}`"
             changed.add("state")
+        alive = self.running
+        if self._alive and not alive:  # the process has gone (it reports "finished" just before): Start is possible again
+            changed.add("state")
+        self._alive = alive
         self._notify(changed)
         return changed
 

@@ -342,8 +342,8 @@ class RecordPage(QtWidgets.QWidget):
             self._show_takes()
         if "frames" in changed:
             self._show_frames()
-        if model.status.state in ("finished", "error") and self.timer.isActive():
-            self.timer.stop()
+        if model.status.state in ("finished", "error") and self.timer.isActive() and not model.running:
+            self.timer.stop()  # polled until the sampler process has gone, so Start is enabled again
             if model.status.state == "finished" and Path(self.out_path.text().strip()) == model.out_path:
                 self.out_path.setText(default_out_path(model.subject.name))  # ready for the next session
 

@@ -66,7 +66,9 @@ def test_record_page_runs_a_short_simulated_session(qtbot, tmp_path):
     assert model.status.takes_done == 3
     assert "3/3" in page.counters.text()
     assert page.takes_list.count() >= 3
-    assert page.out_path.text() != str(out) and page.start_button.isEnabled()  # ready for the next session
+    # ready for the next session once the sampler process has gone (it exits just after "finished")
+    qtbot.waitUntil(lambda: not model.running and page.start_button.isEnabled(), timeout=10_000)
+    assert page.out_path.text() != str(out) and not page.timer.isActive()
     page.close()
     with Dataset.open(out) as ds:
         ds.check()
