@@ -91,7 +91,13 @@ def main() -> None:
             t_onnx = _time(lambda: sess.run(["pose"], feeds), n)
     except ImportError:
         pass
+    # the floor of a memory-bound network: only the products of every grid point's weights
+    # (3.8 MB of float32 at the paper's size), no blending, no ReLU sparsity
+    vecs = [np.ones(cat.shape[0], np.float32) for cat in net._cat]
+    t_floor = _time(lambda: [v @ cat for v, cat in zip(vecs, net._cat)], n)
+    mb = sum(cat.nbytes for cat in net._cat) / 1e6
     print("network only (µs/frame):")
+    print(f"  floor: the {len(vecs)} dense products alone ({mb:.1f} MB of weights) {t_floor:8.1f}")
     print(f"  numpy        {t_np:8.1f}")
     print(f"  torch        {t_torch:8.1f}   numpy is {t_torch / t_np:.2f}x faster" if t_np < t_torch else f"  torch        {t_torch:8.1f}   numpy is {t_np / t_torch:.2f}x slower")
     if t_onnx is not None:

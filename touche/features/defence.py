@@ -202,16 +202,16 @@ def input_features_one(p, axes, sword, opp, hist, out: np.ndarray | None = None,
 
 
 def decode_output_one(y, n_joints: int, blade_length: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`decode_output_axes` of one output vector (J·9 + 6,)."""
+    """:func:`decode_output_axes` of one output vector (J·9 + 6,), with few numpy calls."""
     y = np.asarray(y, dtype=np.float64)
     joints = y[: n_joints * 9].reshape(n_joints, 3, 3)  # position, X axis, Y axis
     p = joints[:, 0].copy()
     # orthonormal_axes: Gram-Schmidt, X kept
-    X, Y = joints[:, 1], joints[:, 2]
-    x = X / np.maximum(np.sqrt(np.einsum("ij,ij->i", X, X)), _EPS)[:, None]
-    yv = Y - np.einsum("ij,ij->i", x, Y)[:, None] * x
+    axes = joints[:, 1:].reshape(n_joints, 6).copy()
+    x, yv = axes[:, :3], axes[:, 3:]
+    x /= np.maximum(np.sqrt(np.einsum("ij,ij->i", x, x)), _EPS)[:, None]
+    yv -= np.einsum("ij,ij->i", x, yv)[:, None] * x
     yv /= np.maximum(np.sqrt(np.einsum("ij,ij->i", yv, yv)), _EPS)[:, None]
-    axes = np.concatenate([x, yv], axis=1)
     tx, ty, tz, dx, dy, dz = y[n_joints * 9 : n_joints * 9 + 6].tolist()
     n = max(math.sqrt(dx * dx + dy * dy + dz * dz), _EPS)
     length = float(blade_length)

@@ -75,24 +75,26 @@ def grid_points(lo: np.ndarray, size: np.ndarray, shape: tuple[int, int, int]) -
 
 def _axis_weights_one(u: float, n: int) -> list[float]:
     """:func:`axis_weights` of one coordinate by the segment form (the runtime's fast path)."""
-    w = [0.0] * n
     if n == 1:
-        w[0] = 1.0
-        return w
+        return [1.0]
     i = min(int(u), n - 2)
     t = u - i
-    t2, t3 = t * t, t * t * t
-    coef = (0.5 * (-t + 2 * t2 - t3), 0.5 * (2 - 5 * t2 + 3 * t3), 0.5 * (t + 4 * t2 - 3 * t3), 0.5 * (t3 - t2))
-    for k, c in zip((i - 1, i, i + 1, i + 2), coef):
-        w[min(max(k, 0), n - 1)] += c
+    t2 = t * t
+    t3 = t2 * t
+    w = [0.0] * n
+    # points i-1 .. i+2 of the segment; the missing neighbours at the ends fold onto the end points
+    w[max(i - 1, 0)] += 0.5 * (-t + 2 * t2 - t3)
+    w[i] += 0.5 * (2 - 5 * t2 + 3 * t3)
+    w[i + 1] += 0.5 * (t + 4 * t2 - 3 * t3)
+    w[min(i + 2, n - 1)] += 0.5 * (t3 - t2)
     return w
 
 
-def grid_weights_one(x, lo, size, shape: tuple[int, int, int]) -> np.ndarray:
-    """(K,) :func:`grid_weights` of a single point (3,), without array overhead."""
+def grid_weights_one(x, lo, size, shape: tuple[int, int, int], dtype=np.float64) -> np.ndarray:
+    """(K,) :func:`grid_weights` of a single point (3,), without array overhead, as ``dtype``."""
     ws = []
-    for d in range(3):
-        n = shape[d]
-        u = (float(x[d]) - float(lo[d])) / float(size[d]) * (n - 1) if n > 1 else 0.0
+    for v, lo_d, size_d, n in zip(x.tolist() if isinstance(x, np.ndarray) else x, lo, size, shape):
+        u = (float(v) - lo_d) / size_d * (n - 1) if n > 1 else 0.0
         ws.append(_axis_weights_one(min(max(u, 0.0), n - 1.0), n))
-    return np.multiply.outer(np.multiply.outer(ws[0], ws[1]), ws[2]).reshape(-1)
+    wx, wy, wz = ws
+    return np.array([a * b * c for a in wx for b in wy for c in wz], dtype=dtype)

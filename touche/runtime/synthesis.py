@@ -107,15 +107,16 @@ class DefenceNetwork:
         self._cat = [np.ascontiguousarray(W.transpose(1, 0, 2).reshape(W.shape[1], -1)) for W, _ in layers]
         self._bias = [b for _, b in layers]
         self._out = [W.shape[2] for W, _ in layers]
-        self._x_mean, self._x_inv = self.x_norm.mean, (1.0 / self.x_norm.std).astype(np.float32)
+        self._x_mean, self._x_inv = self.x_norm.mean.astype(np.float32), (1.0 / self.x_norm.std).astype(np.float32)
         self._y_mean, self._y_std = self.y_norm.mean, self.y_norm.std
         # predict_one: every layer's biases side by side (K, Σ out), blended in one product
         self._bias_cat = np.ascontiguousarray(np.concatenate(self._bias, axis=1))
         ends = np.cumsum(self._out)
         self._bias_slices = [slice(int(e - n), int(e)) for e, n in zip(ends, self._out)]
         self._region = (self.region_lo.tolist(), self.region_size.tolist())
-        # predict_one: room for the rows of a hidden layer's matrix whose input is not zero
-        self._rows = [np.empty_like(cat) for cat in self._cat[1:]]
+        # predict_one works in float32 throughout
+        self._y_mean32, self._y_std32 = self._y_mean.astype(np.float32), self._y_std.astype(np.float32)
+        self._y_lo32, self._y_hi32 = self._y_lo.astype(np.float32), self._y_hi.astype(np.float32)
 
     @classmethod
     def load(cls, run_dir: str | os.PathLike) -> DefenceNetwork:
@@ -153,40 +154,40 @@ class DefenceNetwork:
     def predict(self, x: np.ndarray, tip: np.ndarray) -> np.ndarray:
         """(B, out) outputs of raw features x (B, in) with the player's tip (B, 3)."""
         x = np.asarray(x, np.float32)
-        z = (x - self._x_mean) * self._x_inv
+        z = (x - self.x_norm.mean) * self._x_inv
         y = self.y_norm.invert(self.forward_normalised(z, self.grid_weights(tip)))
         if self.residual:
             y = y + F.residual_base(x, self.n_joints)
         return np.clip(y, self._y_lo, self._y_hi)
 
     def predict_one(self, x: np.ndarray, tip: np.ndarray) -> np.ndarray:
-        """(out,) outputs of one frame's raw features (in,): the runtime's fast path.
+        """(out,) float32 outputs of one frame's raw features (in,): the runtime's fast path.
 
-        The same maths as :meth:`predict` on vectors, without the batch axis's overhead. It
-        writes into scratch buffers of the network: one thread at a time per network.
+        The same maths as :meth:`predict` on vectors, without the batch axis's overhead. The
+        product is memory bound (the paper's 32 weight sets are 3.8 MB of float32, read every
+        frame), so a hidden layer whose inputs are mostly 0 after the ReLU reads only the rows
+        of its matrix that meet a non-zero input, which gives the same sum.
         """
         x = np.asarray(x, np.float32)
         h = x - self._x_mean
         h *= self._x_inv
-        w = grid_weights_one(tip, *self._region, self.grid_shape).astype(np.float32)
+        w = grid_weights_one(tip, *self._region, self.grid_shape, dtype=np.float32)
         wb = w @ self._bias_cat  # Σ_k w_k b_k of every layer
         last = len(self._cat) - 1
-        for i, (cat, sl, n_out) in enumerate(zip(self._cat, self._bias_slices, self._out)):
+        for i, (cat, sl) in enumerate(zip(self._cat, self._bias_slices)):
             if i > 0:
-                # after the ReLU about half the inputs are 0: only the other rows of the matrix
-                # are read (the product is memory bound), which gives the same sum
                 nz = h.nonzero()[0]
-                cat = np.take(cat, nz, axis=0, out=self._rows[i - 1][: nz.shape[0]], mode="clip")
-                h = h[nz]
-            h = w @ (h @ cat).reshape(self.n_grid, n_out)
+                if 2 * nz.shape[0] < h.shape[0]:
+                    h, cat = h[nz], cat[nz]
+            h = w @ (h @ cat).reshape(self.n_grid, -1)
             h += wb[sl]
             if i < last:
                 np.maximum(h, 0.0, out=h)
-        h *= self._y_std
-        h += self._y_mean
+        h *= self._y_std32
+        h += self._y_mean32
         if self.residual:
             h += x[: h.shape[0]]
-        return np.minimum(np.maximum(h, self._y_lo), self._y_hi)
+        return np.minimum(np.maximum(h, self._y_lo32, out=h), self._y_hi32, out=h)
 
     def next_poses(self, p, axes, sword, sword_hist, opp, opp_hist) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Batched next poses (p, axes, sword) from the state of frame t, orientations as X/Y axes.
