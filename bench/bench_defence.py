@@ -3,8 +3,10 @@
     .venv/bin/python bench/bench_defence.py [--run RUN] [--frames N]
 
 Without ``--run`` a model of the paper's size (4 × 4 × 2 grid, two hidden layers of 55) with
-random weights is timed (the cost does not depend on the weights). Prints µs per frame for:
-the network alone (numpy ``predict_one``, torch, onnxruntime), and a whole synthesis step
+random weights is timed (the cost depends on the weights only through the share of hidden
+units that are 0; a trained run is the realistic case). Prints µs per frame for: a floor (the
+three dense products alone), the network alone (numpy ``predict_one`` with and without its
+compiled loops, torch, onnxruntime), and a whole synthesis step
 (features of the fed-back pose + network + decoding), with and without producing quaternions,
 numpy vs the same step with torch as the network, and vs a baseline step written with the
 batch feature, network and decoding functions (the runtime's path before its one-frame
@@ -25,6 +27,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from touche.features import defence as F
+from touche.runtime.kernels import HAVE_NUMBA
 from touche.runtime.synthesis import CharacterPose, DefenceNetwork, DefenceSynthesizer
 from touche.skeleton import default_skeleton
 from trainers.defence import DefenceConfig, build_model, load_trained
@@ -70,6 +73,9 @@ def main() -> None:
 
     # --- the network alone ---------------------------------------------------------------
     t_np = _time(lambda: net.predict_one(x, opp[0]), n)
+    net.compiled = False  # the same path without the compiled loops (hidden layers and decoding in numpy)
+    t_np_plain = _time(lambda: net.predict_one(x, opp[0]), n)
+    net.compiled = HAVE_NUMBA
 
     def torch_once():
         with torch.no_grad():
@@ -98,7 +104,8 @@ def main() -> None:
     mb = sum(cat.nbytes for cat in net._cat) / 1e6
     print("network only (µs/frame):")
     print(f"  floor: the {len(vecs)} dense products alone ({mb:.1f} MB of weights) {t_floor:8.1f}")
-    print(f"  numpy        {t_np:8.1f}")
+    print(f"  numpy        {t_np:8.1f}   (hidden layers {'compiled, numba' if HAVE_NUMBA else 'in numpy: numba is not installed'})")
+    print(f"  numpy without compiled loops {t_np_plain:8.1f}   ratio {t_np_plain / t_np:.2f}")
     print(f"  torch        {t_torch:8.1f}   numpy is {t_torch / t_np:.2f}x faster" if t_np < t_torch else f"  torch        {t_torch:8.1f}   numpy is {t_np / t_torch:.2f}x slower")
     if t_onnx is not None:
         print(f"  onnxruntime  {t_onnx:8.1f}   ratio numpy/onnx {t_np / t_onnx:.2f}")
@@ -108,10 +115,13 @@ def main() -> None:
     for _ in range(30):
         synth.step(opp)
     t_step = _time(lambda: synth.step(opp), n)
+    net.compiled = False
+    t_step_plain = _time(lambda: synth.step(opp), n)
+    net.compiled = HAVE_NUMBA
     t_step_q = _time(lambda: synth.step(opp).joint_rot, n)
 
     class TorchNet:  # the same step with torch as the network
-        n_joints, blade_length = net.n_joints, net.blade_length
+        n_joints, blade_length, compiled = net.n_joints, net.blade_length, net.compiled  # the same decoding
 
         def predict_one(self, xx, tip):
             with torch.no_grad():
@@ -137,6 +147,7 @@ def main() -> None:
     t_np_batch = _time(lambda: net.predict(x[None], opp[None, 0]), n)
     print("synthesis step: features + network + decoding (µs/frame):")
     print(f"  numpy runtime              {t_step:8.1f}   (target <= 200)")
+    print(f"  numpy runtime without compiled loops {t_step_plain:8.1f}   ratio {t_step_plain / t_step:.2f}")
     print(f"  baseline: batch functions  {t_step_batch:8.1f}   runtime is {t_step_batch / t_step:.2f}x faster (network alone, batch of one: {t_np_batch:.1f})")
     print(f"  numpy runtime + quaternions {t_step_q:7.1f}")
     print(f"  same step, torch network   {t_step_torch:8.1f}   ratio torch/numpy {t_step_torch / t_step:.2f}")

@@ -4,7 +4,9 @@
     .venv/bin/python bench/bench_sampler.py --seconds 60    # shorter
     .venv/bin/python bench/bench_sampler.py --seconds 60 --thread   # + a sampler thread in the GUI process
 
-Modes, all recording a simulated session in real time into a temporary file:
+Modes (all but the floor record a simulated session in real time into a temporary file):
+  floor    (with --floor) the sampler's wait alone at SCHED_FIFO in its own process, no device
+           and no file: the machine's own wake-up stalls, which no sampler can beat;
   alone    the sampler process at normal priority with no GUI at all (the baseline);
   page     the Record page as the app runs it: 3D view and plots updating at 30 Hz, the sampler
            in its own process asking for SCHED_FIFO (falling back to nice -10, then normal);
@@ -47,6 +49,45 @@ def run_alone(seconds: float, out: Path, priority: str = "normal") -> dict:
     if model.final_stats is None:
         raise SystemExit(f"sampler failed: {model.status.error}")
     return model.final_stats
+
+
+def floor_child(seconds: float) -> None:
+    """The floor (run in a child process): the sampler's wait and statistics, no device, no file.
+
+    The same ``wait_until`` sleep-then-spin at SCHED_FIFO with the collector frozen, ticking at
+    90 Hz for ``seconds``: the wake-up stalls of the machine itself, which no sampler beats.
+    Prints the summary as one JSON line.
+    """
+    import gc
+    import json
+
+    from collector.recorder import RecorderStats, wait_until
+    from collector.sampler import raise_priority
+
+    priority = raise_priority("realtime")
+    gc.freeze()
+    stats = RecorderStats()
+    fps, n = 90.0, int(seconds * 90)
+    t0, i = time.monotonic(), 0
+    while i < n:
+        target = t0 + i / fps
+        now = wait_until(target)
+        deviation = now - target
+        stats.add_deviation(deviation)
+        missed = int(deviation * fps)  # whole ticks slept through, as the recorder counts them
+        stats.dropped += missed
+        stats.late += deviation > 0.5 / fps
+        stats.frames += 1 + missed
+        i += 1 + missed
+    print(json.dumps(dict(stats.summary(), priority=priority)))
+
+
+def run_floor(seconds: float) -> dict:
+    import json
+    import subprocess
+
+    out = subprocess.run([sys.executable, __file__, "--floor-child", str(seconds)], capture_output=True, text=True, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
 
 
 def _app():
@@ -155,7 +196,13 @@ def main() -> None:
     p.add_argument("--no-scene", action="store_true", help="the Record page without its 3D view (no OpenGL)")
     p.add_argument("--normal", action="store_true",
                    help="also measure the page with the sampler at normal priority")
+    p.add_argument("--floor", action="store_true",
+                   help="also measure the floor: the same wait at SCHED_FIFO in its own process, no device, no file")
+    p.add_argument("--floor-child", type=float, help=argparse.SUPPRESS)
     args = p.parse_args()
+    if args.floor_child is not None:
+        floor_child(args.floor_child)
+        return
     scene = not args.no_scene
     if not os.environ.get("DISPLAY") and os.environ.get("QT_QPA_PLATFORM") != "offscreen":
         os.environ["QT_QPA_PLATFORM"] = "offscreen"
@@ -165,6 +212,8 @@ def main() -> None:
           f"load average {os.getloadavg()[0]:.2f}")
     with tempfile.TemporaryDirectory() as d:
         out = Path(d)
+        if args.floor:
+            print(_line("floor", run_floor(args.seconds), None), flush=True)
         alone = run_alone(args.seconds, out)
         print(_line("alone", alone, None), flush=True)
         page = run_page(args.seconds, out, scene, priority="realtime")

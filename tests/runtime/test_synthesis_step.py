@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from touche.features import defence as F
+from touche.runtime.kernels import HAVE_NUMBA, blended_layer, blended_layer_numpy, decode_output
 from touche.runtime.synthesis import CharacterPose, DefenceNetwork, DefenceSynthesizer
 from touche.skeleton import default_skeleton
 
@@ -62,9 +63,14 @@ def _first() -> CharacterPose:
     return CharacterPose(SK.rest_positions(), np.tile([0.0, 0, 0, 1], (J, 1)), np.array([[0.1, 1.5, 0.8], [0.0, 1.0, 0.3]]))
 
 
+COMPILED = [False, pytest.param(True, marks=pytest.mark.skipif(not HAVE_NUMBA, reason="numba is not installed"))]
+
+
+@pytest.mark.parametrize("compiled", COMPILED)
 @pytest.mark.parametrize("residual", [True, False])
-def test_predict_one_equals_batch_predict(residual):
+def test_predict_one_equals_batch_predict(residual, compiled):
     net = _network(1, residual)
+    net.compiled = compiled
     rng = np.random.default_rng(2)
     x = np.asarray(net.x_norm.mean, np.float64) + rng.standard_normal((40, F.n_inputs(J))) * net.x_norm.std
     tip = net.region_lo + rng.random((40, 3)) * net.region_size * 1.2 - 0.1 * net.region_size  # some outside
@@ -73,8 +79,10 @@ def test_predict_one_equals_batch_predict(residual):
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-5 * max(1.0, float(np.abs(want).max())))
 
 
-def test_predict_one_with_every_hidden_unit_off():
+@pytest.mark.parametrize("compiled", COMPILED)
+def test_predict_one_with_every_hidden_unit_off(compiled):
     net = _network(3)
+    net.compiled = compiled
     for i in range(2):  # every hidden unit below zero: the layers after read no rows at all
         net._bias_cat[:, net._bias_slices[i]] = -1e3
         net._bias[i][:] = -1e3
@@ -82,8 +90,10 @@ def test_predict_one_with_every_hidden_unit_off():
     np.testing.assert_allclose(net.predict_one(x, tip), net.predict(x[None], tip[None])[0], atol=1e-6)
 
 
-def test_fast_step_equals_batch_loop_with_set_pose_and_reset():
+@pytest.mark.parametrize("compiled", COMPILED)
+def test_fast_step_equals_batch_loop_with_set_pose_and_reset(compiled):
     net = _network(4)
+    net.compiled = compiled
     first = _first()
     fast, ref = DefenceSynthesizer(net, first), _BatchSynthesizer(net, first)
     worst = 0.0
@@ -100,3 +110,40 @@ def test_fast_step_equals_batch_loop_with_set_pose_and_reset():
             worst = max(worst, float(np.max(np.abs(u - v))))
     assert worst <= 1e-5
     assert np.all(np.isfinite(fast.pose.joint_rot))
+
+
+@pytest.mark.skipif(not HAVE_NUMBA, reason="numba is not installed")
+@pytest.mark.parametrize("zeros", [0.0, 0.3, 0.7, 1.0])
+@pytest.mark.parametrize("relu", [True, False])
+def test_compiled_layer_equals_numpy_twin(zeros, relu):
+    rng = np.random.default_rng(int(zeros * 10) + relu)
+    n_in, k, n_out = 55, 32, 37
+    h = rng.standard_normal(n_in).astype(np.float32)
+    h[rng.random(n_in) < zeros] = 0.0
+    w = rng.dirichlet(np.ones(k)).astype(np.float32)
+    cat = rng.standard_normal((n_in, k * n_out)).astype(np.float32)
+    wb = rng.standard_normal(n_out).astype(np.float32)
+    got = blended_layer(h, w, cat, wb, relu)
+    want = blended_layer_numpy(h, w, cat, wb, relu)
+    # the definition, in float64: Σ_k w_k (h W_k) + wb
+    ref = np.einsum("k,iko,i->o", w.astype(np.float64), cat.reshape(n_in, k, n_out).astype(np.float64), h.astype(np.float64)) + wb
+    if relu:
+        ref = np.maximum(ref, 0.0)
+    assert got.dtype == np.float32 and got.shape == (n_out,)
+    np.testing.assert_allclose(got, ref, atol=1e-4)
+    np.testing.assert_allclose(want, ref, atol=1e-4)
+    np.testing.assert_allclose(got, want, atol=1e-5)
+
+
+@pytest.mark.skipif(not HAVE_NUMBA, reason="numba is not installed")
+def test_compiled_decoding_equals_the_definition():
+    rng = np.random.default_rng(5)
+    ys = rng.standard_normal((50, F.n_outputs(J))).astype(np.float32)
+    ys[0, 3:9] = 0.0  # a joint with zero axes and
+    ys[1, 12:15] = ys[1, 15:18]  # one with X parallel to Y: the floors keep them finite
+    ys[2, -3:] = 0.0  # a zero blade direction
+    for y in ys:
+        got, want = decode_output(y, J, 0.9), F.decode_output_one(y, J, 0.9)
+        for g, w in zip(got, want):
+            assert g.shape == w.shape and g.dtype == np.float64 and np.all(np.isfinite(g))
+            np.testing.assert_allclose(g, w, rtol=1e-12, atol=1e-12)

@@ -37,7 +37,7 @@ from touche.geometry import blade_direction, closest_points_segment_pair, closes
 
 FEATURES_VERSION = 2
 HISTORY = (3, 6)  # frames back of group 3
-_EPS = 1e-9
+EPS = 1e-9  # floor of a vector length before dividing (axes, blade direction)
 _GEOMETRY_EPS = 1e-12  # touche.geometry's floor, used by blade_direction
 
 
@@ -71,10 +71,10 @@ def orthonormal_axes(axes: np.ndarray) -> np.ndarray:
     """(..., 6) X and Y axes made unit and orthogonal (Gram-Schmidt, X kept)."""
     axes = np.asarray(axes, dtype=np.float64)
     x = axes[..., 0:3]
-    x = x / np.maximum(np.sqrt(np.sum(x * x, axis=-1, keepdims=True)), _EPS)
+    x = x / np.maximum(np.sqrt(np.sum(x * x, axis=-1, keepdims=True)), EPS)
     y = axes[..., 3:6]
     y = y - np.sum(x * y, axis=-1, keepdims=True) * x
-    y = y / np.maximum(np.sqrt(np.sum(y * y, axis=-1, keepdims=True)), _EPS)
+    y = y / np.maximum(np.sqrt(np.sum(y * y, axis=-1, keepdims=True)), EPS)
     return np.concatenate([x, y], axis=-1)
 
 
@@ -157,7 +157,7 @@ def decode_output_axes(y: np.ndarray, n_joints: int, blade_length: float) -> tup
     lead = y.shape[:-1]
     joints = y[..., : n_joints * 9].reshape(lead + (n_joints, 9))
     tip, d = y[..., n_joints * 9 : n_joints * 9 + 3], y[..., n_joints * 9 + 3 : n_joints * 9 + 6]
-    d = d / np.maximum(np.sqrt(np.sum(d * d, axis=-1, keepdims=True)), _EPS)
+    d = d / np.maximum(np.sqrt(np.sum(d * d, axis=-1, keepdims=True)), EPS)
     sword = np.stack([tip, tip - float(blade_length) * d], axis=-2)
     return joints[..., 0:3], orthonormal_axes(joints[..., 3:9]), sword
 
@@ -209,11 +209,11 @@ def decode_output_one(y, n_joints: int, blade_length: float) -> tuple[np.ndarray
     # orthonormal_axes: Gram-Schmidt, X kept
     axes = joints[:, 1:].reshape(n_joints, 6).copy()
     x, yv = axes[:, :3], axes[:, 3:]
-    x /= np.maximum(np.sqrt(np.einsum("ij,ij->i", x, x)), _EPS)[:, None]
+    x /= np.maximum(np.sqrt(np.einsum("ij,ij->i", x, x)), EPS)[:, None]
     yv -= np.einsum("ij,ij->i", x, yv)[:, None] * x
-    yv /= np.maximum(np.sqrt(np.einsum("ij,ij->i", yv, yv)), _EPS)[:, None]
+    yv /= np.maximum(np.sqrt(np.einsum("ij,ij->i", yv, yv)), EPS)[:, None]
     tx, ty, tz, dx, dy, dz = y[n_joints * 9 : n_joints * 9 + 6].tolist()
-    n = max(math.sqrt(dx * dx + dy * dy + dz * dz), _EPS)
+    n = max(math.sqrt(dx * dx + dy * dy + dz * dz), EPS)
     length = float(blade_length)
     sword = np.array([[tx, ty, tz], [tx - length * (dx / n), ty - length * (dy / n), tz - length * (dz / n)]])
     return p, axes, sword

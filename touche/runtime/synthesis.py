@@ -34,6 +34,7 @@ from touche import ToucheError
 from touche.features import defence as F
 from touche.runtime.bundle import BundleError, load_model
 from touche.runtime.catmull_rom import grid_weights, grid_weights_one
+from touche.runtime.kernels import HAVE_NUMBA, blended_layer, decode_output
 from touche.skeleton import Skeleton
 
 MODEL_NAME = "defence"
@@ -76,6 +77,8 @@ class CharacterPose:
 
 class DefenceNetwork:
     """The trained network in numpy: normalise, blend L layers over the grid, de-normalise."""
+
+    compiled: bool = HAVE_NUMBA  # predict_one's hidden layers and the step's decoding through compiled loops (numba)
 
     def __init__(self, tensors: dict[str, np.ndarray], meta: dict[str, Any], source: str = "bundle") -> None:
         try:
@@ -165,24 +168,23 @@ class DefenceNetwork:
 
         The same maths as :meth:`predict` on vectors, without the batch axis's overhead. The
         product is memory bound (the paper's 32 weight sets are 3.8 MB of float32, read every
-        frame), so a hidden layer whose inputs are mostly 0 after the ReLU reads only the rows
-        of its matrix that meet a non-zero input, which gives the same sum.
+        frame): the first layer is one BLAS product; the hidden layers, whose inputs are mostly
+        0 after the ReLU, read only the rows that meet a non-zero input
+        (:func:`touche.runtime.kernels.blended_layer`, compiled unless :attr:`compiled` is off).
         """
         x = np.asarray(x, np.float32)
         h = x - self._x_mean
         h *= self._x_inv
         w = grid_weights_one(tip, *self._region, self.grid_shape, dtype=np.float32)
         wb = w @ self._bias_cat  # Σ_k w_k b_k of every layer
+        cat, sl = self._cat[0], self._bias_slices[0]
         last = len(self._cat) - 1
-        for i, (cat, sl) in enumerate(zip(self._cat, self._bias_slices)):
-            if i > 0:
-                nz = h.nonzero()[0]
-                if 2 * nz.shape[0] < h.shape[0]:
-                    h, cat = h[nz], cat[nz]
-            h = w @ (h @ cat).reshape(self.n_grid, -1)
-            h += wb[sl]
-            if i < last:
-                np.maximum(h, 0.0, out=h)
+        h = w @ (h @ cat).reshape(self.n_grid, -1)
+        h += wb[sl]
+        if last > 0:
+            np.maximum(h, 0.0, out=h)
+        for i in range(1, last + 1):
+            h = blended_layer(h, w, self._cat[i], wb[self._bias_slices[i]], i < last, compiled=self.compiled)
         h *= self._y_std32
         h += self._y_mean32
         if self.residual:
@@ -236,7 +238,7 @@ class DefenceSynthesizer:
         pose = self.pose
         x = F.input_features_one(pose.joint_pos, pose.axes, pose.sword, opp, hist, self._x, sword_f=sf[-1], opp_f=of)
         net = self.network
-        p, axes, sword = F.decode_output_one(net.predict_one(x, opp[0]), net.n_joints, net.blade_length)
+        p, axes, sword = decode_output(net.predict_one(x, opp[0]), net.n_joints, net.blade_length, compiled=net.compiled)
         self.pose = CharacterPose(p, None, sword, axes=axes)
         self._sword_f = sf[1:] + [F.blade_features_one(sword)]
         return self.pose

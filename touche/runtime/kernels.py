@@ -1,0 +1,125 @@
+"""Compiled inner loops of the runtime's per-frame paths (numba), with their numpy twins.
+
+Two loops: the defence network's blended hidden layers (:func:`blended_layer`) and the
+decoding of its output into a pose (:func:`decode_output`, twin of the definition in
+:mod:`touche.features.defence`).
+
+The defence network's hidden layers are products of a vector that is mostly 0 after the ReLU
+with a (in, K·out) matrix of every grid point's weights, followed by the blend over the K grid
+points. In numpy that costs a ``nonzero``, a gather of the needed rows (a copy) and several
+small calls, each paying ~2 µs with the caches cold from streaming the weights; the compiled
+loop reads each needed row once and blends in place. Both compute
+
+    out[o] = act(Σ_k w[k] · Σ_i h[i] · W[i, k·out + o] + wb[o])
+
+over the rows with ``h[i] != 0`` only (the others add 0), in float32; they differ by float32
+rounding only (the order of the sums).
+
+numba is a dependency; when it cannot be imported (a platform without its wheels) the numpy
+twin is used and :data:`HAVE_NUMBA` is false. The compiled code is cached beside this module
+(``__pycache__``), so only the first run on a machine compiles (~1 s).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from touche.features import defence as F
+from touche.features.defence import EPS
+
+try:
+    from numba import njit
+except ImportError:  # numba missing or too old for this numpy: the numpy twins run
+    njit = None
+
+HAVE_NUMBA = njit is not None
+
+
+def blended_layer_numpy(h: np.ndarray, w: np.ndarray, cat: np.ndarray, wb: np.ndarray, relu: bool) -> np.ndarray:
+    """(out,) float32: the blended layer in numpy (reads only rows of non-zero ``h`` when most are 0)."""
+    nz = h.nonzero()[0]
+    if 2 * nz.shape[0] < h.shape[0]:
+        h, cat = h[nz], cat[nz]
+    out = w @ (h @ cat).reshape(w.shape[0], -1)
+    out += wb
+    if relu:
+        np.maximum(out, 0.0, out=out)
+    return out
+
+
+if HAVE_NUMBA:
+
+    @njit(cache=True, nogil=True)
+    def _blended_layer_compiled(h, w, cat, wb, relu):
+        n_in, kn = cat.shape
+        k_grid = w.shape[0]
+        n_out = kn // k_grid
+        acc = np.zeros(kn, np.float32)
+        for i in range(n_in):
+            hi = h[i]
+            if hi != 0.0:
+                for j in range(kn):
+                    acc[j] += hi * cat[i, j]
+        out = np.empty(n_out, np.float32)
+        for o in range(n_out):
+            s = np.float32(0.0)
+            for k in range(k_grid):
+                s += w[k] * acc[k * n_out + o]
+            s += wb[o]
+            if relu and s < 0.0:
+                s = np.float32(0.0)
+            out[o] = s
+        return out
+
+
+def blended_layer(h: np.ndarray, w: np.ndarray, cat: np.ndarray, wb: np.ndarray, relu: bool, *, compiled: bool = True) -> np.ndarray:
+    """(out,) float32 ``act(Σ_k w_k (h W_k) + wb)`` for one frame.
+
+    ``h`` (in,) float32, ``w`` (K,) float32 grid weights, ``cat`` (in, K·out) float32
+    C-contiguous (grid point k's weights in columns ``k·out .. (k+1)·out``), ``wb`` (out,) the
+    blended bias. ``compiled=False`` (or no numba) runs the numpy twin.
+    """
+    if compiled and HAVE_NUMBA:
+        return _blended_layer_compiled(h, w, cat, wb, bool(relu))
+    return blended_layer_numpy(h, w, cat, wb, relu)
+
+
+if HAVE_NUMBA:
+
+    @njit(cache=True, nogil=True)
+    def _decode_compiled(y, n_joints, blade_length, eps):
+        p = np.empty((n_joints, 3))
+        axes = np.empty((n_joints, 6))
+        for j in range(n_joints):
+            b = 9 * j
+            for c in range(3):
+                p[j, c] = y[b + c]
+            x0, x1, x2 = np.float64(y[b + 3]), np.float64(y[b + 4]), np.float64(y[b + 5])
+            y0, y1, y2 = np.float64(y[b + 6]), np.float64(y[b + 7]), np.float64(y[b + 8])
+            n = max(np.sqrt(x0 * x0 + x1 * x1 + x2 * x2), eps)
+            x0, x1, x2 = x0 / n, x1 / n, x2 / n
+            d = x0 * y0 + x1 * y1 + x2 * y2
+            y0, y1, y2 = y0 - d * x0, y1 - d * x1, y2 - d * x2
+            n = max(np.sqrt(y0 * y0 + y1 * y1 + y2 * y2), eps)
+            axes[j, 0], axes[j, 1], axes[j, 2] = x0, x1, x2
+            axes[j, 3], axes[j, 4], axes[j, 5] = y0 / n, y1 / n, y2 / n
+        b = 9 * n_joints
+        sword = np.empty((2, 3))
+        dx, dy, dz = np.float64(y[b + 3]), np.float64(y[b + 4]), np.float64(y[b + 5])
+        n = max(np.sqrt(dx * dx + dy * dy + dz * dz), eps)
+        for c, dc in enumerate((dx, dy, dz)):
+            sword[0, c] = y[b + c]
+            sword[1, c] = np.float64(y[b + c]) - blade_length * (dc / n)
+        return p, axes, sword
+
+
+def decode_output(y: np.ndarray, n_joints: int, blade_length: float, *, compiled: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`touche.features.defence.decode_output_one` (the definition) as one compiled loop.
+
+    ``y`` (J·9 + 6,) float32 or float64 network output; returns float64 joint positions (J, 3),
+    orthonormal X/Y axes (J, 6) and the blade [tip, hilt] (2, 3). ``compiled=False`` (or no
+    numba) calls the definition itself.
+    """
+    if compiled and HAVE_NUMBA:
+        return _decode_compiled(y, int(n_joints), float(blade_length), EPS)
+    return F.decode_output_one(y, n_joints, blade_length)
