@@ -286,9 +286,14 @@ def plot_pose_difference(d: np.ndarray, path: Path) -> Path:
     ax = fig.add_subplot()
     hi = float(np.percentile(d, 99.5)) if d.size else 1.0
     ax.hist(d, bins=50, range=(0.0, hi), density=True, alpha=0.5, color="tab:blue", label="histogram")
-    if d.size > 2 and np.std(d) > 0:
-        xs = np.linspace(0.0, hi, 300)
-        ax.plot(xs, gaussian_kde(d)(xs), color="tab:blue", label="kernel density")
+    pos = d[d > 0]
+    if pos.size > 2 and np.std(np.log(pos)) > 0:
+        # D is positive and skewed (a sharp peak near 0.1 m², a long tail): the estimate is made
+        # on log D and mapped back (density of D = density of log D / D), which follows the peak
+        # without spilling below 0 the way a Gaussian kernel on D itself does
+        xs = np.linspace(hi / 600.0, hi, 300)
+        density = gaussian_kde(np.log(pos))(np.log(xs)) / xs * (pos.size / d.size)
+        ax.plot(xs, density, color="tab:blue", label="kernel density (on log D)")
     ax.axvline(float(np.mean(d)), color="tab:blue", ls="--", label=f"mean {np.mean(d):.3f} m²")
     ax.axvline(PAPER["mean"], color="tab:red", ls=":", label=f"paper mean {PAPER['mean']} m²")
     ax.set_xlabel("pose difference D (m²)")
