@@ -46,6 +46,7 @@ def main() -> int:
 
     from touche.features.gesture import FeatureNormalizer, stream_features
     from touche.runtime.bundle import load_model, save_model
+    from touche.runtime.kernels import HAVE_NUMBA
     from touche.runtime.recognizer import GestureRecognizer
     from trainers.gesture import GestureConfig, GestureNet, bundle_meta, bundle_tensors, model_from_bundle, toy_stream
     from trainers.gesture_export import export_onnx
@@ -81,6 +82,13 @@ def main() -> int:
         step = rec.stream.step
         for i in range(n):
             step(x[i])
+
+    def numpy_net_plain():  # the same network without the compiled loops (the numpy twin)
+        rec.stream.compiled = False
+        try:
+            numpy_net()
+        finally:
+            rec.stream.compiled = HAVE_NUMBA
 
     def numpy_full():
         rec.reset()
@@ -119,13 +127,15 @@ def main() -> int:
 
     results = {
         "numpy streaming, network only": _best_of(numpy_net, n),
+        "numpy streaming, network only, without compiled loops": _best_of(numpy_net_plain, n),
         "numpy streaming, poses in (features + network + events)": _best_of(numpy_full, n),
         "torch, 16-frame window each frame": _best_of(torch_window, n),
         "onnxruntime, 16-frame window each frame": _best_of(onnx_window, n),
         "onnxruntime, whole sequence at once (offline)": _best_of(onnx_sequence, n),
     }
     base = results["numpy streaming, network only"]
-    print(f"gesture recogniser, {n} frames, receptive field {rf}, one thread; torch {torch.__version__}, onnxruntime {ort.__version__}")
+    print(f"gesture recogniser, {n} frames, receptive field {rf}, one thread; torch {torch.__version__}, onnxruntime {ort.__version__}; "
+          f"compiled loops {'on (numba)' if HAVE_NUMBA else 'off (numba is not installed)'}")
     print(f"{'':58} {'us/frame':>9} {'x numpy':>8}")
     for name, us in results.items():
         print(f"{name:58} {us:9.2f} {us / base:8.2f}")

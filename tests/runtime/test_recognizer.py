@@ -10,6 +10,7 @@ from touche import ToucheError
 from touche.data import CLASSES, GestureStream
 from touche.features.gesture import N_FEATURES, FeatureNormalizer, FeatureSpec, stream_features
 from touche.runtime.bundle import BundleError, save_model
+from touche.runtime.kernels import HAVE_NUMBA
 from touche.runtime.recognizer import (
     ConvNet,
     EventConfig,
@@ -50,8 +51,11 @@ def _meta(dilations=(4, 1), mean=0.0, std=1.0):
     }
 
 
-def test_streaming_equals_batch_and_reset_restarts():
-    net = ConvNet.from_tensors(_tensors(), _meta(mean=0.3, std=2.0))
+@pytest.mark.parametrize("compiled", [False, pytest.param(True, marks=pytest.mark.skipif(not HAVE_NUMBA, reason="numba is not installed"))])
+@pytest.mark.parametrize("dilations", [(4, 1), (2, 2, 1), (1,)])
+def test_streaming_equals_batch_and_reset_restarts(compiled, dilations, monkeypatch):
+    monkeypatch.setattr(StreamingConvNet, "compiled", compiled)
+    net = ConvNet.from_tensors(_tensors(dilations=dilations), _meta(dilations=dilations, mean=0.3, std=2.0))
     x = np.random.default_rng(1).normal(0, 1, (200, N_FEATURES))
     logits, prog = net.forward(x)
     st = StreamingConvNet(net, dtype=np.float64)  # the same maths exactly

@@ -35,6 +35,7 @@ from touche.features.gesture import (
     stream_features,
 )
 from touche.runtime.bundle import BundleError, load_model
+from touche.runtime.kernels import HAVE_NUMBA, dilated_layer, push_row
 
 MODEL_NAME = "gesture"
 
@@ -126,8 +127,12 @@ class StreamingConvNet:
     constant 1 that carries the bias, the normalisation is folded into the first layer, and each
     layer writes its output straight into the next layer's newest row: about ten numpy calls a
     frame. The first ring starts at the feature means (= 0 after normalisation) and the others
-    at 0, exactly the batch model's causal zero padding.
+    at 0, exactly the batch model's causal zero padding. With numba (:attr:`compiled`) a frame
+    is instead one compiled loop per layer that reads only the K taps' rows of its ring
+    (:func:`touche.runtime.kernels.dilated_layer`); the numpy path stays as its twin.
     """
+
+    compiled: bool = HAVE_NUMBA  # step through the compiled loops of touche.runtime.kernels
 
     def __init__(self, net: ConvNet, dtype: type = np.float32) -> None:
         self.net = net
@@ -163,6 +168,17 @@ class StreamingConvNet:
             for ring, w, flat, target in zip(self._rings, self._weights, self._flats, targets)
         ]
         self._first_row = self._rings[0][-1]
+        # the compiled path (touche.runtime.kernels): per layer only the K taps' rows, as
+        # (K, C_in, C_out) taps oldest first and the bias, both taken from the folded weights;
+        # each layer writes its output row into the next ring (shifted first) or the heads' input
+        self._compiled_plan = []
+        outs = self._rings[1:] + [self._hidden[:-1].reshape(1, -1)]
+        for i, (layer, w) in enumerate(zip(net.layers, self._weights)):
+            c_out, c_in, _ = layer.weight.shape
+            full = w[:, :-1].reshape(c_out, layer.span, c_in)
+            taps = np.ascontiguousarray(full[:, :: layer.dilation, :].transpose(1, 2, 0))
+            self._compiled_plan.append((self._rings[i], taps, np.ascontiguousarray(w[:, -1]), layer.dilation,
+                                        outs[i], i + 1 < len(net.layers)))
         self.reset()
 
     def reset(self) -> None:
@@ -172,6 +188,12 @@ class StreamingConvNet:
 
     def step(self, features: np.ndarray) -> tuple[np.ndarray, float]:
         """One frame: (F,) raw features -> logits (L,), progress."""
+        if self.compiled:
+            push_row(self._rings[0], features)
+            for ring, taps, bias, dilation, out, shift in self._compiled_plan:
+                dilated_layer(ring, taps, bias, dilation, out, shift)
+            out = np.dot(self._heads, self._hidden, out=self._out)
+            return out[:-1].astype(np.float64), 1.0 / (1.0 + math.exp(-float(out[-1])))
         plan = self._plan
         src, dst = plan[0][0], plan[0][1]
         np.copyto(dst, src)  # overlapping shift by one row (numpy buffers overlaps)
