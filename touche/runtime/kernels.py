@@ -127,24 +127,26 @@ def decode_output(y: np.ndarray, n_joints: int, blade_length: float, *, compiled
 
 
 # --- the gesture recogniser's streaming convolution -----------------------------------------
-def dilated_layer_numpy(ring_in, taps, bias, dilation, ring_out, shift) -> None:
-    """Numpy twin of the compiled :func:`dilated_layer` (same arguments, same result)."""
-    if shift:
-        np.copyto(ring_out[:-1], ring_out[1:])
-    rows = ring_in[:: int(dilation)]  # the taps' rows, oldest first
-    acc = bias + np.einsum("tc,tco->o", rows, taps)
-    np.maximum(acc, 0.0, out=ring_out[-1])
-
-
+# Compiled only: their twin is StreamingConvNet's own numpy path (one product per layer over
+# the whole shift register), which runs when these are None.
 if HAVE_NUMBA:
 
     @njit(cache=True, nogil=True)
-    def _dilated_layer_compiled(ring_in, taps, bias, dilation, ring_out, shift):
+    def dilated_layer(ring_in, taps, bias, dilation, ring_out, shift):
+        """One causal dilated convolution with ReLU for the newest frame, in place.
+
+        ``ring_in`` (span, C_in) holds the layer's last ``span = (K - 1)·dilation + 1`` inputs,
+        oldest first; ``taps`` (K, C_in, C_out) the kernel, oldest tap first; ``bias`` (C_out,).
+        The output row goes into the newest row of ``ring_out`` (R, C_out), after shifting
+        ``ring_out`` up by one row when ``shift`` (the next layer's ring; the last layer writes
+        a (1, C) row with ``shift`` off). Only the K taps' rows are read and zero inputs (after
+        the previous ReLU) are skipped; sums are float64.
+        """
         k, c_in, c_out = taps.shape
         if shift:
             for r in range(ring_out.shape[0] - 1):
                 ring_out[r, :] = ring_out[r + 1, :]
-        acc = bias.astype(np.float64)  # float64 sums: as close to BLAS's blocked float32 sums as the tests ask
+        acc = bias.astype(np.float64)
         for t in range(k):
             r = t * dilation
             for c in range(c_in):
@@ -157,34 +159,13 @@ if HAVE_NUMBA:
             ring_out[last, o] = acc[o] if acc[o] > 0.0 else 0.0
 
     @njit(cache=True, nogil=True)
-    def _push_row_compiled(ring, row):
+    def push_row(ring, row):
+        """Shift ``ring`` (R, C) up by one row and write ``row`` (C,) as its newest row."""
         n = ring.shape[0]
         for r in range(n - 1):
             ring[r, :] = ring[r + 1, :]
         for c in range(ring.shape[1]):
             ring[n - 1, c] = row[c]
 
-
-def dilated_layer(ring_in: np.ndarray, taps: np.ndarray, bias: np.ndarray, dilation: int, ring_out: np.ndarray,
-                  shift: bool, *, compiled: bool = True) -> None:
-    """One causal dilated convolution with ReLU, for the newest frame, in place.
-
-    ``ring_in`` (span, C_in) holds the layer's last ``span = (K - 1)·dilation + 1`` inputs,
-    oldest first; ``taps`` (K, C_in, C_out) the kernel, oldest tap first; ``bias`` (C_out,).
-    The output row is written into the newest row of ``ring_out`` (R, C_out), after shifting
-    ``ring_out`` up by one row when ``shift`` (the next layer's ring; the last layer writes a
-    (1, C) row with ``shift`` off). Zero inputs (after the previous ReLU) are skipped.
-    """
-    if compiled and HAVE_NUMBA:
-        _dilated_layer_compiled(ring_in, taps, bias, int(dilation), ring_out, bool(shift))
-    else:
-        dilated_layer_numpy(ring_in, taps, bias, dilation, ring_out, shift)
-
-
-def push_row(ring: np.ndarray, row: np.ndarray, *, compiled: bool = True) -> None:
-    """Shift ``ring`` (R, C) up by one row and write ``row`` (C,) as its newest row."""
-    if compiled and HAVE_NUMBA:
-        _push_row_compiled(ring, row)
-    else:
-        np.copyto(ring[:-1], ring[1:])
-        ring[-1] = row
+else:
+    dilated_layer = push_row = None
