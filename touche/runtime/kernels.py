@@ -36,10 +36,14 @@ except ImportError:  # numba missing or too old for this numpy: the numpy twins 
 HAVE_NUMBA = njit is not None
 
 
-def blended_layer_numpy(h: np.ndarray, w: np.ndarray, cat: np.ndarray, wb: np.ndarray, relu: bool) -> np.ndarray:
-    """(out,) float32: the blended layer in numpy (reads only rows of non-zero ``h`` when most are 0)."""
-    nz = h.nonzero()[0]
-    if 2 * nz.shape[0] < h.shape[0]:
+def blended_layer_numpy(h: np.ndarray, w: np.ndarray, cat: np.ndarray, wb: np.ndarray, relu: bool, *, sparse: bool = True) -> np.ndarray:
+    """(out,) float32: the blended layer in numpy.
+
+    With ``sparse`` it reads only the rows of non-zero ``h`` when most are 0 (a hidden layer's
+    input after the ReLU); without, one dense product (the first layer, whose input is dense).
+    """
+    nz = h.nonzero()[0] if sparse else None
+    if nz is not None and 2 * nz.shape[0] < h.shape[0]:
         h, cat = h[nz], cat[nz]
     out = w @ (h @ cat).reshape(w.shape[0], -1)
     out += wb

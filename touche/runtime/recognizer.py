@@ -188,7 +188,7 @@ class StreamingConvNet:
 
     def step(self, features: np.ndarray) -> tuple[np.ndarray, float]:
         """One frame: (F,) raw features -> logits (L,), progress."""
-        if self.compiled:
+        if self.compiled and HAVE_NUMBA:
             push_row(self._rings[0], features)
             for ring, taps, bias, dilation, out, shift in self._compiled_plan:
                 dilated_layer(ring, taps, bias, dilation, out, shift)

@@ -34,7 +34,7 @@ from touche import ToucheError
 from touche.features import defence as F
 from touche.runtime.bundle import BundleError, load_model
 from touche.runtime.catmull_rom import grid_weights, grid_weights_one
-from touche.runtime.kernels import HAVE_NUMBA, blended_layer, decode_output
+from touche.runtime.kernels import HAVE_NUMBA, blended_layer, blended_layer_numpy, decode_output
 from touche.skeleton import Skeleton
 
 MODEL_NAME = "defence"
@@ -177,12 +177,8 @@ class DefenceNetwork:
         h *= self._x_inv
         w = grid_weights_one(tip, *self._region, self.grid_shape, dtype=np.float32)
         wb = w @ self._bias_cat  # Σ_k w_k b_k of every layer
-        cat, sl = self._cat[0], self._bias_slices[0]
         last = len(self._cat) - 1
-        h = w @ (h @ cat).reshape(self.n_grid, -1)
-        h += wb[sl]
-        if last > 0:
-            np.maximum(h, 0.0, out=h)
+        h = blended_layer_numpy(h, w, self._cat[0], wb[self._bias_slices[0]], last > 0, sparse=False)  # one BLAS product
         for i in range(1, last + 1):
             h = blended_layer(h, w, self._cat[i], wb[self._bias_slices[i]], i < last, compiled=self.compiled)
         h *= self._y_std32
