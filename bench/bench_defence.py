@@ -30,7 +30,8 @@ from touche.features import defence as F
 from touche.runtime.kernels import HAVE_NUMBA
 from touche.runtime.synthesis import CharacterPose, DefenceNetwork, DefenceSynthesizer
 from touche.skeleton import default_skeleton
-from trainers.defence import DefenceConfig, build_model, load_trained
+from trainers.defence.config import DefenceConfig
+from trainers.defence.model import build_model, load_trained
 
 
 def _time(fn, frames: int, repeats: int = 5) -> float:
@@ -86,7 +87,7 @@ def main() -> None:
     try:
         import onnxruntime as ort
 
-        from trainers.defence_export import export_onnx
+        from trainers.defence.export import export_onnx
 
         with tempfile.TemporaryDirectory() as tmp:
             path = export_onnx(model, tmp)

@@ -45,11 +45,13 @@ def main() -> int:
     import torch
 
     from touche.features.gesture import FeatureNormalizer, stream_features
-    from touche.runtime.bundle import load_model, save_model
+    from touche.runtime.bundle import save_model
     from touche.runtime.kernels import HAVE_NUMBA
     from touche.runtime.recognizer import GestureRecognizer
-    from trainers.gesture import GestureConfig, GestureNet, bundle_meta, bundle_tensors, model_from_bundle, toy_stream
-    from trainers.gesture_export import export_onnx
+    from trainers.gesture.config import GestureConfig
+    from trainers.gesture.export import export_onnx
+    from trainers.gesture.model import GestureNet, bundle_meta, bundle_tensors, load_trained
+    from trainers.gesture.toy import toy_stream
 
     torch.set_num_threads(1)
     stream = toy_stream("bench", seed=0, n_gestures=max(4, args.frames // 80))
@@ -59,11 +61,11 @@ def main() -> int:
     tmp = None
     if args.run:
         run = Path(args.run)
-        model = model_from_bundle(*load_model(run, "gesture"))
+        model = load_trained(run)
         onnx_path = run / "gesture.onnx"
         if not onnx_path.exists():
             tmp = tempfile.TemporaryDirectory()
-            onnx_path = export_onnx(model, Path(tmp.name) / "gesture.onnx")
+            onnx_path = export_onnx(model, tmp.name)
     else:
         torch.manual_seed(0)
         model = GestureNet(cfg)
@@ -72,7 +74,7 @@ def main() -> int:
         tmp = tempfile.TemporaryDirectory()
         run = Path(tmp.name)
         save_model(run, "gesture", bundle_tensors(model), bundle_meta(model))
-        onnx_path = export_onnx(model, run / "gesture.onnx")
+        onnx_path = export_onnx(model, run)
     rec = GestureRecognizer.load(run)
     rf = rec.net.receptive_field
     head, left, right = stream.head.astype(np.float64), stream.left.astype(np.float64), stream.right.astype(np.float64)

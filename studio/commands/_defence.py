@@ -1,16 +1,17 @@
 """The defence model's commands: ``touche train|evaluate|export defence ...``.
 
-Dispatched by ``studio/commands/train.py``, ``evaluate.py`` and ``export.py``. torch is
-imported inside the command functions only (evaluation needs none: it runs the numpy runtime).
+Dispatched by ``studio/commands/train.py``, ``evaluate.py`` and ``export.py``. The trainers
+are imported inside the command functions only; ``evaluate`` needs no torch (it runs the
+numpy runtime), so it works on an installation without the ``train`` extra.
 """
 
 from __future__ import annotations
 
-import dataclasses
+import json
 import time
 from pathlib import Path
 
-from studio.commands._options import add_training_arguments, parse_key_values
+from studio.commands._options import add_training_arguments, config_overrides, train_then_export
 from touche import ToucheError
 
 
@@ -50,28 +51,22 @@ def register_export(sub) -> None:
 
 
 def run_train(args) -> int:
-    from trainers.defence import PRESETS, DefenceConfig, summary_line, train
+    from trainers.defence.config import preset_config
+    from trainers.defence.export import export_run
+    from trainers.defence.train import train
 
     if not Path(args.mocap).is_file():
         raise ToucheError(f"{args.mocap}: no such file")
-    d = dataclasses.asdict(PRESETS[args.preset])
-    d.update(parse_key_values(args.set, "--set"))
-    for key in ("steps", "seed"):
-        if getattr(args, key) is not None:
-            d[key] = getattr(args, key)
-    try:
-        cfg = DefenceConfig.from_dict(d)
-    except TypeError as e:
-        raise ToucheError(f"bad defence config: {e}") from None
+    cfg = preset_config(args.preset, **config_overrides(args, ("steps", "seed")))
     t0 = time.perf_counter()
-    result = train(args.mocap, args.out, cfg, progress=not args.no_progress, threads=args.threads)
-    print(summary_line(result))
+    result = train_then_export(args, train, export_run, cfg, args.mocap, desc="defence", threads=args.threads)
+    print(json.dumps({"step": result["steps"], **result["last"], **{f"val_{k}": v for k, v in result["val"].items()}}))
     print(f"defence model written to {args.out} in {time.perf_counter() - t0:.0f} s")
     return 0
 
 
 def run_evaluate(args) -> int:
-    from trainers.defence_eval import evaluate_run
+    from trainers.defence.evaluate import evaluate_run
 
     out = args.out or str(Path(args.run) / "report.json")
     r = evaluate_run(args.run, args.mocap, out, args.plots)
@@ -106,7 +101,7 @@ def run_evaluate(args) -> int:
 
 
 def run_export(args) -> int:
-    from trainers.defence_export import export_run
+    from trainers.defence.export import export_run
 
     print(f"wrote {export_run(args.run)}")
     return 0

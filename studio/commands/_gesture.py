@@ -1,7 +1,8 @@
 """The gesture recogniser's commands: ``touche train|evaluate|export gesture ...``.
 
-Dispatched by ``studio/commands/train.py``, ``evaluate.py`` and ``export.py``. torch is
-imported inside the command functions only.
+Dispatched by ``studio/commands/train.py``, ``evaluate.py`` and ``export.py``. The trainers
+are imported inside the command functions only; ``evaluate`` needs no torch (it runs the
+numpy runtime), so it works on an installation without the ``train`` extra.
 """
 
 from __future__ import annotations
@@ -9,7 +10,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from studio.commands._options import add_training_arguments, parse_key_values
+from studio.commands._options import add_training_arguments, config_overrides, train_then_export
 from touche import ToucheError
 
 
@@ -51,19 +52,14 @@ def register_export(sub) -> None:
 
 
 def run_train(args) -> int:
-    from trainers.gesture import preset_config, train_gesture
+    from trainers.gesture.config import preset_config
+    from trainers.gesture.export import export_run
+    from trainers.gesture.train import train
 
     if not Path(args.data).is_file():
         raise ToucheError(f"{args.data}: no such file")
-    overrides = parse_key_values(args.set, "--set")
-    for key in ("steps", "seed", "threads"):
-        if getattr(args, key) is not None:
-            overrides[key] = getattr(args, key)
-    try:
-        cfg = preset_config(args.preset, **overrides)
-    except TypeError as e:
-        raise ToucheError(f"bad config override: {e}") from None
-    summary = train_gesture(args.data, args.out, cfg, progress=not args.no_progress)
+    cfg = preset_config(args.preset, **config_overrides(args, ("steps", "seed", "threads")))
+    summary = train_then_export(args, train, export_run, cfg, args.data, desc=f"gesture {cfg.preset}")
     val = summary["val"]
     print(
         f"trained {summary['steps']} steps in {summary['seconds']:.0f} s on {summary['train_frames']:,} frames"
@@ -75,7 +71,8 @@ def run_train(args) -> int:
 
 
 def run_evaluate(args) -> int:
-    from trainers.gesture_eval import evaluate_run, write_plots, write_report
+    from trainers.gesture.evaluate import evaluate_run, write_report
+    from trainers.gesture.plots import write_plots
 
     compare = {}
     for item in args.compare:
@@ -107,7 +104,7 @@ def summary_line(label: str, r: dict) -> str:
 
 
 def run_export(args) -> int:
-    from trainers.gesture_export import export_run
+    from trainers.gesture.export import export_run
 
     print(f"wrote {export_run(args.run)}")
     return 0

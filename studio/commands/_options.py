@@ -1,4 +1,4 @@
-"""Options shared by several subcommands."""
+"""Options shared by several subcommands, and what every ``touche train MODEL`` does."""
 
 from __future__ import annotations
 
@@ -30,3 +30,28 @@ def add_training_arguments(p, *, seed_help: str, threads_default: int | None, th
     p.add_argument("--threads", type=int, default=threads_default, help=threads_help)
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override any config field (JSON value), repeatable")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--restart", action="store_true",
+                   help="start over, discarding RUN's checkpoint and training log (default: resume from them)")
+
+
+def config_overrides(args, options: tuple[str, ...]) -> dict:
+    """The config fields given on the command line: ``--set`` items, then the named options."""
+    overrides = parse_key_values(args.set, "--set")
+    for key in options:
+        if getattr(args, key) is not None:
+            overrides[key] = getattr(args, key)
+    return overrides
+
+
+def train_then_export(args, train, export_run, cfg, data: str, *, desc: str, threads: int | None = None) -> dict:
+    """``touche train MODEL``: train (a tqdm bar on stderr unless ``--no-progress``), then export."""
+    from trainers.progress import TqdmBar
+
+    bar = None if args.no_progress else TqdmBar(desc)
+    try:
+        result = train(cfg, data, args.out, on_progress=bar, resume=not args.restart, threads=threads)
+    finally:
+        if bar is not None:
+            bar.close()
+    export_run(args.out)
+    return result

@@ -6,7 +6,7 @@ import numpy as np
 
 from touche.data import MocapClip
 from touche.skeleton import default_skeleton
-from trainers.defence_eval import attack_windows, blade_distance, contact_frames, detect_attacks
+from trainers.defence.evaluate import attack_windows, blade_distance, contact_frames, detect_attacks
 
 
 def _opponent(n: int, strikes: list[tuple[int, int]]) -> np.ndarray:

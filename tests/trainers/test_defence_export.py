@@ -12,7 +12,8 @@ from touche.features import defence as F
 from touche.runtime.bundle import BundleError
 from touche.runtime.synthesis import CharacterPose, DefenceNetwork, DefenceSynthesizer
 from touche.skeleton import default_skeleton
-from trainers.defence import DefenceConfig, build_model, save_bundle
+from trainers.defence.config import DefenceConfig
+from trainers.defence.model import build_model, save_bundle
 
 torch.set_num_threads(1)
 SK = default_skeleton()
@@ -79,11 +80,12 @@ def test_blending_outputs_equals_blending_weights(model):
 
 def test_onnx_equals_torch(model, tmp_path):
     pytest.importorskip("onnxruntime")
-    from trainers.defence_export import export_onnx, onnx_error
+    from trainers.defence.export import export_onnx
+    from trainers.onnx_export import onnx_error
 
     path = export_onnx(model, tmp_path)
     x, tip = _inputs(model, 32, seed=3)
-    assert onnx_error(model, path, x.numpy(), tip.numpy()) <= 1e-5
+    assert onnx_error(model, path, {"features": x.numpy(), "tip": tip.numpy()}) <= 1e-5
 
 
 def test_bundle_round_trip_and_step(model, tmp_path):

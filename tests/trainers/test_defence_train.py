@@ -65,10 +65,13 @@ def fixture_mocap(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def smoke_run(fixture_mocap, tmp_path_factory):
-    from trainers.defence import PRESETS, train
+    from trainers.defence.config import preset_config
+    from trainers.defence.export import export_run
+    from trainers.defence.train import train
 
     out = tmp_path_factory.mktemp("run")
-    result = train(fixture_mocap, out, PRESETS["smoke"], progress=False)
+    result = train(preset_config("smoke"), fixture_mocap, out)
+    export_run(out)  # what `touche train defence` does after training
     return out, result
 
 
@@ -76,7 +79,7 @@ def test_smoke_training_writes_a_bundle_log_and_checkpoint(smoke_run):
     from touche.runtime.synthesis import DefenceNetwork
 
     out, result = smoke_run
-    assert result["step"] == 20
+    assert result["steps"] == 20
     for name in ("defence.safetensors", "defence.json", "defence.onnx", "checkpoint.json", "log.jsonl", "config.json"):
         assert (out / name).is_file(), name
     records = [json.loads(line) for line in (out / "log.jsonl").read_text().splitlines()]
@@ -90,30 +93,29 @@ def test_smoke_training_writes_a_bundle_log_and_checkpoint(smoke_run):
 
 
 def test_resume_continues_from_the_checkpoint(fixture_mocap, smoke_run, tmp_path):
-    import dataclasses
     import shutil
 
     from touche import ToucheError
-    from trainers.defence import PRESETS, train
+    from trainers.defence.config import preset_config
+    from trainers.defence.train import train
 
     out = tmp_path / "run"
     shutil.copytree(smoke_run[0], out)
-    result = train(fixture_mocap, out, dataclasses.replace(PRESETS["smoke"], steps=25), progress=False, export_onnx=False)
-    assert result["step"] == 25
+    result = train(preset_config("smoke", steps=25), fixture_mocap, out)
+    assert result["steps"] == 25
     steps = [json.loads(line)["step"] for line in (out / "log.jsonl").read_text().splitlines()]
     assert steps == sorted(steps) and steps[-1] == 25 and steps.count(20) == 2  # train + val record once
     with pytest.raises(ToucheError, match=r"other settings \(lr\)"):
-        train(fixture_mocap, out, dataclasses.replace(PRESETS["smoke"], lr=0.5), progress=False)
+        train(preset_config("smoke", lr=0.5), fixture_mocap, out)
 
 
 def test_learns_and_stays_stable_for_60_seconds(fixture_mocap, tmp_path):
-    import dataclasses
+    from trainers.defence.config import preset_config
+    from trainers.defence.evaluate import evaluate_run
+    from trainers.defence.train import train
 
-    from trainers.defence import PRESETS, train
-    from trainers.defence_eval import evaluate_run
-
-    cfg = dataclasses.replace(PRESETS["smoke"], steps=300, eval_every=300, checkpoint_every=300, rollout_every=50)
-    train(fixture_mocap, tmp_path / "run", cfg, progress=False, export_onnx=False)
+    cfg = preset_config("smoke", steps=300, eval_every=300, checkpoint_every=300, rollout_every=50)
+    train(cfg, fixture_mocap, tmp_path / "run")
     log = [json.loads(line) for line in (tmp_path / "run" / "log.jsonl").read_text().splitlines()]
     sse = [r["sse"] for r in log if "sse" in r]
     assert np.mean(sse[-5:]) < 0.5 * np.mean(sse[:3])  # it learns
@@ -128,7 +130,7 @@ def test_learns_and_stays_stable_for_60_seconds(fixture_mocap, tmp_path):
 
 
 def test_report_has_the_issue_keys(smoke_run, fixture_mocap, tmp_path):
-    from trainers.defence_eval import evaluate_run
+    from trainers.defence.evaluate import evaluate_run
 
     report = evaluate_run(smoke_run[0], fixture_mocap, tmp_path / "r.json")
     saved = json.loads((tmp_path / "r.json").read_text())
@@ -142,7 +144,7 @@ def test_report_has_the_issue_keys(smoke_run, fixture_mocap, tmp_path):
 
 
 def test_clips_marked_bad_by_a_curator_are_left_out(tmp_path):
-    from trainers.defence import defence_split
+    from trainers.defence.data import defence_split
 
     path = make_mocap(tmp_path / "m.h5", n_clips=6)
     with Dataset.edit(path) as ds:

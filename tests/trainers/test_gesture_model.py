@@ -8,16 +8,9 @@ from touche import ToucheError
 from touche.features.gesture import FeatureNormalizer, stream_features
 from touche.runtime.bundle import load_model, save_model
 from touche.runtime.recognizer import ConvNet, GestureRecognizer, StreamingConvNet, softmax
-from trainers.gesture import (
-    GestureConfig,
-    GestureNet,
-    bundle_meta,
-    bundle_tensors,
-    model_from_bundle,
-    predict,
-    preset_config,
-    toy_stream,
-)
+from trainers.gesture.config import GestureConfig, preset_config
+from trainers.gesture.model import GestureNet, bundle_meta, bundle_tensors, model_from_bundle, predict
+from trainers.gesture.toy import toy_stream
 
 
 @pytest.fixture(autouse=True)
@@ -88,10 +81,11 @@ def test_numpy_streaming_equals_torch_on_a_stream(tmp_path):
 
 def test_onnx_equals_torch(tmp_path):
     ort = pytest.importorskip("onnxruntime")
-    from trainers.gesture_export import export_onnx
+    from trainers.gesture.export import export_onnx
 
     model, _, x = _trained_like_model(1)
-    path = export_onnx(model, tmp_path / "gesture.onnx")
+    path = export_onnx(model, tmp_path)
+    assert path == tmp_path / "gesture.onnx"
     sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
     probs_t, prog_t = predict(model, x)
     for n in (len(x), 17):  # any number of frames

@@ -5,8 +5,9 @@ import pytest
 import torch
 
 from studio.cli import main
-from trainers.gesture import preset_config, train_gesture
-from trainers.gesture_eval import evaluate_run
+from trainers.gesture.config import preset_config
+from trainers.gesture.evaluate import evaluate_run
+from trainers.gesture.train import train
 
 HELDOUT = {
     "description": "held-out virtual players (test)",
@@ -27,7 +28,7 @@ def test_quick_preset_reaches_the_bar_on_unseen_players(tmp_path):
     held = sample.write_sample(tmp_path / "heldout", HELDOUT)
     aug = tmp_path / "x6.h5"
     assert main(["augment", str(data), "--out", str(aug), "--factor", "6", "--seed", "0", "--no-progress"]) == 0
-    train_gesture(aug, tmp_path / "run", preset_config("quick"), progress=False, export_onnx=False)
+    train(preset_config("quick"), aug, tmp_path / "run")
     report = evaluate_run(tmp_path / "run", held)
     assert report["data"]["split"] == "all" and report["data"]["heights_m"] == [1.5, 1.71, 2.02]
     assert report["mid_accuracy"] >= 0.90

@@ -10,17 +10,12 @@ from studio.cli import main
 from touche.data import CLASSES, Dataset, SegmentFlag
 from touche.features.gesture import IGNORE
 from touche.runtime.recognizer import GestureEvent
-from trainers.gesture import (
-    GestureConfig,
-    WindowSampler,
-    class_weights,
-    prepare_stream,
-    preset_config,
-    toy_stream,
-    train_gesture,
-)
-from trainers.gesture_eval import HEADLINE, event_metrics, frame_metrics
-from trainers.loop import RunDir
+from trainers.gesture.config import GestureConfig, preset_config
+from trainers.gesture.data import WindowSampler, class_weights, prepare_stream
+from trainers.gesture.evaluate import HEADLINE, event_metrics, frame_metrics
+from trainers.gesture.toy import toy_stream
+from trainers.gesture.train import train
+from trainers.rundir import RunDir
 
 
 @pytest.fixture(autouse=True)
@@ -40,7 +35,7 @@ def toy_file(tmp_path_factory):
 def test_smoke_training_writes_a_bundle_and_resumes(toy_file, tmp_path):
     run = tmp_path / "run"
     cfg = preset_config("smoke", steps=4, tune_events=False)
-    first = train_gesture(toy_file, run, cfg, progress=False, export_onnx=False)
+    first = train(cfg, toy_file, run)
     assert first["steps"] == 4 and not first["resumed"]
     assert {"frame_accuracy", "mid_accuracy", "progress_mae"} <= set(first["val"])
     meta = json.loads((run / "gesture.json").read_text())
@@ -51,13 +46,13 @@ def test_smoke_training_writes_a_bundle_and_resumes(toy_file, tmp_path):
     assert any("loss" in r for r in log) and any("val" in r for r in log)
     # running again with more steps resumes from the last checkpoint (step 4) and goes on
     ckpt_weights = (run / "checkpoint.safetensors").read_bytes()
-    second = train_gesture(toy_file, run, preset_config("smoke", steps=6, tune_events=False), progress=False, export_onnx=False)
+    second = train(preset_config("smoke", steps=6, tune_events=False), toy_file, run)
     assert second["resumed"] and second["steps"] == 6
     assert (run / "checkpoint.safetensors").read_bytes() != ckpt_weights
     steps = [r["step"] for r in RunDir(run).read_log() if "loss" in r]
     assert steps == sorted(steps) and steps[-1] == 6
     # a finished run run again trains nothing and still reports where it stands
-    third = train_gesture(toy_file, run, preset_config("smoke", steps=6, tune_events=False), progress=False, export_onnx=False)
+    third = train(preset_config("smoke", steps=6, tune_events=False), toy_file, run)
     assert third["steps"] == 6 and set(third["val"]) == set(first["val"])
 
 
@@ -73,9 +68,9 @@ def test_skipped_segments_are_neither_gesture_nor_none(toy_file):
     assert w[0] < w[stream.segments[0]["label"]]  # the frequent "none" weighs less
     x, y, p, gesture = WindowSampler([data], cfg)(7)
     assert x.shape == (8, 64, 14) and y.shape == (8, 64) and 0 <= float(p.min()) <= float(p.max()) <= 1
-    assert torch.equal(gesture, y > 0)
+    assert np.array_equal(gesture, y > 0)
     again = WindowSampler([data], cfg)(7)  # a step's batch is reproducible (resume)
-    assert torch.equal(again[0], x) and torch.equal(again[1], y)
+    assert np.array_equal(again[0], x) and np.array_equal(again[1], y)
 
 
 def _perfect(data, shift=0):
@@ -155,7 +150,7 @@ def test_cli_train_evaluate_export(toy_file, tmp_path, capsys):
 
 
 def test_streams_marked_bad_by_a_curator_are_skipped(tmp_path):
-    from trainers.gesture import load_split_streams
+    from trainers.gesture.data import load_split_streams
 
     path = tmp_path / "bad.h5"
     with Dataset.create(path, "gestures") as ds:

@@ -36,12 +36,14 @@ import numpy as np
 from touche import ToucheError
 from touche.data import Dataset, MocapClip
 from touche.geometry import closest_points_segments
-from touche.runtime.bundle import read_json, write_json
+from touche.runtime.bundle import write_json
 from touche.runtime.pose_difference import bone_names, pose_difference
 from touche.runtime.synthesis import CharacterPose, DefenceNetwork, rollout
 from touche.skeleton import Skeleton
+from trainers.defence.config import PAPER
+from trainers.defence.data import defence_split
+from trainers.defence.plots import plot_pose_difference, plot_training_curves
 
-PAPER = {"mean": 0.427, "median": 0.361, "std": 0.267, "sword_share": 0.28, "unit": "m^2"}
 CONTACT_M = 0.05
 FLOOR_TOLERANCE_M = 0.10
 BONE_TOLERANCE = 0.10  # mean relative bone-length error
@@ -52,8 +54,6 @@ ATTACK_SPEED = 1.0  # m/s of the attacker's tip: faster is part of an attack
 
 def held_out_clips(net: DefenceNetwork, mocap: str | Path) -> tuple[list[MocapClip], str]:
     """The run's test clips when the file holds them, else the file's own 80/20 split."""
-    from trainers.defence import defence_split
-
     with Dataset.open(mocap, kind="mocap") as ds:
         names = list(net.meta.get("split", {}).get("test", []))
         source = "run"
@@ -267,74 +267,11 @@ def _rate(flags: list[bool]) -> float | None:
     return float(np.mean(flags)) if flags else None
 
 
-# --- plots (matplotlib's Agg canvas; no global backend change) ------------------------------
-def _figure(w: float, h: float):
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(w, h), dpi=100)
-    FigureCanvasAgg(fig)
-    return fig
-
-
-def plot_pose_difference(d: np.ndarray, path: Path) -> Path:
-    """Figure 5: normalised histogram and kernel density estimate of the per-frame D."""
-    from scipy.stats import gaussian_kde
-
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig = _figure(6.4, 4.0)
-    ax = fig.add_subplot()
-    hi = float(np.percentile(d, 99.5)) if d.size else 1.0
-    ax.hist(d, bins=50, range=(0.0, hi), density=True, alpha=0.5, color="tab:blue", label="histogram")
-    pos = d[d > 0]
-    if pos.size > 2 and np.std(np.log(pos)) > 0:
-        # D is positive and skewed (a sharp peak near 0.1 m², a long tail): the estimate is made
-        # on log D and mapped back (density of D = density of log D / D), which follows the peak
-        # without spilling below 0 the way a Gaussian kernel on D itself does
-        xs = np.linspace(hi / 600.0, hi, 300)
-        density = gaussian_kde(np.log(pos))(np.log(xs)) / xs * (pos.size / d.size)
-        ax.plot(xs, density, color="tab:blue", label="kernel density (on log D)")
-    ax.axvline(float(np.mean(d)), color="tab:blue", ls="--", label=f"mean {np.mean(d):.3f} m²")
-    ax.axvline(PAPER["mean"], color="tab:red", ls=":", label=f"paper mean {PAPER['mean']} m²")
-    ax.set_xlabel("pose difference D (m²)")
-    ax.set_ylabel("density")
-    ax.set_title("Pose difference, model rollout vs held-out clips")
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(path)
-    return path
-
-
-def plot_training_curves(run_dir: Path, path: Path) -> Path | None:
-    log = run_dir / "log.jsonl"
-    if not log.exists():
-        return None
-    from trainers.loop import RunDir
-
-    records = RunDir(run_dir).read_log()
-    train = [r for r in records if "loss" in r]
-    val = [r for r in records if "val" in r]
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig = _figure(9.0, 3.6)
-    ax1, ax2 = fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2)
-    if train:
-        steps = [r["step"] for r in train]
-        ax1.plot(steps, [r.get("sse", r["loss"]) for r in train], label="train SSE (noisy input)")
-    if val:
-        ax1.plot([r["step"] for r in val], [r["val"].get("sse", np.nan) for r in val], "o-", label="held-out SSE (one step)")
-        ax2.plot([r["step"] for r in val], [r["val"].get("rollout_pose_difference", np.nan) for r in val], "o-", color="tab:green")
-    ax1.set_yscale("log")
-    ax1.set_xlabel("step")
-    ax1.set_ylabel("sum of squared differences (normalised)")
-    ax1.legend()
-    ax2.axhline(PAPER["mean"], color="tab:red", ls=":", label="paper mean D")
-    ax2.set_xlabel("step")
-    ax2.set_ylabel("3 s rollout pose difference (m²)")
-    ax2.legend()
-    fig.tight_layout()
-    fig.savefig(path)
-    return path
-
-
-def read_report(path: str | Path) -> dict[str, Any]:
-    return read_json(path)
+def short_rollout_scores(net: DefenceNetwork, skeleton: Skeleton, clips: list[MocapClip], frames: int = 90, n_clips: int = 8) -> dict[str, float]:
+    """Mean pose difference of 3-second rollouts on a few held-out clips (validation during training)."""
+    d = []
+    for c in clips[:n_clips]:
+        n = min(frames, c.n_frames)
+        r = rollout(net, CharacterPose.of_clip(c, 0), c.opponent_sword[:n])
+        d.append(pose_difference(skeleton, r["joint_pos"][1:], r["sword"][1:], c.joint_pos[1:n], c.sword[1:n]))
+    return {"rollout_pose_difference": float(np.mean(np.concatenate(d)))} if d else {}

@@ -1,0 +1,84 @@
+"""The gesture recogniser's config: one dataclass for the network, the features and training.
+
+It is saved with every checkpoint (``checkpoint.json``) and in the bundle (``gesture.json``).
+Defaults are the paper's network; :data:`PRESETS` hold the training settings of ``--preset``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+from touche.data import N_CLASSES
+from touche.features.gesture import DEFAULT_SKIP_FLAGS, FeatureSpec
+from trainers.configs import Config, from_preset
+
+CLASS_BALANCE = ("inverse", "sqrt", "none")
+
+
+@dataclass
+class GestureConfig(Config):
+    LABEL: ClassVar[str] = "gesture"
+    # architecture (the paper's network)
+    channels: int = 100
+    kernel_size: int = 4
+    dilations: tuple[int, ...] = (4, 1)
+    dropout: float = 0.5
+    n_classes: int = N_CLASSES
+    # features
+    fps: float = 90.0
+    head_time_constant_s: float = 0.5
+    # training
+    preset: str = "quick"
+    steps: int = 800
+    batch_size: int = 16
+    window: int = 256
+    lr: float = 3e-3
+    lr_min_frac: float = 0.1  # cosine decay to this fraction of lr
+    weight_decay: float = 0.0
+    progress_weight: float = 2.0
+    class_balance: str = "sqrt"  # "inverse", "sqrt" or "none": class weights from train frequencies
+    skip_flags: int = DEFAULT_SKIP_FLAGS
+    grad_clip: float = 1.0
+    seed: int = 0
+    eval_every: int = 100
+    checkpoint_every: int = 200
+    threads: int = 1
+    tune_events: bool = True  # choose the event debounce / confidence on the validation split
+    splits: dict[str, float] = field(default_factory=lambda: {"train": 0.7, "val": 0.15, "test": 0.15})
+
+    def check(self) -> None:
+        self.require(bool(self.dilations) and all(d >= 1 for d in self.dilations), "dilations", "positive integers")
+        self.at_least(1, "channels", "kernel_size", "n_classes", "steps", "batch_size", "window", "threads",
+                      "eval_every", "checkpoint_every")
+        self.at_least(0, "weight_decay", "progress_weight", "grad_clip", "head_time_constant_s")
+        self.require(0.0 <= self.dropout < 1.0, "dropout", "in [0, 1)")
+        self.require(self.lr > 0, "lr", "positive")
+        self.require(self.fps > 0, "fps", "positive")
+        self.require(0.0 <= self.lr_min_frac <= 1.0, "lr_min_frac", "in [0, 1]")
+        self.require(self.class_balance in CLASS_BALANCE, "class_balance", " or ".join(CLASS_BALANCE))
+
+    @property
+    def receptive_field(self) -> int:
+        return 1 + sum((self.kernel_size - 1) * d for d in self.dilations)
+
+    @property
+    def features(self) -> FeatureSpec:
+        return FeatureSpec(fps=self.fps, head_time_constant_s=self.head_time_constant_s)
+
+
+PRESETS: dict[str, dict[str, Any]] = {
+    # reaches the issue's quality on the embedded sample (x6 augmented) in minutes on 2 cores
+    # (one thread: on a shared 2-core machine two torch threads contend and run ~5x slower)
+    "quick": {"preset": "quick", "steps": 800, "batch_size": 16, "window": 256, "lr": 3e-3, "eval_every": 100, "threads": 1},
+    # the paper: batches of 175 sequences of 2000 frames, 6200 epochs (~one batch per epoch
+    # on the paper's 7x augmented 11 minutes)
+    "paper": {"preset": "paper", "steps": 6200, "batch_size": 175, "window": 2000, "lr": 1e-3, "eval_every": 200, "checkpoint_every": 100},
+    # a few steps on tiny data (tests, CI)
+    "smoke": {"preset": "smoke", "steps": 6, "batch_size": 4, "window": 96, "eval_every": 3, "checkpoint_every": 3, "threads": 1},
+}
+
+
+def preset_config(name: str, **overrides: Any) -> GestureConfig:
+    """Preset ``name`` with ``overrides`` (any field) merged over it."""
+    return from_preset(GestureConfig, PRESETS, name, overrides)

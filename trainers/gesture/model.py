@@ -1,0 +1,105 @@
+"""The recogniser's network in torch, and its bundle (``gesture.safetensors`` + ``gesture.json``).
+
+Network (defaults = the paper): raw features (B, T, 14) are normalised inside the model, then
+two causal convolutions of 100 channels, kernel 4, the first dilated by 4 (receptive field
+1 + 3*4 + 3*1 = 16 frames), ReLU and dropout 0.5 after each, then two heads per frame: 9 class
+logits ("none" + 8 directions) and progress (sigmoid, in [0, 1]). Sequence to sequence: any T.
+``touche.runtime.recognizer`` runs the same maths in numpy, frame by frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict
+from typing import Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from touche.data import CLASSES
+from touche.features.gesture import N_FEATURES, FeatureNormalizer
+from touche.runtime.bundle import load_model
+from touche.runtime.recognizer import MODEL_NAME, EventConfig
+from trainers.gesture.config import GestureConfig
+
+
+class GestureNet(nn.Module):
+    """(B, T, 14) raw features -> class logits (B, T, 9), progress (B, T) in [0, 1]."""
+
+    def __init__(self, cfg: GestureConfig) -> None:
+        super().__init__()
+        self.cfg = cfg
+        self.register_buffer("feature_mean", torch.zeros(N_FEATURES))
+        self.register_buffer("feature_std", torch.ones(N_FEATURES))
+        c_in = N_FEATURES
+        convs = []
+        for d in cfg.dilations:
+            convs.append(nn.Conv1d(c_in, cfg.channels, cfg.kernel_size, dilation=d))
+            c_in = cfg.channels
+        self.convs = nn.ModuleList(convs)
+        self.pads = [(cfg.kernel_size - 1) * d for d in cfg.dilations]
+        self.drop = nn.Dropout(cfg.dropout)
+        self.class_head = nn.Linear(c_in, cfg.n_classes)
+        self.progress_head = nn.Linear(c_in, 1)
+
+    def set_normalizer(self, norm: FeatureNormalizer) -> None:
+        self.feature_mean.copy_(torch.as_tensor(norm.mean, dtype=torch.float32))
+        self.feature_std.copy_(torch.as_tensor(norm.std, dtype=torch.float32))
+
+    def normalizer(self) -> FeatureNormalizer:
+        return FeatureNormalizer(self.feature_mean.double().numpy().copy(), self.feature_std.double().numpy().copy())
+
+    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        h = ((x - self.feature_mean) / self.feature_std).transpose(1, 2)  # (B, F, T)
+        for conv, pad in zip(self.convs, self.pads):
+            h = self.drop(F.relu(conv(F.pad(h, (pad, 0)))))  # causal: pad the past only
+        h = h.transpose(1, 2)  # (B, T, C)
+        return self.class_head(h), torch.sigmoid(self.progress_head(h)).squeeze(-1)
+
+
+def predict(model: GestureNet, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Whole-sequence probabilities (T, 9) and progress (T,) with the torch model."""
+    model.eval()
+    with torch.no_grad():
+        logits, prog = model(torch.from_numpy(np.asarray(x, dtype=np.float32))[None])
+    return torch.softmax(logits[0], -1).numpy(), prog[0].numpy()
+
+
+# --- the bundle -----------------------------------------------------------------------------
+def bundle_tensors(model: GestureNet) -> dict[str, np.ndarray]:
+    return {k: v.detach().cpu().numpy().astype(np.float32) for k, v in model.state_dict().items()}
+
+
+def bundle_meta(model: GestureNet, extra: dict[str, Any] | None = None) -> dict[str, Any]:
+    cfg = model.cfg
+    return {
+        "model": "gesture-conv1d",
+        "architecture": {
+            "in_features": N_FEATURES,
+            "channels": cfg.channels,
+            "kernel_size": cfg.kernel_size,
+            "dilations": list(cfg.dilations),
+            "n_classes": cfg.n_classes,
+            "receptive_field": cfg.receptive_field,
+            "outputs": {"logits": "per-frame class logits (softmax = probabilities)", "progress": "sigmoid, 0..1"},
+        },
+        "classes": list(CLASSES),
+        "fps": cfg.fps,
+        "features": cfg.features.to_dict(),
+        "normalization": model.normalizer().to_dict(),
+        "events": asdict(EventConfig()),
+        "config": cfg.to_dict(),
+        **(extra or {}),
+    }
+
+
+def model_from_bundle(tensors: dict[str, np.ndarray], meta: dict[str, Any]) -> GestureNet:
+    model = GestureNet(GestureConfig.from_dict(meta["config"]))
+    model.load_state_dict({k: torch.from_numpy(np.asarray(v)) for k, v in tensors.items()})
+    return model.eval()
+
+
+def load_trained(run_dir) -> GestureNet:
+    """The torch model of a run's bundle (for export and parity checks)."""
+    return model_from_bundle(*load_model(run_dir, MODEL_NAME))
