@@ -11,7 +11,7 @@ import json
 import time
 from pathlib import Path
 
-from studio.commands._options import add_training_arguments, config_overrides, train_then_export
+from studio.commands._options import add_training_arguments, config_overrides, torch_module, train_then_export
 from touche import ToucheError
 
 
@@ -21,7 +21,7 @@ def register_train(sub) -> None:
         help="train the defence animation model (grid-blended network)",
         description="Train the defence model on the defence clips of a mocap file (80/20 by clip: "
         "the file's splits, or computed). Running again on the same RUN resumes from its last "
-        "checkpoint. Writes RUN/defence.safetensors, defence.json and defence.onnx.",
+        "checkpoint (--restart starts over). Writes RUN/defence.safetensors, defence.json and defence.onnx.",
     )
     p.add_argument("mocap", help="mocap .h5 (schema v1)")
     add_training_arguments(p, seed_help="override the seed (split, batches, initialisation)", threads_default=1,
@@ -52,9 +52,9 @@ def register_export(sub) -> None:
 
 def run_train(args) -> int:
     from trainers.defence.config import preset_config
-    from trainers.defence.export import export_run
-    from trainers.defence.train import train
 
+    train = torch_module("trainers.defence.train", "training").train
+    export_run = torch_module("trainers.defence.export", "training").export_run
     if not Path(args.mocap).is_file():
         raise ToucheError(f"{args.mocap}: no such file")
     cfg = preset_config(args.preset, **config_overrides(args, ("steps", "seed")))
@@ -101,7 +101,6 @@ def run_evaluate(args) -> int:
 
 
 def run_export(args) -> int:
-    from trainers.defence.export import export_run
-
+    export_run = torch_module("trainers.defence.export", "export").export_run
     print(f"wrote {export_run(args.run)}")
     return 0

@@ -10,7 +10,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from studio.commands._options import add_training_arguments, config_overrides, train_then_export
+from studio.commands._options import add_training_arguments, config_overrides, torch_module, train_then_export
 from touche import ToucheError
 
 
@@ -20,7 +20,7 @@ def register_train(sub) -> None:
         help="train the gesture recogniser (the paper's causal 1-D convolution)",
         description="Train the gesture recogniser on a gestures file. Splits by stream come from "
         "the file (or 70/15/15 by stream, augmented copies with their originals). Running again "
-        "on the same RUN resumes from its last checkpoint.",
+        "on the same RUN resumes from its last checkpoint (--restart starts over).",
     )
     p.add_argument("data", help="gestures .h5 (schema v1)")
     add_training_arguments(p, seed_help="override the seed (batches, initialisation)", threads_default=None,
@@ -53,9 +53,9 @@ def register_export(sub) -> None:
 
 def run_train(args) -> int:
     from trainers.gesture.config import preset_config
-    from trainers.gesture.export import export_run
-    from trainers.gesture.train import train
 
+    train = torch_module("trainers.gesture.train", "training").train
+    export_run = torch_module("trainers.gesture.export", "training").export_run
     if not Path(args.data).is_file():
         raise ToucheError(f"{args.data}: no such file")
     cfg = preset_config(args.preset, **config_overrides(args, ("steps", "seed", "threads")))
@@ -104,7 +104,6 @@ def summary_line(label: str, r: dict) -> str:
 
 
 def run_export(args) -> int:
-    from trainers.gesture.export import export_run
-
+    export_run = torch_module("trainers.gesture.export", "export").export_run
     print(f"wrote {export_run(args.run)}")
     return 0

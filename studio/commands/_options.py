@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import json
 
 from touche import ToucheError
@@ -41,6 +42,17 @@ def config_overrides(args, options: tuple[str, ...]) -> dict:
         if getattr(args, key) is not None:
             overrides[key] = getattr(args, key)
     return overrides
+
+
+def torch_module(name: str, what: str):
+    """Import ``name``, a module that needs torch; without torch, a one-line error saying so."""
+    try:
+        return importlib.import_module(name)
+    except ModuleNotFoundError as e:
+        missing = (e.name or "").split(".")[0]
+        if missing not in ("torch", "onnx"):
+            raise
+        raise ToucheError(f"{what} needs {missing}, which is not installed: pip install 'touche-studio[train]'") from None
 
 
 def train_then_export(args, train, export_run, cfg, data: str, *, desc: str, threads: int | None = None) -> dict:
