@@ -18,7 +18,7 @@ from safetensors.torch import load_file, save_file
 
 from touche.data import atomic
 from touche.runtime.bundle import write_json
-from trainers.progress import Progress
+from trainers.progress import Cancelled, Progress
 from trainers.rundir import RunDir
 
 
@@ -92,7 +92,9 @@ def train_loop(
     """Run ``steps`` optimiser steps, resuming from the run's checkpoint when there is one.
 
     ``next_batch(step)`` returns the batch of a step (seed it from the step for a
-    reproducible resume); ``loss_fn(model, batch)`` returns (loss, scalars to log).
+    reproducible resume); ``loss_fn(model, batch)`` returns (loss, scalars to log). A
+    :class:`~trainers.progress.Cancelled` raised by the progress consumer stops the loop after
+    a checkpoint of the step just finished.
     Returns ``{"step": final_step, "last": last logged scalars, "val": last validation}``.
     """
     start, _extra = load_checkpoint(run, model, optimizer)
@@ -131,9 +133,15 @@ def train_loop(
             run.log({"step": step, "val": val})
         if on_step is not None:
             on_step(step, scalars)
-        if step % checkpoint_every == 0 or step == steps:
+        saved = step % checkpoint_every == 0 or step == steps
+        if saved:
             save_checkpoint(run, model, optimizer, step, config)
         if progress is not None:
-            progress.update(step, scalars, val if validated else None)
+            try:
+                progress.update(step, scalars, val if validated else None)
+            except Cancelled:
+                if not saved:  # the step is complete: resume from it
+                    save_checkpoint(run, model, optimizer, step, config)
+                raise
     model.eval()
     return {"step": step, "last": last, "val": val}

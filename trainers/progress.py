@@ -15,7 +15,9 @@ so that a GUI can draw it or a worker process forward it as a JSON line:
   ``result`` (the trainer's result dict).
 
 Events come at the start, after every validation, at the last step, and otherwise whenever
-``every_s`` seconds (default 1) have passed since the previous one.
+``every_s`` seconds (default 1) have passed since the previous one. A consumer stops training
+by raising :class:`Cancelled` from ``on_progress``: the loop then checkpoints the step it has
+just finished (so that the same command resumes there) and lets the exception through.
 """
 
 from __future__ import annotations
@@ -27,6 +29,10 @@ from typing import Any
 from trainers.rundir import finite
 
 ProgressCallback = Callable[[dict[str, Any]], None]
+
+
+class Cancelled(Exception):
+    """Raised by an ``on_progress`` consumer to stop training after a checkpoint of the current step."""
 
 
 class Progress:

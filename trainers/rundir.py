@@ -90,7 +90,8 @@ def resume_config(run: RunDir, cfg: C, *, resume: bool = True) -> tuple[C, bool]
     if not resume:
         run.discard_training()
         return cfg, False
-    saved = {k: v for k, v in run.checkpoint_meta().get("config", {}).items() if k not in RESUMABLE}
+    config = run.checkpoint_meta().get("config", {})
+    saved = {k: v for k, v in config.items() if k not in RESUMABLE}
     now = {k: v for k, v in json.loads(json.dumps(cfg.to_dict())).items() if k not in RESUMABLE}
     if saved and saved != now:
         diff = sorted(k for k in set(saved) | set(now) if saved.get(k) != now.get(k))
@@ -98,8 +99,7 @@ def resume_config(run: RunDir, cfg: C, *, resume: bool = True) -> tuple[C, bool]
             f"{run.path}: holds a run with other settings ({', '.join(diff)}); "
             "use the same settings, a new --out, or --restart to start over"
         )
-    saved_steps = int(run.checkpoint_meta().get("config", {}).get("steps", 0))
-    return dataclasses.replace(cfg, steps=max(saved_steps, cfg.steps)), True
+    return dataclasses.replace(cfg, steps=max(int(config.get("steps", 0)), cfg.steps)), True
 
 
 def plain(o: Any) -> Any:

@@ -162,3 +162,21 @@ def test_an_export_that_differs_from_torch_is_refused(model, data, tmp_path, mon
         export.export_run(tmp_path)
     assert (tmp_path / f"{model}.onnx").read_bytes() == good  # the checked file stays, no temporaries
     assert not list(tmp_path.glob(".*tmp*"))
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_a_cancelled_run_checkpoints_its_step_and_resumes_there(model, data, tmp_path):
+    from trainers.progress import Cancelled
+
+    def cancel_at_3(event):
+        if event["step"] == 3:
+            raise Cancelled
+
+    train = _module(model, "train").train
+    cfg = _smoke(model, checkpoint_every=2, eval_every=1)  # an event every step (a validation)
+    with pytest.raises(Cancelled):
+        train(cfg, data[model], tmp_path, on_progress=cancel_at_3)
+    assert RunDir(tmp_path).checkpoint_meta()["step"] == 3  # not only the last multiple of checkpoint_every
+    events: list[dict] = []
+    result = train(cfg, data[model], tmp_path, on_progress=events.append)
+    assert result["resumed"] and result["steps"] == 4 and events[0]["step"] == 3 and events[0]["resumed"]
