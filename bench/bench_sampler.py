@@ -30,7 +30,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from collector.sampler import RecordModel
+from collector.record_model import RecordModel
 from collector.session import SessionConfig, Subject
 
 

@@ -1,8 +1,8 @@
 """The recorder: a fixed-rate sampler that drives the session and writes the stream.
 
 Each tick it reads the device, steps the :class:`~collector.session.Session`, and appends the
-frame to a sink: :class:`SessionWriter` (the crash-safe ``touche.data.LiveStreamWriter``, for
-recordings) or :class:`MemorySink` (generation in memory). In real time the ticks are
+frame to a sink: the crash-safe ``touche.data.LiveStreamWriter`` (for recordings, made by
+:func:`open_writer`) or :class:`MemorySink` (generation in memory). In real time the ticks are
 scheduled on a monotonic clock at ``t0 + i / fps`` and reached with a sleep-then-spin wait;
 a tick woken more than half a period late is flagged LATE, ticks missed entirely are written
 as copies of the previous frame flagged DROPPED, and a device that disconnects flags its
@@ -29,11 +29,6 @@ from touche.data import GestureStream, LiveStreamWriter, make_segments
 from touche.data.schema import FrameFlag
 
 IDENTITY = np.array([0, 0, 0, 0, 0, 0, 1.0])
-
-
-# The live writer already does what a session needs (changing a written segment's flags on a
-# redo); the name stays for the recorder's callers.
-SessionWriter = LiveStreamWriter
 
 
 class MemorySink:
@@ -319,6 +314,39 @@ class Recorder:
                 self.on_event(ev)
 
 
+def open_writer(device, session: Session, path: str | Path, *, name: str | None = None, source: str = "",
+                overwrite: bool = False, attrs: dict | None = None, flush_interval: float = 0.9) -> LiveStreamWriter:
+    """The crash-safe writer of one session's stream, with the subject's and session's metadata."""
+    subj = session.subject
+    meta = {"notes": subj.notes, "blade_m": session.config.blade_m, "session_seed": session.config.seed,
+            "reps": session.config.reps}
+    if subj.arm_length_m:
+        meta["arm_length_m"] = float(subj.arm_length_m)
+    meta.update(attrs or {})
+    return LiveStreamWriter(
+        path, name or f"{subj.name}_{time.strftime('%Y%m%d_%H%M%S')}", fps=session.config.fps,
+        subject=subj.name, source=source or getattr(device, "name", ""), height_m=subj.height_m,
+        handedness=subj.handedness, attrs=meta, overwrite=overwrite, flush_interval=flush_interval,
+    )
+
+
+def run_recording(rec: Recorder, writer: LiveStreamWriter, *, video=None, stop: Callable[[], bool] | None = None,
+                  max_seconds: float | None = None) -> tuple[Path, RecorderStats]:
+    """Run ``rec`` to the end, then close the file (and attach the reference video, if any)."""
+    try:
+        if video is not None:
+            video.start(rec.clock)
+        stats = rec.run(stop=stop, max_seconds=max_seconds)
+    finally:
+        video_t = video.stop() if video is not None else None
+        out = writer.close()
+        if video is not None and rec.t_origin is not None:
+            from collector.video import attach_video
+
+            attach_video(out, writer.name, video.path, video_t - rec.t_origin)
+    return out, stats
+
+
 def record_to_file(
     device,
     session: Session,
@@ -333,7 +361,6 @@ def record_to_file(
     max_seconds: float | None = None,
     flush_interval: float = 0.9,
     video=None,
-    on_recorder: Callable[[Recorder], None] | None = None,
     **recorder_kw,
 ) -> tuple[Path, RecorderStats]:
     """Record one session into a new gestures file through the crash-safe writer.
@@ -341,33 +368,11 @@ def record_to_file(
     ``video`` (optional, :class:`collector.video.VideoRecorder`) records the room camera beside
     the file; its frame times are stored as the stream's ``video_t`` dataset.
     """
-    subj = session.subject
-    meta = {"notes": subj.notes, "blade_m": session.config.blade_m, "session_seed": session.config.seed,
-            "reps": session.config.reps}
-    if subj.arm_length_m:
-        meta["arm_length_m"] = float(subj.arm_length_m)
-    meta.update(attrs or {})
     device.open()
     try:
-        writer = SessionWriter(
-            path, name or f"{subj.name}_{time.strftime('%Y%m%d_%H%M%S')}", fps=session.config.fps,
-            subject=subj.name, source=source or getattr(device, "name", ""), height_m=subj.height_m,
-            handedness=subj.handedness, attrs=meta, overwrite=overwrite, flush_interval=flush_interval,
-        )
+        writer = open_writer(device, session, path, name=name, source=source, overwrite=overwrite, attrs=attrs,
+                             flush_interval=flush_interval)
         rec = Recorder(device, session, writer, realtime=realtime, **recorder_kw)
-        if on_recorder is not None:
-            on_recorder(rec)
-        try:
-            if video is not None:
-                video.start(rec.clock)
-            stats = rec.run(stop=stop, max_seconds=max_seconds)
-        finally:
-            video_t = video.stop() if video is not None else None
-            out = writer.close()
-            if video is not None and rec.t_origin is not None:
-                from collector.video import attach_video
-
-                attach_video(out, writer.name, video.path, video_t - rec.t_origin)
+        return run_recording(rec, writer, video=video, stop=stop, max_seconds=max_seconds)
     finally:
         device.close()
-    return out, stats

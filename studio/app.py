@@ -11,7 +11,7 @@ import os
 from PySide6 import QtGui, QtWidgets
 
 from collector.mocap.import_session import ImportSession
-from collector.sampler import RecordModel
+from collector.record_model import RecordModel
 from collector.ui.import_page import ImportPage
 from collector.ui.record_page import RecordPage
 from labeler.ui.window import LabelerWindow

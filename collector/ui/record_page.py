@@ -1,4 +1,4 @@
-"""The Record page: a Qt view over :class:`collector.sampler.RecordModel`.
+"""The Record page: a Qt view over :class:`collector.record_model.RecordModel`.
 
 Device picker (with the reason a backend is unavailable, and the VR hardware seen on USB),
 subject form, protocol, a large prompt with the strike direction, a live 3D view of head,
@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 from PySide6 import QtCore, QtGui, QtWidgets
 
-from collector.sampler import RecordModel
+from collector.record_model import RecordModel
 from collector.session import SessionConfig, SessionError, Subject
 from touche import ToucheError
 from touche.data.schema import CLASS_DIRECTIONS, CLASSES

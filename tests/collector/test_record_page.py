@@ -7,7 +7,7 @@ import os
 import numpy as np
 import pytest
 
-from collector.sampler import RecordModel
+from collector.record_model import RecordModel
 from collector.session import SessionConfig, Subject
 from touche.data import Dataset
 

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from collector.sampler import SharedRing
+from collector.sampler import RING
+from touche.live import RingError, SharedRing
 from touche.data.schema import CLASS_DIRECTIONS
 
 
@@ -52,26 +53,23 @@ def test_live_plots_show_the_last_window(qtbot):
     assert len(plots.curves["b"][0].getData()[0] or []) == 0
 
 
-def test_shared_ring_round_trip(tmp_path):
-    w = SharedRing(tmp_path / "ring", rows=10, create=True)
-    r = SharedRing(tmp_path / "ring", rows=10)
+def test_the_sampler_ring_carries_the_recorder_blocks(tmp_path):
+    # the recorder's block (every column the ring declares, plus the ones it does not) goes in whole
+    w = SharedRing(tmp_path / "ring", RING, rows=10, create=True)
+    r = SharedRing(tmp_path / "ring", RING, rows=10)
     for i0 in range(0, 15, 5):
         k = 5
         cols = {"t": (i0 + np.arange(k)) / 90, "head": np.full((k, 7), i0), "left": np.zeros((k, 7)),
                 "right": np.ones((k, 7)), "tracked": np.ones((k, 3)), "button": np.zeros(k), "label": np.full(k, 3),
-                "frame_flags": np.zeros(k)}
-        w.write_block(i0, cols)
+                "frame_flags": np.full(k, 2), "progress": np.zeros(k)}
+        w.write(i0, cols)
     got = r.latest(8)
     np.testing.assert_allclose(got["t"], np.arange(7, 15) / 90)
-    assert got["head"].shape == (8, 7) and got["label"].tolist() == [3] * 8
+    assert got["head"].shape == (8, 7) and got["label"].tolist() == [3] * 8 and got["frame_flags"].tolist() == [2] * 8
     assert r.latest(100)["t"].shape == (10,)  # never more than the ring holds
-    r.send("redo")
-    r.send("stop")
-    seen, cmds = w.take_commands(0)
-    assert cmds == ["redo", "stop"] and w.take_commands(seen)[1] == []
     w.set_status(state=3, takes_done=2)
-    assert r.get_status()["takes_done"] == 2
-    with pytest.raises(Exception, match="not a sampler ring"):
-        SharedRing(tmp_path / "ring", rows=11)
-    w.close()
+    assert r.status()["takes_done"] == 2
+    with pytest.raises(RingError, match="not a ring"):
+        SharedRing(tmp_path / "ring", RING, rows=11)
     r.close()
+    w.unlink()

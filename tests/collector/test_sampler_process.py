@@ -8,7 +8,8 @@ import time
 
 import pytest
 
-from collector.sampler import RecordModel, SamplerError
+from collector.record_model import RecordModel
+from collector.sampler import SamplerError
 from collector.session import SessionConfig, Subject
 from touche.data import Dataset, FrameFlag, SegmentFlag
 
@@ -63,7 +64,7 @@ def test_commands_reach_the_sampler_and_a_killed_sampler_is_reported(tmp_path):
         _wait(model, lambda: model.status.state == "paused")
         model.resume()
         _wait(model, lambda: model.status.state != "paused")
-        os.kill(model._proc.pid, signal.SIGKILL)
+        os.kill(model.pid, signal.SIGKILL)
         _wait(model, lambda: model.status.state == "error", timeout=20)
         assert "touche recover" in model.status.error and str(out) in model.status.error
     finally:
@@ -80,11 +81,11 @@ def test_a_sampler_whose_gui_died_finishes_the_file_and_exits(tmp_path):
     out = tmp_path / "orphan.h5"
     code = (
         "import sys, time\n"
-        "from collector.sampler import RecordModel\n"
+        "from collector.record_model import RecordModel\n"
         "from collector.session import SessionConfig\n"
         f"m = RecordModel(config=SessionConfig(reps=20), out_path={str(out)!r}, priority='normal')\n"
         "m.start()\n"
-        "print(m._proc.pid, m._ring.path, flush=True)\n"
+        "print(m.pid, m._ring.path, flush=True)\n"
         "time.sleep(60)\n"
     )
     root = Path(__file__).resolve().parents[2]
@@ -123,7 +124,7 @@ def test_a_model_dropped_without_close_lets_the_sampler_finish_its_file(tmp_path
     model = RecordModel(config=SessionConfig(reps=20), out_path=out, priority="normal")
     model.start()
     _wait(model, lambda m=model: m.status.frames > 30)
-    proc, ring = model._proc, model._ring.path
+    proc, ring = model._job._proc, model._ring.path
     del model
     gc.collect()
     assert proc.poll() is not None  # the finaliser waited for it

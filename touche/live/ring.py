@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import os
 import tempfile
+import weakref
 import zlib
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -87,7 +88,11 @@ def new_ring_path(prefix: str) -> Path:
 
 
 class SharedRing:
-    """The mapped block of one :class:`RingLayout`; ``create=True`` makes the file (exclusively)."""
+    """The mapped block of one :class:`RingLayout`.
+
+    ``create=True`` makes the file (exclusively) and owns it: it is removed by :meth:`unlink`, or
+    when the owner is dropped. A process that attached keeps its mapping after the file has gone.
+    """
 
     def __init__(self, path: str | os.PathLike, layout: RingLayout, rows: int, *, create: bool = False) -> None:
         self.path = Path(path)
@@ -102,6 +107,7 @@ class SharedRing:
                 os.ftruncate(fd, size)
             finally:
                 os.close(fd)
+            weakref.finalize(self, _remove, self.path)
         elif not self.path.is_file() or self.path.stat().st_size != size:
             raise RingError(f"{self.path}: not a ring of {self.rows} rows of this layout")
         self._mm = np.memmap(self.path, dtype=np.uint8, mode="r+", shape=(size,))
@@ -166,4 +172,8 @@ class SharedRing:
 
     def unlink(self) -> None:
         self.close()
-        self.path.unlink(missing_ok=True)
+        _remove(self.path)
+
+
+def _remove(path: Path) -> None:
+    path.unlink(missing_ok=True)
