@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from collector.sampler import RING
-from touche.live import RingError, SharedRing
 from touche.data.schema import CLASS_DIRECTIONS
+from touche.live import RingError, SharedRing
 
 
 def test_prompt_arrow_points_the_strike_direction(qtbot):

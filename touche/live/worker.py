@@ -32,7 +32,7 @@ TARGET_ROOTS = ("touche", "collector", "labeler", "augment", "trainers", "play",
 _MARK = "__touche_job__"
 
 
-class Cancelled(Exception):  # noqa: N818 (a signal, not a failure)
+class Cancelled(Exception):
     """Raised by :meth:`JobContext.check` once the job was asked to cancel."""
 
 
@@ -68,7 +68,7 @@ class JobContext:
             threading.Thread(target=self._read_commands, args=(commands,), daemon=True).start()
 
     # --- events ----------------------------------------------------------------------------
-    def emit(self, type: str, **payload: Any) -> None:  # noqa: A002 (the event's field)
+    def emit(self, type: str, **payload: Any) -> None:
         line = json.dumps({"type": type, **payload}, default=_plain)
         with self._lock:
             self._out.write(line + "\n")
