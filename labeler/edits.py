@@ -23,6 +23,7 @@ import datetime as _dt
 import getpass
 import json
 import os
+import shutil
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -33,6 +34,7 @@ import numpy as np
 
 from touche import ToucheError
 from touche.data import CLASSES, SEGMENT_DTYPE, Dataset, SegmentFlag
+from touche.data.atomic import commit, temp_path_for
 from touche.data.gestures import PROGRESS_EDITED_ATTR
 
 AUDIT = "audit"
@@ -343,7 +345,8 @@ class EditSession:
 
     @property
     def dirty(self) -> bool:
-        return bool(self._dirty)
+        """Edits since the file was opened or saved that are not undone (undoing them all is clean)."""
+        return bool(self._undo)
 
     @property
     def pending_audit(self) -> list[dict[str, Any]]:
@@ -603,6 +606,28 @@ class EditSession:
         self._dirty.clear()
         self._emit("saved", None)
         self._emit("history", None)
+
+    def save_as(self, path: str | os.PathLike) -> None:
+        """Write the file with every change to ``path`` (atomically), and go on editing there.
+
+        The original is left as it was. ``path`` must not be the open file (that is :meth:`save`).
+        """
+        path = Path(path)
+        if path.exists() and os.path.samefile(path, self.path):
+            self.save()
+            return
+        temp = temp_path_for(path)
+        shutil.copyfile(self.path, temp)
+        try:
+            commit(temp, path)
+        finally:
+            temp.unlink(missing_ok=True)
+        self._ds.close()
+        self._audit.append({"time": now_iso(), "user": _user(), "action": "save as", "command": "save_as",
+                            "stream": None, "params": {"from": str(self.path)}})
+        self.path = path
+        self._ds = Dataset.open(path)
+        self.save()
 
     def _write_labels(self, g: h5py.Group, st: StreamState, progress: Callable[[str, int], None] | None) -> None:
         if "segments" in g:

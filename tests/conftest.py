@@ -18,6 +18,13 @@ def shared_data() -> Path:
 
 
 def pytest_configure(config) -> None:
+    # the app's settings (recent files) and its log go to a scratch folder, never the user's
+    import os
+    import tempfile
+
+    scratch = tempfile.mkdtemp(prefix="touche-tests-home-")
+    os.environ["XDG_CONFIG_HOME"] = os.path.join(scratch, "config")
+    os.environ["XDG_STATE_HOME"] = os.path.join(scratch, "state")
     # Every GL view of the process shares one set of OpenGL resources, as in the app (see
     # touche.ui.scene.share_gl_contexts); must happen before the QApplication exists.
     try:

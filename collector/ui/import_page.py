@@ -9,18 +9,22 @@ slider. The page only reads the session and forwards user input to it.
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pyqtgraph as pg
 from PySide6 import QtCore, QtWidgets
 
 from collector.mocap.import_session import ImportSession
+from touche import ToucheError
 from touche.data.schema import CLASSES, CLIP_KINDS
+from touche.ui.page import Page
 
 AXIS_COLORS = ((230, 90, 80), (90, 200, 110), (90, 140, 240))
 FILE_FILTER = "Motion capture (*.c3d *.C3D *.csv *.bvh);;All files (*)"
 
 
-class ImportPage(QtWidgets.QWidget):
+class ImportPage(Page):
     def __init__(self, session: ImportSession, parent: QtWidgets.QWidget | None = None, *, with_3d: bool = True) -> None:
         super().__init__(parent)
         self.session = session
@@ -49,12 +53,19 @@ class ImportPage(QtWidgets.QWidget):
         self.mapping_label = QtWidgets.QLabel("no mapping: clean only")
         self.mapping_label.setWordWrap(True)
         self.import_button = QtWidgets.QPushButton("Import all")
+        self.import_button.setToolTip("read, clean and map every file in the background")
+        self.cancel_button = QtWidgets.QPushButton("Cancel import")
+        self.cancel_button.setToolTip("stop after the file in hand; the files done so far stay")
+        self.cancel_button.setEnabled(False)
+        self.progress_bar = QtWidgets.QProgressBar()
+        self.progress_bar.setFormat("%v / %m files")
+        self.progress_bar.setVisible(False)
         self.save_button = QtWidgets.QPushButton("Save dataset…")
-        for w in (self.add_button, self.mapping_button, self.mapping_label, self.import_button, self.save_button):
+        for w in (self.add_button, self.mapping_button, self.mapping_label, self.import_button, self.cancel_button,
+                  self.progress_bar, self.save_button):
             lv.addWidget(w)
         self.message = QtWidgets.QLabel("")
         self.message.setWordWrap(True)
-        self.message.setStyleSheet("color: #d66")
         lv.addWidget(self.message)
         split.addWidget(left)
 
@@ -115,7 +126,11 @@ class ImportPage(QtWidgets.QWidget):
         self.add_button.clicked.connect(self._ask_files)
         self.mapping_button.clicked.connect(self._ask_mapping)
         self.import_button.clicked.connect(self._run_all)
+        self.cancel_button.clicked.connect(self.session.cancel)
         self.save_button.clicked.connect(self._ask_save)
+        self.poll_timer = QtCore.QTimer(self)
+        self.poll_timer.setInterval(50)
+        self.poll_timer.timeout.connect(self.session.poll)
         self._updating = False
         session.subscribe(self._on_event)
         self._refresh_files()
@@ -130,7 +145,30 @@ class ImportPage(QtWidgets.QWidget):
         elif event == "frame":
             self._refresh_frame()
         elif event == "error":
-            self.message.setText(self.session.last_error)
+            self._say(self.session.last_error, error=True)
+        elif event in ("progress", "running"):
+            self._refresh_progress()
+
+    def _say(self, text: str, *, error: bool = False) -> None:
+        self.message.setStyleSheet("color: #e07060;" if error else "")
+        self.message.setText(text)
+
+    def _refresh_progress(self) -> None:
+        s = self.session
+        done, total, name = s.progress
+        running = s.running
+        self.progress_bar.setVisible(running or 0 < done < total)
+        self.progress_bar.setRange(0, max(total, 1))
+        self.progress_bar.setValue(done)
+        self.cancel_button.setEnabled(running)
+        self.import_button.setEnabled(not running)
+        if running:
+            self.poll_timer.start()
+            self.statusMessage.emit(f"importing {name} ({done + 1}/{total})" if name else f"imported {done}/{total}", 0)
+        else:
+            self.poll_timer.stop()
+            self.statusMessage.emit(f"imported {done} of {total} files", 5000)
+        self.stateChanged.emit()
 
     def _refresh_files(self) -> None:
         self._updating = True
@@ -145,7 +183,7 @@ class ImportPage(QtWidgets.QWidget):
             self.direction_box.setCurrentIndex(take.direction)
         m = s.options.mapping
         self.mapping_label.setText(f"mapping: {m.name or m.path}" if m else "no mapping: clean only")
-        self.save_button.setEnabled(any(r.clip is not None for r in s.results.values()))
+        self.save_button.setEnabled(s.has_clips())
         self._updating = False
 
     def _refresh_selection(self) -> None:
@@ -216,25 +254,51 @@ class ImportPage(QtWidgets.QWidget):
         if paths:
             self.session.add_files(paths, kind=self.kind_box.currentText())
 
+    # --- what the shell asks ---------------------------------------------------------------
+    def open_file(self, path: str | os.PathLike) -> None:
+        """File > Open of a mocap file adds it to the list."""
+        self.session.add_files([path], kind=self.kind_box.currentText())
+
+    def is_modified(self) -> bool:
+        return not self.session.saved
+
+    def save_as_filter(self) -> str:
+        return "Mocap datasets (*.h5)" if self.session.has_clips() else ""
+
+    def save_as(self, path: str | os.PathLike) -> bool:
+        try:
+            n = self.session.save(path)
+        except (ToucheError, OSError) as e:
+            self.errorRaised.emit(str(e))
+            return False
+        self._say(f"{n} clips saved to {path}")
+        self.stateChanged.emit()
+        return True
+
+    def busy_reason(self) -> str:
+        done, total, _ = self.session.progress
+        return f"An import is running ({done}/{total} files)" if self.session.running else ""
+
+    def stop_work(self) -> None:
+        self.session.cancel()
+
+    def shutdown(self) -> None:
+        self.poll_timer.stop()
+        self.session.close()
+
     def _ask_mapping(self) -> None:
         path, _ = QtWidgets.QFileDialog.getOpenFileName(self, "Choose a mapping", "", "Mapping (*.json)")
         if path:
             self.session.set_mapping(path)
 
     def _run_all(self) -> None:
-        self.message.setText("")
-        QtWidgets.QApplication.setOverrideCursor(QtCore.Qt.CursorShape.WaitCursor)
+        self._say("")
         try:
-            self.session.run_all()
-        finally:
-            QtWidgets.QApplication.restoreOverrideCursor()
+            self.session.start()
+        except ToucheError as e:
+            self.errorRaised.emit(str(e))
 
     def _ask_save(self) -> None:
         path, _ = QtWidgets.QFileDialog.getSaveFileName(self, "Save mocap dataset", "mocap.h5", "HDF5 (*.h5)")
         if path:
-            try:
-                n = self.session.save(path)
-            except Exception as e:  # a ToucheError or an OS error: shown, not raised into Qt
-                self.message.setText(str(e))
-                return
-            self.message.setText(f"{n} clips saved to {path}")
+            self.save_as(path)

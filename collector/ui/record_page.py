@@ -23,6 +23,7 @@ from touche import ToucheError
 from touche.data.schema import CLASS_DIRECTIONS, CLASSES
 from touche.geometry import blade_from_controller
 from touche.ui.live_plots import LivePlots
+from touche.ui.page import Page
 
 STATE_TEXT = {
     "idle": "Choose a device and a subject, then Start (Ctrl+Return)",
@@ -97,7 +98,7 @@ class PromptWidget(QtWidgets.QWidget):
         p.end()
 
 
-class RecordPage(QtWidgets.QWidget):
+class RecordPage(Page):
     """The view: takes a :class:`RecordModel`, subscribes to it, writes user input back."""
 
     def __init__(self, model: RecordModel, parent: QtWidgets.QWidget | None = None, *, scene: bool = True,
@@ -329,10 +330,19 @@ class RecordPage(QtWidgets.QWidget):
         self.timer.stop()
         self.model.poll()
 
-    def closeEvent(self, event) -> None:
+    # --- what the shell asks ----------------------------------------------------------------------
+    def busy_reason(self) -> str:
+        if not self.model.running:
+            return ""
+        st = self.model.status
+        return f"A recording is running ({st.takes_done}/{st.takes_total} takes, into {self.model.out_path})"
+
+    def stop_work(self) -> None:
+        self.stop()
+
+    def shutdown(self) -> None:
         self.timer.stop()
         self.model.close()
-        super().closeEvent(event)
 
     # --- model -> view -----------------------------------------------------------------------------
     def _on_model(self, model: RecordModel, changed: set[str]) -> None:

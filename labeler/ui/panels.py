@@ -31,8 +31,8 @@ SHORTCUTS: tuple[tuple[str, str], ...] = (
     ("T", "trim the stream to the visible range"),
     ("Q / Shift+Q", "next / previous QA finding"),
     ("Ctrl+Z / Ctrl+Shift+Z, Ctrl+Y", "undo / redo"),
-    ("Ctrl+S", "save (atomic; the audit log goes into the file)"),
-    ("Ctrl+O", "open a file"),
+    ("Ctrl+S / Ctrl+Shift+S", "save (atomic; the audit log goes into the file) / save as"),
+    ("Ctrl+O", "open a file (unsaved edits are asked about first)"),
     ("F1 or ?", "this help"),
 )
 
@@ -125,11 +125,13 @@ class QAPanel(QtWidgets.QWidget):
         self.entries: list[dict] = []
         self.current = -1
 
-    def set_report(self, report: dict) -> None:
+    def set_report(self, report: dict | None) -> None:
+        """Show a QA report; None clears the panel (a new file)."""
+        report = report or {}
         self.entries = list(report.get("suspicious", []))
         s = report.get("summary", {})
         by = ", ".join(f"{k} {v}" for k, v in s.get("by_reason", {}).items()) or "no problems found"
-        self.summary.setText(f"{s.get('suspicious', 0)} suspicious: {by}")
+        self.summary.setText(f"{s.get('suspicious', 0)} suspicious: {by}" if report else "not run yet")
         self.list.clear()
         for e in self.entries:
             t0, t1 = e.get("seconds", [0, 0])

@@ -1,35 +1,51 @@
-"""``touche app [FILE]``: the Touché Studio window (Record, Import and Label pages)."""
+"""``touche app [FILE]``: the Touché Studio window (every page; a file opens on its page)."""
 
 from __future__ import annotations
 
 
 def register(sub) -> None:
+    from studio.pages import page_names
+
     p = sub.add_parser("app", help="open the Touché Studio window", description=__doc__)
-    p.add_argument("file", nargs="?", help="a dataset to open in the Label page")
-    p.add_argument("--page", choices=("Record", "Import", "Label"), help="the page to show first")
+    p.add_argument("file", nargs="?", help="a dataset (Label page) or mocap file (Import page) to open")
+    p.add_argument("--page", choices=page_names(), help="the page to show first")
     p.add_argument("--no-3d", action="store_true", help="leave the 3D views out (no OpenGL needed)")
     p.add_argument("--screenshot", metavar="PNG", help="render the window once to PNG and quit")
     p.set_defaults(func=run)
 
 
-def run(args) -> int:
-    from touche.data import Dataset
-
+def run(args, pages: tuple[str, ...] | None = None) -> int:
+    """The window with ``pages`` (default: all); a bad FILE fails here, in one line, before any window."""
     if args.file:
-        Dataset.open(args.file).close()  # a bad file fails here, in one line
+        from pathlib import Path
+
+        from studio.app import dataset_kind
+        from studio.pages import MOCAP_SUFFIXES
+        from touche import ToucheError
+
+        path = Path(args.file)
+        if not path.is_file():
+            raise ToucheError(f"{path}: no such file")
+        if path.suffix.lower() not in MOCAP_SUFFIXES:
+            dataset_kind(path)
     from PySide6 import QtCore
 
     from studio.app import StudioWindow
+    from studio.errors import ExceptionHook
     from touche.ui.application import application
 
     app = application()
-    window = StudioWindow(args.file, with_3d=not args.no_3d, page=args.page)
+    window = StudioWindow(args.file, with_3d=not args.no_3d, page=getattr(args, "page", None), pages=pages)
+    hook = ExceptionHook(window).install()
     window.show()
-    if args.screenshot:
+    if getattr(args, "screenshot", None):
         def shoot() -> None:
-            window.grab().save(args.screenshot)
+            window.screenshot().save(args.screenshot)
             window.close()
             app.quit()
 
         QtCore.QTimer.singleShot(1500, shoot)
-    return int(app.exec())
+    try:
+        return int(app.exec())
+    finally:
+        hook.uninstall()

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from PySide6 import QtCore
 
-from labeler.ui.window import LabelerWindow
 from tests.labeler.synth import planted_stream, write_gestures
+from tests.studio.helpers import studio_window
 from touche.ui.timeline import AXIS_W
 
 pytestmark = pytest.mark.gl
@@ -42,13 +42,8 @@ def test_mouse_edit_undo_and_screenshot(qtbot, tmp_path: Path) -> None:
     path = tmp_path / "g.h5"
     stream, _ = planted_stream()
     write_gestures(path, [stream])
-    w = LabelerWindow(path, ask_on_close=False)
-    qtbot.addWidget(w)
-    w.resize(1400, 900)
-    w.show()
-    qtbot.waitExposed(w)
-    w.activateWindow()
-    qtbot.waitUntil(w.isActiveWindow, timeout=5000)
+    win = studio_window(qtbot, path, pages=("Label",), size=(1400, 900))
+    w = win.pages["Label"]
     s, track = w.session, w.timeline.labels
     start1 = int(s.segments("planted")["start"][1])
     m = w.model
@@ -68,16 +63,16 @@ def test_mouse_edit_undo_and_screenshot(qtbot, tmp_path: Path) -> None:
     w.model.select(1)
     w.model.set_playhead(start1 + 30)
     qtbot.wait(200)
-    img = w.screenshot()
+    img = win.screenshot()
     img.save(str(tmp_path / "labeler.png"))
     if os.environ.get("LABELER_SCREENSHOT"):
         img.save(os.environ["LABELER_SCREENSHOT"])
     a = _array(img)
     # the 3D view drew something besides its background, and so did the label track
-    pos = w.scene.mapTo(w, QtCore.QPoint(0, 0))
+    pos = w.scene.mapTo(win, QtCore.QPoint(0, 0))
     scene = a[pos.y(): pos.y() + w.scene.height(), pos.x(): pos.x() + w.scene.width()]
     assert len(np.unique(scene.reshape(-1, 3), axis=0)) > 20
-    tpos = track.mapTo(w, QtCore.QPoint(0, 0))
+    tpos = track.mapTo(win, QtCore.QPoint(0, 0))
     band = a[tpos.y() + track.height() // 2, tpos.x() + AXIS_W: tpos.x() + track.width()]
     assert len(np.unique(band, axis=0)) >= 4  # several class colours in view
 
@@ -87,11 +82,8 @@ def test_mocap_clip_shows_the_skeleton(qtbot, tmp_path: Path) -> None:
 
     path = tmp_path / "m.h5"
     mocap_file(path)
-    w = LabelerWindow(path, ask_on_close=False)
-    qtbot.addWidget(w)
-    w.resize(1200, 800)
-    w.show()
-    qtbot.waitExposed(w)
+    win = studio_window(qtbot, path, pages=("Label",), active=False)
+    w = win.pages["Label"]
     w.model.set_playhead(30)
     qtbot.wait(100)
     scene = _array(w.scene.grab_image())

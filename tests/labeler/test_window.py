@@ -1,4 +1,4 @@
-"""The Labeler window (offscreen, no 3D): browse, mouse edits on the label track, keys, QA, video."""
+"""The Label page in the shell (offscreen, no 3D): browse, mouse edits on the label track, keys, QA, video."""
 
 from __future__ import annotations
 
@@ -8,8 +8,10 @@ import numpy as np
 import pytest
 from PySide6 import QtCore, QtGui
 
-from labeler.ui.window import LabelerWindow
+from labeler.ui.page import LabelPage
+from studio.app import StudioWindow
 from tests.labeler.synth import gesture_stream, mocap_file, planted_stream, write_gestures
+from tests.studio.helpers import discard_all, studio_window
 from touche.data import Dataset
 from touche.ui.timeline import AXIS_W
 
@@ -31,15 +33,10 @@ def px_of(track, frame: int) -> int:
     return int(round(AXIS_W + (frame / src.fps - src.x0) / (src.x1 - src.x0) * w))
 
 
-def open_window(qtbot, path: Path) -> LabelerWindow:
-    w = LabelerWindow(path, with_3d=False, ask_on_close=False)
-    qtbot.addWidget(w)
-    w.resize(1200, 800)
-    w.show()
-    qtbot.waitExposed(w)
-    w.activateWindow()
-    qtbot.waitUntil(w.isActiveWindow, timeout=3000)
-    return w
+def open_window(qtbot, path: Path) -> LabelPage:
+    """The Label page alone in the shell (as ``touche label`` shows it), on ``path``."""
+    win = studio_window(qtbot, path, with_3d=False, pages=("Label",))
+    return win.pages["Label"]
 
 
 def test_drag_a_boundary_then_undo_and_redo(qtbot, gfile: Path) -> None:
@@ -242,13 +239,15 @@ def test_label_command_opens_the_window(qtbot, qapp, gfile: Path, monkeypatch) -
     seen = []
 
     def fake_exec(_app=None) -> int:  # instead of the event loop: look at what is on screen
-        seen.extend(w for w in QtWidgets.QApplication.topLevelWidgets() if isinstance(w, LabelerWindow) and w.isVisible())
+        seen.extend(w for w in QtWidgets.QApplication.topLevelWidgets() if isinstance(w, StudioWindow) and w.isVisible())
         return 0
 
     monkeypatch.setattr(QtWidgets.QApplication, "exec", fake_exec)
     assert main(["label", str(gfile), "--no-3d"]) == 0
-    assert len(seen) == 1 and seen[0].stream == "a" and seen[0].scene is None
-    seen[0].ask_on_close = False
+    assert len(seen) == 1 and list(seen[0].pages) == ["Label"]
+    page = seen[0].pages["Label"]
+    assert page.stream == "a" and page.scene is None and not seen[0].menuBar().findChildren(QtWidgets.QMainWindow)
+    discard_all(seen[0])
     seen[0].close()
     seen[0].deleteLater()
 

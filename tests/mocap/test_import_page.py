@@ -20,6 +20,13 @@ def _session(tmp_path) -> ImportSession:
     return s
 
 
+def import_all(qtbot, page) -> None:
+    """Click Import all and wait for the background job to bring every take in."""
+    page.import_button.click()
+    assert page.session.running
+    qtbot.waitUntil(lambda: not page.session.running, timeout=60_000)
+
+
 def test_session_model(tmp_path):
     s = _session(tmp_path)
     events: list[str] = []
@@ -51,7 +58,7 @@ def test_page_widgets(qtbot, tmp_path):
     qtbot.addWidget(page)
     assert page.file_list.count() == 1 and "not imported" in page.file_list.item(0).text()
     assert not page.save_button.isEnabled()
-    page.import_button.click()
+    import_all(qtbot, page)
     assert "mapped" in page.file_list.item(0).text()
     assert page.save_button.isEnabled()
     assert "filled spline 6" in page.report.toPlainText()
@@ -80,9 +87,9 @@ def test_page_without_mapping_shows_the_cleaning_only(qtbot, tmp_path):
     s.add_files([c3d, tmp_path / "nothing.c3d"])
     page = ImportPage(s, with_3d=False)
     qtbot.addWidget(page)
-    page.import_button.click()
+    import_all(qtbot, page)
     assert "cleaned" in page.file_list.item(0).text() and "error" in page.file_list.item(1).text()
-    assert "nothing.c3d" in page.message.text()
+    assert "nothing.c3d" in page.message.text() and "e07060" in page.message.styleSheet()  # errors in red
     assert not page.frame_slider.isEnabled() and "no mapped clip" in page.frame_label.text()
 
 
@@ -96,8 +103,8 @@ def test_page_3d_preview(qtbot, tmp_path):
     page.resize(1200, 700)
     page.show()
     qtbot.waitExposed(page)
-    page.import_button.click()
+    import_all(qtbot, page)
     page.frame_slider.setValue(5)
-    assert page.scene._bones.visible() and page.scene._opponent.visible()
+    assert page.scene.layer_visible("character") and page.scene.layers["character"].filled["opponent"]
     img = page.scene.grab_image()
     assert img.width() > 0 and img.height() > 0

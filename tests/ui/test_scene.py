@@ -44,3 +44,34 @@ def test_scene_draws_devices_and_skeleton(qtbot, tmp_path):
     if os.environ.get("TOUCHE_SCREENSHOT"):
         img.save(os.environ["TOUCHE_SCREENSHOT"])
     assert _nonbackground_pixels(img) > empty + 500
+
+
+def test_layers_show_together_and_hide_alone(qtbot):
+    from touche.ui.scene import PLAYER_LEGEND, SceneView
+
+    view = SceneView()
+    qtbot.addWidget(view)
+    view.resize(480, 360)
+    view.show()
+    qtbot.waitExposed(view)
+    empty = _nonbackground_pixels(view.grab_image())
+    right = np.array([0.15, 1.2, -0.35, 0, 0, 0, 1.0])
+    view.show_devices(np.array([0, 1.7, 0, 0, 0, 0, 1.0]), np.array([0.1, 1.1, -0.3, 0, 0, 0, 1.0]), right,
+                      blade=blade_from_controller(right))
+    player = _nonbackground_pixels(view.grab_image()) - empty
+    sk = default_skeleton()
+    view.show_skeleton(sk.rest_positions() + [0, 0, -1.5], sk.parents, sword=np.array([[0.3, 1.9, -1.1], [0.0, 1.1, -1.3]]))
+    view.show_markers(np.array([[0.5, 1.0, 0.0], [np.nan, 0, 0], [0.6, 1.4, 0.1]]))
+    both = _nonbackground_pixels(view.grab_image()) - empty
+    assert view.layer_visible("player") and view.layer_visible("character") and view.layer_visible("markers")
+    assert both > player + 300  # the character is drawn beside the player, not instead
+    view.set_layer_visible("character", False)
+    assert not view.layer_visible("character") and view.layer_visible("player")
+    assert _nonbackground_pixels(view.grab_image()) - empty < both - 300
+    view.show_skeleton(sk.rest_positions(), sk.parents)  # new content keeps the user's choice
+    assert not view.layer_visible("character")
+    view.set_layer_visible("character", True)
+    view.clear("markers")
+    assert not view.layer_visible("markers") and view.layer_visible("character")
+    view.set_legend(PLAYER_LEGEND)
+    assert "left hand" in view._legend.text()

@@ -19,6 +19,7 @@ import signal
 import subprocess
 import sys
 import threading
+import time
 import weakref
 from collections.abc import Callable
 from pathlib import Path
@@ -55,6 +56,8 @@ class Job:
         self._finalizer: weakref.finalize | None = None
         self._cancel_asked = False
         self._eof = False
+        self._exited_at = 0.0
+        self._pending: list[dict[str, Any]] = []  # drained by wait(), not yet polled
         self._threads: list[threading.Thread] = []
 
     # --- observers -------------------------------------------------------------------------
@@ -117,11 +120,13 @@ class Job:
 
     def poll(self) -> list[dict[str, Any]]:
         """The events that arrived since the last call, after the subscribers have seen them."""
-        out = self._drain(block=False)
+        out, self._pending = self._pending + self._drain(block=False), []
         if self._proc is not None and self.returncode is None and self._proc.poll() is not None:
-            if not self._eof:  # the reader thread may still hold the last lines
-                out += self._drain(block=True)
-            out += self._ended()
+            # the worker has gone; its last lines may still be in the reader thread: end once
+            # they are in (never block the caller's thread waiting for them)
+            self._exited_at = self._exited_at or time.monotonic()
+            if self._eof or time.monotonic() - self._exited_at > 2.0:
+                out += self._ended()
         for ev in out:
             for fn in list(self._listeners):
                 fn(ev)
@@ -131,7 +136,7 @@ class Job:
         out = []
         while not self._eof:
             try:
-                ev = self._events.get(timeout=2.0) if block else self._events.get_nowait()
+                ev = self._events.get(timeout=1.0) if block else self._events.get_nowait()
             except queue.Empty:
                 break
             if ev is _EOF:
@@ -169,28 +174,29 @@ class Job:
         return extra
 
     def wait(self, timeout: float | None = None) -> bool:
-        """Wait for the worker to end, then poll; True when it ended in time."""
+        """Wait for the worker to end (True when it did in time); the next :meth:`poll` then
+        returns its last events and the end."""
         if self._proc is None:
             return True
         try:
             self._proc.wait(timeout=timeout)
         except subprocess.TimeoutExpired:
             return False
-        self.poll()
+        self._pending += self._drain(block=True)  # up to the end of its output
         return True
 
     def stderr_tail(self) -> list[str]:
         return list(self._stderr)
 
     def close(self, timeout: float = 10.0) -> None:
-        """Cancel a running worker, wait for it (then kill it), and collect its last events."""
+        """Cancel a running worker, wait for it (then kill it); its last events wait for :meth:`poll`."""
         if self.running:
             self.cancel()
             if not self.wait(timeout):
                 self._proc.kill()
                 self._proc.wait(timeout=5)
         if self._proc is not None:
-            self.poll()
+            self._pending += self._drain(block=not self.running and not self._eof)  # for the next poll()
             _close_quietly(self._proc.stdin)
         if self._finalizer is not None:
             self._finalizer.detach()

@@ -1,4 +1,11 @@
-"""``SceneView``: the shared 3D scene (head, controllers and blade; or skeleton and both blades).
+"""``SceneView``: the shared 3D scene, made of layers that can be shown and hidden.
+
+A layer is one actor or one kind of thing: the player (head, hands and blade), a character
+(skeleton and sword, and the opponent's blade of a mocap clip), raw markers, contact flashes.
+Several layers show at once (Play shows the player and the character; Import shows raw markers
+beside the mapped skeleton). Each ``show_*`` call fills one layer and leaves the others alone;
+:meth:`set_layer_visible` hides or shows a layer whatever its content (the user's choice, also
+from the Layers button over the view).
 
 Callers give everything in the project's Y-up coordinates (ARCHITECTURE.md); the view turns
 them into pyqtgraph's Z-up world by a +90° rotation about X: (x, y, z) -> (x, -z, y).
@@ -9,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 import pyqtgraph.opengl as gl
-from PySide6 import QtGui, QtWidgets
+from PySide6 import QtCore, QtGui, QtWidgets
 from scipy.spatial.transform import Rotation
 
 HEAD_COLOR = (0.95, 0.85, 0.30, 1.0)
@@ -20,7 +27,11 @@ BLADE_COLOR = (0.92, 0.92, 0.98, 1.0)
 OPPONENT_BLADE_COLOR = (1.00, 0.35, 0.85, 1.0)
 BONE_COLOR = (0.80, 0.85, 0.90, 1.0)
 JOINT_COLOR = (0.40, 0.90, 0.60, 1.0)
+MARKER_COLOR = (1.00, 0.75, 0.25, 1.0)
+FLASH_COLOR = (1.00, 1.00, 0.40, 1.0)
 AXIS_LEN = 0.12
+# the legend of the player layer: (label, colour)
+PLAYER_LEGEND = (("head", HEAD_COLOR), ("left hand", LEFT_COLOR), ("right hand", RIGHT_COLOR), ("blade", BLADE_COLOR))
 
 
 def share_gl_contexts() -> None:
@@ -30,8 +41,6 @@ def share_gl_contexts() -> None:
     view (another page, another window) would otherwise use a program that belongs to the
     first view's context ("invalid value" from glUseProgram).
     """
-    from PySide6 import QtCore
-
     if QtCore.QCoreApplication.instance() is None:
         QtCore.QCoreApplication.setAttribute(QtCore.Qt.ApplicationAttribute.AA_ShareOpenGLContexts)
 
@@ -42,8 +51,64 @@ def to_view(p: np.ndarray) -> np.ndarray:
     return np.stack([p[..., 0], -p[..., 2], p[..., 1]], axis=-1)
 
 
+def _rgb(color) -> str:
+    r, g, b = (int(255 * c) for c in color[:3])
+    return f"#{r:02x}{g:02x}{b:02x}"
+
+
+class Layer:
+    """The GL items of one layer, whether it has something to show, and whether the user hides it."""
+
+    def __init__(self, view: gl.GLViewWidget, name: str, items: dict[str, gl.GLGraphicsItem.GLGraphicsItem]) -> None:
+        self.name = name
+        self.items = items
+        self.filled: dict[str, bool] = dict.fromkeys(items, False)
+        self.shown = True
+        for item in items.values():
+            item.setVisible(False)
+            view.addItem(item)
+
+    def fill(self, key: str, **data) -> None:
+        """Give one item new data (None hides that item)."""
+        ok = all(v is not None for v in data.values()) and bool(data)
+        if ok:
+            self.items[key].setData(**data)
+        self.filled[key] = ok
+        self.items[key].setVisible(ok and self.shown)
+
+    def empty(self) -> None:
+        for key in self.items:
+            self.filled[key] = False
+            self.items[key].setVisible(False)
+
+    def set_shown(self, shown: bool) -> None:
+        self.shown = bool(shown)
+        for key, item in self.items.items():
+            item.setVisible(self.shown and self.filled[key])
+
+    @property
+    def has_content(self) -> bool:
+        return any(self.filled.values())
+
+    @property
+    def visible(self) -> bool:
+        return self.shown and self.has_content
+
+
+def _lines(width: float, color=None) -> gl.GLLinePlotItem:
+    kw = {"color": color} if color is not None else {}
+    return gl.GLLinePlotItem(mode="lines", width=width, antialias=True, **kw)
+
+
+def _points(size: float, color=None) -> gl.GLScatterPlotItem:
+    kw = {"color": color} if color is not None else {}
+    return gl.GLScatterPlotItem(size=size, pxMode=True, **kw)
+
+
 class SceneView(QtWidgets.QWidget):
-    """A 3D view of tracked devices or of the skeleton, with a floor grid."""
+    """A 3D view of layers (player, characters, markers, flashes) over a floor grid."""
+
+    layerVisibilityChanged = QtCore.Signal(str, bool)
 
     def __init__(self, parent: QtWidgets.QWidget | None = None, *, show_grid: bool = True) -> None:
         super().__init__(parent)
@@ -58,28 +123,73 @@ class SceneView(QtWidgets.QWidget):
             grid.setSpacing(0.5, 0.5)
             grid.setColor((90, 95, 110, 160))
             self.view.addItem(grid)
-        # devices: one line item with three small axes per device, plus the blade
-        self._device_axes = gl.GLLinePlotItem(mode="lines", width=3, antialias=True)
-        self._device_points = gl.GLScatterPlotItem(size=14, pxMode=True)
-        self._blade = gl.GLLinePlotItem(mode="lines", width=5, antialias=True, color=BLADE_COLOR)
-        # skeleton
-        self._bones = gl.GLLinePlotItem(mode="lines", width=3, antialias=True, color=BONE_COLOR)
-        self._joints = gl.GLScatterPlotItem(size=7, pxMode=True, color=JOINT_COLOR)
-        self._sword = gl.GLLinePlotItem(mode="lines", width=5, antialias=True, color=BLADE_COLOR)
-        self._opponent = gl.GLLinePlotItem(mode="lines", width=5, antialias=True, color=OPPONENT_BLADE_COLOR)
-        self._items = (
-            self._device_axes,
-            self._device_points,
-            self._blade,
-            self._bones,
-            self._joints,
-            self._sword,
-            self._opponent,
-        )
-        for item in self._items:
-            item.setVisible(False)
-            self.view.addItem(item)
+        self.layers: dict[str, Layer] = {}
+        self._layers_button = QtWidgets.QToolButton(self)
+        self._layers_button.setText("Layers")
+        self._layers_button.setToolTip("Show or hide what the view draws")
+        self._layers_button.setPopupMode(QtWidgets.QToolButton.ToolButtonPopupMode.InstantPopup)
+        self._layers_button.setMenu(QtWidgets.QMenu(self._layers_button))
+        self._layers_button.menu().aboutToShow.connect(self._fill_layers_menu)
+        self._legend = QtWidgets.QLabel(self)
+        self._legend.setStyleSheet("background: rgba(24, 26, 32, 190); color: #dde; padding: 3px; font-size: 8pt;")
+        self._legend.setVisible(False)
         self.set_camera(distance=4.0, elevation=12.0, azimuth=-90.0, center=(0.0, 1.2, 0.0))
+
+    # --- layers ------------------------------------------------------------------------
+    def _player_layer(self, name: str) -> Layer:
+        return self._layer(name, lambda: {"axes": _lines(3), "points": _points(14), "blade": _lines(5, BLADE_COLOR)})
+
+    def _character_layer(self, name: str, sword_color=BLADE_COLOR) -> Layer:
+        return self._layer(name, lambda: {"bones": _lines(3, BONE_COLOR), "joints": _points(7, JOINT_COLOR),
+                                          "sword": _lines(5, sword_color), "opponent": _lines(5, OPPONENT_BLADE_COLOR)})
+
+    def _layer(self, name: str, make) -> Layer:
+        if name not in self.layers:
+            self.layers[name] = Layer(self.view, name, make())
+        return self.layers[name]
+
+    def set_layer_visible(self, name: str, visible: bool) -> None:
+        layer = self.layers.get(name)
+        if layer is not None and layer.shown != bool(visible):
+            layer.set_shown(visible)
+            self.layerVisibilityChanged.emit(name, bool(visible))
+
+    def layer_visible(self, name: str) -> bool:
+        """The layer is drawn: it has content and the user has not hidden it."""
+        layer = self.layers.get(name)
+        return bool(layer and layer.visible)
+
+    def _fill_layers_menu(self) -> None:
+        menu = self._layers_button.menu()
+        menu.clear()
+        for name, layer in self.layers.items():
+            act = menu.addAction(name)
+            act.setCheckable(True)
+            act.setChecked(layer.shown)
+            act.setEnabled(layer.has_content)
+            act.toggled.connect(lambda on, n=name: self.set_layer_visible(n, on))
+
+    def set_legend(self, entries: tuple[tuple[str, tuple], ...] | None) -> None:
+        """A small legend in the view's corner: (label, RGBA colour) pairs, or None for none."""
+        if not entries:
+            self._legend.setVisible(False)
+            return
+        self._legend.setText("  ".join(f"<span style='color:{_rgb(c)}'>●</span> {label}" for label, c in entries))
+        self._legend.adjustSize()
+        self._legend.setVisible(True)
+        self._place_overlays()
+
+    def resizeEvent(self, event) -> None:
+        super().resizeEvent(event)
+        self._place_overlays()
+
+    def _place_overlays(self) -> None:
+        b = self._layers_button
+        b.adjustSize()
+        b.move(self.width() - b.width() - 4, 4)
+        self._legend.move(4, 4)
+        b.raise_()
+        self._legend.raise_()
 
     # --- camera ------------------------------------------------------------------------
     def set_camera(
@@ -103,9 +213,11 @@ class SceneView(QtWidgets.QWidget):
         self.view.setCameraPosition(**kw)
 
     # --- content -----------------------------------------------------------------------
-    def clear(self) -> None:
-        for item in self._items:
-            item.setVisible(False)
+    def clear(self, layer: str | None = None) -> None:
+        """Empty one layer, or all of them."""
+        for name, lay in self.layers.items():
+            if layer is None or name == layer:
+                lay.empty()
 
     def show_devices(
         self,
@@ -114,12 +226,11 @@ class SceneView(QtWidgets.QWidget):
         right: np.ndarray | None,
         blade: np.ndarray | None = None,
         tracked: tuple[bool, bool, bool] = (True, True, True),
+        *,
+        layer: str = "player",
     ) -> None:
         """Head and controllers as small coordinate frames; ``blade`` (2, 3) as [tip, hilt]."""
-        self._bones.setVisible(False)
-        self._joints.setVisible(False)
-        self._sword.setVisible(False)
-        self._opponent.setVisible(False)
+        lay = self._player_layer(layer)
         segs, seg_colors, pts, pt_colors = [], [], [], []
         for pose, base, ok in zip((head, left, right), (HEAD_COLOR, LEFT_COLOR, RIGHT_COLOR), tracked):
             if pose is None:
@@ -134,13 +245,12 @@ class SceneView(QtWidgets.QWidget):
             pts.append(origin)
             pt_colors.append(base if ok else UNTRACKED_COLOR)
         if segs:
-            self._device_axes.setData(pos=to_view(np.array(segs)), color=np.array(seg_colors))
-            self._device_points.setData(pos=to_view(np.array(pts)), color=np.array(pt_colors))
-        self._device_axes.setVisible(bool(segs))
-        self._device_points.setVisible(bool(pts))
-        if blade is not None:
-            self._blade.setData(pos=to_view(np.asarray(blade, dtype=np.float64).reshape(2, 3)))
-        self._blade.setVisible(blade is not None)
+            lay.fill("axes", pos=to_view(np.array(segs)), color=np.array(seg_colors))
+            lay.fill("points", pos=to_view(np.array(pts)), color=np.array(pt_colors))
+        else:
+            lay.fill("axes")
+            lay.fill("points")
+        lay.fill("blade", pos=None if blade is None else to_view(np.asarray(blade, dtype=np.float64).reshape(2, 3)))
 
     def show_skeleton(
         self,
@@ -148,23 +258,32 @@ class SceneView(QtWidgets.QWidget):
         parents,
         sword: np.ndarray | None = None,
         opponent_sword: np.ndarray | None = None,
+        *,
+        layer: str = "character",
     ) -> None:
         """Bones of a skeleton (J, 3) with parent indices; both blades (2, 3) as [tip, hilt]."""
-        self._device_axes.setVisible(False)
-        self._device_points.setVisible(False)
-        self._blade.setVisible(False)
+        lay = self._character_layer(layer)
         joint_pos = np.asarray(joint_pos, dtype=np.float64).reshape(-1, 3)
         pairs = [(p, i) for i, p in enumerate(parents) if p >= 0]
-        if pairs:
-            segs = joint_pos[np.array(pairs).reshape(-1)]
-            self._bones.setData(pos=to_view(segs))
-        self._bones.setVisible(bool(pairs))
-        self._joints.setData(pos=to_view(joint_pos))
-        self._joints.setVisible(True)
-        for item, blade in ((self._sword, sword), (self._opponent, opponent_sword)):
-            if blade is not None:
-                item.setData(pos=to_view(np.asarray(blade, dtype=np.float64).reshape(2, 3)))
-            item.setVisible(blade is not None)
+        lay.fill("bones", pos=to_view(joint_pos[np.array(pairs).reshape(-1)]) if pairs else None)
+        lay.fill("joints", pos=to_view(joint_pos))
+        for key, blade in (("sword", sword), ("opponent", opponent_sword)):
+            lay.fill(key, pos=None if blade is None else to_view(np.asarray(blade, dtype=np.float64).reshape(2, 3)))
+
+    def show_markers(self, points: np.ndarray | None, colors: np.ndarray | None = None, *, layer: str = "markers",
+                     size: float = 6.0) -> None:
+        """Points (M, 3) (NaN rows are left out), one colour or one RGBA row each."""
+        lay = self._layer(layer, lambda: {"points": _points(size, MARKER_COLOR)})
+        if points is None:
+            lay.fill("points")
+            return
+        points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        keep = np.isfinite(points).all(axis=1)
+        if not keep.any():
+            lay.fill("points")
+            return
+        color = MARKER_COLOR if colors is None else np.asarray(colors, dtype=np.float64).reshape(-1, 4)[keep]
+        lay.fill("points", pos=to_view(points[keep]), color=color)
 
     def grab_image(self) -> QtGui.QImage:
         """The rendered 3D view as an image (renders now; needs a GL context)."""

@@ -1,21 +1,24 @@
-"""``LabelerWindow``: browse, play, edit and quality-check a gestures or mocap file.
+"""``LabelPage``: browse, play, edit and quality-check a gestures or mocap file.
 
-A view over the Qt-free models: ``EditSession`` (edits, undo, save), ``BrowserModel`` (the
-list and its filters) and ``TimelineModel`` (view, playhead, playback). The 3D view is the
-shared ``touche.ui.scene.SceneView``; the timeline rows are ``touche.ui.timeline`` widgets.
+A view over Qt-free models: the :class:`~labeler.document.LabelDocument` the shell passes in
+(which file is open, its ``EditSession``: edits, undo, save), and per file a ``BrowserModel``
+(the list and its filters) and a ``TimelineModel`` (view, playhead, playback). The 3D view is
+the shared ``touche.ui.scene.SceneView``; the timeline rows are ``touche.ui.timeline`` widgets.
+The shell owns File (open, save), Edit > Undo/Redo and the window; this page adds its Label
+and Playback menus.
 """
 
 from __future__ import annotations
 
 import os
 import time
-from pathlib import Path
 
 import numpy as np
 from PySide6 import QtCore, QtGui, QtWidgets
 
 from labeler.browser import BrowserModel
-from labeler.edits import BAD, EditSession
+from labeler.document import LabelDocument
+from labeler.edits import BAD
 from labeler.qa import run_qa_session
 from labeler.timeline import TimelineModel
 from labeler.ui.panels import BrowserView, HelpOverlay, QAPanel
@@ -24,29 +27,38 @@ from labeler.video import video_index
 from touche import ToucheError
 from touche.data import CLASSES, SegmentFlag
 from touche.geometry import blade_from_controller
+from touche.ui.page import Page
 from touche.ui.timeline import TimelineView
 
 SPEEDS = (0.125, 0.25, 0.5, 1.0, 2.0, 4.0)
+NO_FILE = "Open a gestures or mocap file (File > Open, Ctrl+O); F1 lists the shortcuts"
 
 
-class LabelerWindow(QtWidgets.QMainWindow):
-    def __init__(self, path: str | os.PathLike | None = None, *, with_3d: bool = True,
-                 ask_on_close: bool = True) -> None:
-        super().__init__()
-        self.setWindowTitle("Touché Labeler")
-        self.resize(1400, 900)
-        self.ask_on_close = ask_on_close
-        self.session: EditSession | None = None
+class LabelPage(Page):
+    def __init__(self, document: LabelDocument, parent: QtWidgets.QWidget | None = None, *,
+                 with_3d: bool = True) -> None:
+        super().__init__(parent)
+        self.document_model = document
         self.browser: BrowserModel | None = None
+        self.browser_view: BrowserView | None = None
         self.model: TimelineModel | None = None
         self.timeline: TimelineView | None = None
         self.stream: str | None = None
         self.current_class = 1
         self._last_tick = time.monotonic()
 
-        # centre: 3D + video on top, the timeline below
+        # browser | centre (3D + video on top, the timeline below, the transport) | QA
+        root = QtWidgets.QHBoxLayout(self)
+        root.setContentsMargins(2, 2, 2, 2)
+        self.sides = QtWidgets.QSplitter(QtCore.Qt.Orientation.Horizontal)
+        root.addWidget(self.sides)
+        self.browser_holder = QtWidgets.QWidget()
+        QtWidgets.QVBoxLayout(self.browser_holder).setContentsMargins(0, 0, 0, 0)
+        self.empty_hint = QtWidgets.QLabel(NO_FILE)
+        self.empty_hint.setWordWrap(True)
+        self.browser_holder.layout().addWidget(self.empty_hint)
+        self.sides.addWidget(self.browser_holder)
         central = QtWidgets.QWidget()
-        self.setCentralWidget(central)
         self._central_layout = QtWidgets.QVBoxLayout(central)
         self._central_layout.setContentsMargins(2, 2, 2, 2)
         self.splitter = QtWidgets.QSplitter(QtCore.Qt.Orientation.Vertical)
@@ -59,7 +71,7 @@ class LabelerWindow(QtWidgets.QMainWindow):
         else:
             self.scene = None
         self.scene_widget = self.scene or QtWidgets.QLabel("3D view off")
-        self.scene_widget.setMinimumSize(320, 240)
+        self.scene_widget.setMinimumSize(240, 180)
         top.addWidget(self.scene_widget)
         self.video = VideoPane()
         top.addWidget(self.video)
@@ -70,18 +82,13 @@ class LabelerWindow(QtWidgets.QMainWindow):
         self.splitter.addWidget(self._timeline_holder)
         self.splitter.setSizes([380, 520])
         self._build_transport()
-
-        # docks: browser left, QA right
-        self.browser_dock = QtWidgets.QDockWidget("Streams", self)
-        self.browser_dock.setObjectName("browser")
-        self.addDockWidget(QtCore.Qt.DockWidgetArea.LeftDockWidgetArea, self.browser_dock)
+        self.sides.addWidget(central)
         self.qa = QAPanel()
         self.qa.jump.connect(self.jump_to)
         self.qa.runRequested.connect(self.run_qa)
-        qa_dock = QtWidgets.QDockWidget("Quality checks", self)
-        qa_dock.setObjectName("qa")
-        qa_dock.setWidget(self.qa)
-        self.addDockWidget(QtCore.Qt.DockWidgetArea.RightDockWidgetArea, qa_dock)
+        self.sides.addWidget(self.qa)
+        self.sides.setStretchFactor(1, 1)
+        self.sides.setSizes([300, 900, 260])
         self.help = HelpOverlay(self)
         self._build_actions()
 
@@ -91,9 +98,13 @@ class LabelerWindow(QtWidgets.QMainWindow):
         self.fill_timer = QtCore.QTimer(self)
         self.fill_timer.setInterval(0)
         self.fill_timer.timeout.connect(self._fill)
-        self.statusBar().showMessage("open a gestures or mocap file (Ctrl+O); F1 lists the shortcuts")
-        if path is not None:
-            self.open_file(path)
+        document.subscribe(self._on_document)
+        if document.session is not None:
+            self._show_file()
+
+    @property
+    def session(self):
+        return self.document_model.session
 
     # --- building ------------------------------------------------------------------------
     def _build_transport(self) -> None:
@@ -119,81 +130,152 @@ class LabelerWindow(QtWidgets.QMainWindow):
         bar.addWidget(self.position)
         self._central_layout.addLayout(bar)
 
-    def _act(self, text: str, keys, slot, menu: QtWidgets.QMenu | None = None) -> QtGui.QAction:
-        a = QtGui.QAction(text, self)
-        if keys:
-            a.setShortcuts([QtGui.QKeySequence(k) for k in (keys if isinstance(keys, (list, tuple)) else [keys])])
-        a.setShortcutContext(QtCore.Qt.ShortcutContext.WindowShortcut)
-        a.triggered.connect(slot)
-        self.addAction(a)
-        if menu is not None:
-            menu.addAction(a)
-        return a
-
     def _build_actions(self) -> None:
-        mb = self.menuBar()
-        f = mb.addMenu("&File")
-        self._act("&Open…", "Ctrl+O", self.ask_open, f)
-        self._act("&Save", "Ctrl+S", self.save, f)
-        f.addSeparator()
-        self._act("&Quit", "Ctrl+Q", self.close, f)
-        e = mb.addMenu("&Edit")
-        self.undo_action = self._act("&Undo", "Ctrl+Z", self.undo, e)
-        self.redo_action = self._act("&Redo", ["Ctrl+Shift+Z", "Ctrl+Y"], self.redo, e)
+        act = self.add_action
+        e = self.label_menu = QtWidgets.QMenu("&Label", self)
+        act(e, "Split at playhead", "S", self.split)
+        act(e, "Merge with next", "M", self.merge)
+        act(e, "Delete segment", ["Delete", "Backspace"], self.delete)
+        act(e, "Mark segment bad", "B", self.toggle_segment_bad)
+        act(e, "Mark stream bad", "Shift+B", self.toggle_stream_bad)
+        act(e, "Re-derive progress", "R", self.derive_progress)
+        act(e, "Trim to visible range", "T", self.trim_to_view)
         e.addSeparator()
-        self._act("Split at playhead", "S", self.split, e)
-        self._act("Merge with next", "M", self.merge, e)
-        self._act("Delete segment", ["Delete", "Backspace"], self.delete, e)
-        self._act("Mark segment bad", "B", self.toggle_segment_bad, e)
-        self._act("Mark stream bad", "Shift+B", self.toggle_stream_bad, e)
-        self._act("Re-derive progress", "R", self.derive_progress, e)
-        self._act("Trim to visible range", "T", self.trim_to_view, e)
         for c in range(1, len(CLASSES)):
-            self._act(f"Class {CLASSES[c]}", str(c), lambda _=False, c=c: self.set_class(c), e)
-        v = mb.addMenu("&View")
-        self._act("Play / pause", "Space", self.toggle_play, v)
-        self._act("Previous frame", "Left", lambda: self._step(-1), v)
-        self._act("Next frame", "Right", lambda: self._step(1), v)
-        self._act("Back one second", "Shift+Left", lambda: self._step(-90, seconds=1.0), v)
-        self._act("Forward one second", "Shift+Right", lambda: self._step(90, seconds=1.0), v)
-        self._act("Start", "Home", lambda: self.model and self.model.set_playhead(0), v)
-        self._act("End", "End", lambda: self.model and self.model.set_playhead(self.model.n_frames - 1), v)
-        self._act("Previous segment", ["Alt+Left", "Shift+Tab"], lambda: self.model and self.model.select_next(-1), v)
-        self._act("Next segment", ["Alt+Right", "Tab"], lambda: self.model and self.model.select_next(1), v)
-        self._act("Slower", "[", lambda: self._speed_step(-1), v)
-        self._act("Faster", "]", lambda: self._speed_step(1), v)
-        self._act("Loop", "L", self.loop.toggle, v)
-        self._act("Zoom in", ["+", "="], lambda: self.model and self.model.zoom(1.5, self.model.playhead / self.model.fps), v)
-        self._act("Zoom out", "-", lambda: self.model and self.model.zoom(1 / 1.5, self.model.playhead / self.model.fps), v)
-        self._act("Show all", "0", lambda: self.model and self.model.show_all(), v)
-        self._act("Scroll back", "PgUp", lambda: self.model and self.model.scroll(-0.5), v)
-        self._act("Scroll forward", "PgDown", lambda: self.model and self.model.scroll(0.5), v)
-        self._act("Next QA finding", "Q", lambda: self.qa.step(1), v)
-        self._act("Previous QA finding", "Shift+Q", lambda: self.qa.step(-1), v)
-        self._act("Keyboard shortcuts", ["F1", "?", "Shift+?"], self.help.toggle, v)
-        self._update_history()
+            act(e, f"Class {CLASSES[c]}", str(c), lambda _=False, c=c: self.set_class(c))
+        e.addSeparator()
+        act(e, "Run quality checks", None, self.run_qa)
+        act(e, "Next QA finding", "Q", lambda: self.qa.step(1))
+        act(e, "Previous QA finding", "Shift+Q", lambda: self.qa.step(-1))
+        v = self.playback_menu = QtWidgets.QMenu("&Playback", self)
+        m = lambda: self.model  # noqa: E731 (the model changes with the stream)
+        act(v, "Play / pause", "Space", self.toggle_play)
+        act(v, "Previous frame", "Left", lambda: self._step(-1))
+        act(v, "Next frame", "Right", lambda: self._step(1))
+        act(v, "Back one second", "Shift+Left", lambda: self._step(-90, seconds=1.0))
+        act(v, "Forward one second", "Shift+Right", lambda: self._step(90, seconds=1.0))
+        act(v, "Start", "Home", lambda: m() and m().set_playhead(0))
+        act(v, "End", "End", lambda: m() and m().set_playhead(m().n_frames - 1))
+        act(v, "Previous segment", ["Alt+Left", "Shift+Tab"], lambda: m() and m().select_next(-1))
+        act(v, "Next segment", ["Alt+Right", "Tab"], lambda: m() and m().select_next(1))
+        act(v, "Slower", "[", lambda: self._speed_step(-1))
+        act(v, "Faster", "]", lambda: self._speed_step(1))
+        act(v, "Loop", "L", self.loop.toggle)
+        act(v, "Zoom in", ["+", "="], lambda: m() and m().zoom(1.5, m().playhead / m().fps))
+        act(v, "Zoom out", "-", lambda: m() and m().zoom(1 / 1.5, m().playhead / m().fps))
+        act(v, "Show all", "0", lambda: m() and m().show_all())
+        act(v, "Scroll back", "PgUp", lambda: m() and m().scroll(-0.5))
+        act(v, "Scroll forward", "PgDown", lambda: m() and m().scroll(0.5))
+        v.addSeparator()
+        act(v, "Keyboard shortcuts", ["F1", "?", "Shift+?"], self.help.toggle)
+
+    def page_menus(self) -> list[QtWidgets.QMenu]:
+        return [self.label_menu, self.playback_menu]
 
     # --- files and streams ---------------------------------------------------------------
-    def ask_open(self) -> None:
-        path, _ = QtWidgets.QFileDialog.getOpenFileName(self, "Open a Touché dataset", "", "Touché datasets (*.h5)")
-        if path:
-            self.open_file(path)
+    # --- the document (the shell's File menu calls these) -----------------------------------
+    def document(self) -> str | None:
+        return None if self.document_model.path is None else str(self.document_model.path)
+
+    def is_modified(self) -> bool:
+        return self.document_model.dirty
 
     def open_file(self, path: str | os.PathLike) -> None:
-        session = EditSession(path)  # raises a one-line DatasetError on a bad file
-        if self.session is not None:
-            self.session.close()
-        self.session = session
-        session.subscribe(self._on_session)
+        """Open ``path`` (one-line ``DatasetError`` on a bad file; the shell asked about unsaved edits)."""
+        self.document_model.open(path)
+
+    def save(self) -> bool:
+        return self._saving(self.document_model.save)
+
+    def save_as(self, path: str | os.PathLike) -> bool:
+        return self._saving(lambda: self.document_model.save_as(path))
+
+    def save_as_filter(self) -> str:
+        return "Touché datasets (*.h5)" if self.session is not None else ""
+
+    def _saving(self, fn) -> bool:
+        if self.session is None:
+            return True
+        playhead = self.model.playhead if self.model is not None else 0
+        view = (self.model.x0, self.model.x1) if self.model is not None else None
+        try:
+            fn()
+        except ToucheError as e:
+            self.errorRaised.emit(f"not saved: {e}")
+            return False
+        self.statusMessage.emit(f"saved {self.session.path}", 4000)
+        if self.stream in self.session.names():
+            self.open_stream(self.stream)
+            if view is not None:  # saving keeps what the curator was looking at
+                self.model.set_view(*view)
+                self.model.set_playhead(min(playhead, self.model.n_frames - 1), follow=False)
+        return True
+
+    def can_undo(self) -> bool:
+        return bool(self.session and self.session.can_undo)
+
+    def can_redo(self) -> bool:
+        return bool(self.session and self.session.can_redo)
+
+    def _on_document(self, what: str, stream: str | None) -> None:
+        if what == "opened":
+            self._show_file()
+        elif what == "closed":
+            self._show_no_file()
+        elif what == "saved" and self.stream and self.session and self.stream not in self.session.names():
+            self.stream = None
+        if what in ("opened", "closed", "history", "saved"):
+            self.stateChanged.emit()
+
+    def _show_file(self) -> None:
+        session = self.session
+        self.play_timer.stop()
         self.browser = BrowserModel(session)
         view = BrowserView(self.browser)
         view.streamActivated.connect(self.open_stream)
-        self.browser_view = view
-        self.browser_dock.setWidget(view)
-        self.setWindowTitle(f"Touché Labeler: {Path(path).name} ({session.kind})")
+        self._set_browser(view)
+        self.qa.set_report(None)
+        if self.scene is not None:
+            self.scene.clear()
+        self.stream = None
         names = session.names()
         if names:
             self.open_stream(names[0])
+
+    def _show_no_file(self) -> None:
+        self.play_timer.stop()
+        self.fill_timer.stop()
+        if self.model is not None:
+            self.model.close()
+            self.model = None
+        self._drop_timeline()
+        self.stream = None
+        self.browser = None
+        self._set_browser(self.empty_hint)
+        self.qa.set_report(None)
+        self.video.set_video(None)
+        if self.scene is not None:
+            self.scene.clear()
+        self.position.setText("")
+
+    def _drop_timeline(self) -> None:
+        """The old timeline goes now, not at the next deferred delete: its file may be closed."""
+        if self.timeline is not None:
+            self._timeline_holder.layout().removeWidget(self.timeline)
+            self.timeline.hide()
+            self.timeline.setParent(None)
+            self.timeline.deleteLater()
+            self.timeline = None
+
+    def _set_browser(self, widget: QtWidgets.QWidget) -> None:
+        layout = self.browser_holder.layout()
+        while layout.count():
+            old = layout.takeAt(0).widget()
+            if old is not None and old is not widget:
+                old.setParent(None) if old is self.empty_hint else old.deleteLater()
+        layout.addWidget(widget)
+        widget.show()
+        self.browser_view = widget if isinstance(widget, BrowserView) else None
 
     def open_stream(self, name: str) -> None:
         assert self.session is not None
@@ -204,10 +286,8 @@ class LabelerWindow(QtWidgets.QMainWindow):
         self.model.set_speed(SPEEDS[self.speed.currentIndex()])
         self.model.set_loop(self.loop.isChecked())
         self.model.subscribe(self._on_model)
+        self._drop_timeline()
         layout = self._timeline_holder.layout()
-        if self.timeline is not None:
-            layout.removeWidget(self.timeline)
-            self.timeline.deleteLater()
         classes = CLASSES if self.session.kind == "gestures" else ("clip",)
         self.timeline = TimelineView(self.model, classes, show_progress=self.session.kind == "gestures")
         layout.addWidget(self.timeline)
@@ -226,12 +306,6 @@ class LabelerWindow(QtWidgets.QMainWindow):
         self.fill_timer.start()
 
     # --- model events --------------------------------------------------------------------
-    def _on_session(self, what: str, stream: str | None) -> None:
-        if what == "history":
-            self._update_history()
-        elif what == "saved" and self.stream and self.session and self.stream not in self.session.names():
-            self.stream = None
-
     def _on_model(self, what: str) -> None:
         if what in ("playhead", "data", "selection"):
             self._show_frame()
@@ -244,14 +318,6 @@ class LabelerWindow(QtWidgets.QMainWindow):
                 self.play_timer.stop()
         elif what == "view":
             self.fill_timer.start()
-
-    def _update_history(self) -> None:
-        s = self.session
-        self.undo_action.setEnabled(bool(s and s.can_undo))
-        self.redo_action.setEnabled(bool(s and s.can_redo))
-        dirty = " (unsaved)" if s is not None and s.dirty else ""
-        title = self.windowTitle().split(" (unsaved)")[0]
-        self.setWindowTitle(title + dirty)
 
     def _show_frame(self) -> None:
         m, s = self.model, self.session
@@ -306,15 +372,15 @@ class LabelerWindow(QtWidgets.QMainWindow):
         try:
             edit = fn(*args)
         except ToucheError as e:
-            self.statusBar().showMessage(str(e), 6000)
+            self.statusMessage.emit(str(e), 6000)
             return
-        self.statusBar().showMessage(f"{edit.text}", 3000)
+        self.statusMessage.emit(f"{edit.text}", 3000)
 
     def _selected(self) -> int:
         if self.model is None:
             return -1
         if self.model.selected < 0:
-            self.statusBar().showMessage("select a segment first (click it, or Tab)", 3000)
+            self.statusMessage.emit("select a segment first (click it, or Tab)", 3000)
         return self.model.selected
 
     def clamp_boundary(self, index: int, side: str, frame: int) -> int:
@@ -364,24 +430,12 @@ class LabelerWindow(QtWidgets.QMainWindow):
     def undo(self) -> None:
         if self.session is not None:
             e = self.session.undo()
-            self.statusBar().showMessage(f"undone: {e.text}" if e else "nothing to undo", 3000)
+            self.statusMessage.emit(f"undone: {e.text}" if e else "nothing to undo", 3000)
 
     def redo(self) -> None:
         if self.session is not None:
             e = self.session.redo()
-            self.statusBar().showMessage(f"redone: {e.text}" if e else "nothing to redo", 3000)
-
-    def save(self) -> None:
-        if self.session is None:
-            return
-        try:
-            self.session.save()
-        except ToucheError as e:
-            self.statusBar().showMessage(f"not saved: {e}", 10000)
-            return
-        self.statusBar().showMessage(f"saved {self.session.path}", 4000)
-        if self.stream in self.session.names():
-            self.open_stream(self.stream)
+            self.statusMessage.emit(f"redone: {e.text}" if e else "nothing to redo", 3000)
 
     def split(self) -> None:
         i = self._selected()
@@ -458,10 +512,10 @@ class LabelerWindow(QtWidgets.QMainWindow):
         try:
             report = run_qa_session(self.session)
         except ToucheError as e:
-            self.statusBar().showMessage(str(e), 6000)
+            self.statusMessage.emit(str(e), 6000)
             return
         self.qa.set_report(report)
-        self.statusBar().showMessage(f"QA: {report['summary']['suspicious']} suspicious"
+        self.statusMessage.emit(f"QA: {report['summary']['suspicious']} suspicious"
                                      + (" (with unsaved edits)" if report.get("unsaved_edits") else ""), 5000)
 
     # --- screenshots and closing ---------------------------------------------------------
@@ -476,21 +530,8 @@ class LabelerWindow(QtWidgets.QMainWindow):
             p.end()
         return img
 
-    def closeEvent(self, ev: QtGui.QCloseEvent) -> None:
-        if self.session is not None and self.session.dirty and self.ask_on_close:
-            answer = QtWidgets.QMessageBox.question(
-                self, "Unsaved edits", "Save the edits before closing?",
-                QtWidgets.QMessageBox.StandardButton.Save | QtWidgets.QMessageBox.StandardButton.Discard
-                | QtWidgets.QMessageBox.StandardButton.Cancel)
-            if answer == QtWidgets.QMessageBox.StandardButton.Cancel:
-                ev.ignore()
-                return
-            if answer == QtWidgets.QMessageBox.StandardButton.Save:
-                self.save()
+    def shutdown(self) -> None:
         self.play_timer.stop()
         self.fill_timer.stop()
         self.video.set_video(None)
-        if self.session is not None:
-            self.session.close()
-            self.session = None
-        super().closeEvent(ev)
+        self.document_model.close()
