@@ -71,8 +71,18 @@ class JobContext:
     def emit(self, type: str, **payload: Any) -> None:
         line = json.dumps({"type": type, **payload}, default=_plain)
         with self._lock:
-            self._out.write(line + "\n")
-            self._out.flush()
+            try:
+                self._out.write(line + "\n")
+                self._out.flush()
+            except (BrokenPipeError, ValueError, OSError):  # the parent has gone: the work goes on unheard
+                self._orphaned()
+
+    def _orphaned(self) -> None:
+        """The parent is gone: what would have gone to it goes nowhere, so the target can finish."""
+        null = open(os.devnull, "w", encoding="utf-8")
+        self._out = null
+        os.dup2(null.fileno(), 1)
+        os.dup2(null.fileno(), 2)
 
     def progress(self, step: float, total: float | None = None, **extra: Any) -> None:
         self.emit("progress", step=step, total=total, elapsed_s=round(time.monotonic() - self._started, 3), **extra)
@@ -89,7 +99,9 @@ class JobContext:
                 continue
             if isinstance(cmd, dict) and isinstance(cmd.get("cmd"), str):
                 self.command(cmd)
-        self.command({"cmd": "cancel", "reason": "parent gone"})  # stdin closed: the parent has gone
+        with self._lock:  # stdin closed: the parent has gone
+            self._orphaned()
+        self.command({"cmd": "cancel", "reason": "parent gone"})
 
     def command(self, cmd: dict) -> None:
         name = cmd["cmd"]
