@@ -107,13 +107,22 @@ class RecordPage(Page):
         self.model = model
         self.setObjectName("RecordPage")
         root = QtWidgets.QHBoxLayout(self)
-        root.addWidget(self._build_form(), 0)
+        form = QtWidgets.QScrollArea()  # scrolls on a small or scaled screen instead of being cut off
+        form.setWidget(self._build_form())
+        form.setWidgetResizable(True)
+        form.setFrameShape(QtWidgets.QFrame.Shape.NoFrame)
+        form.setHorizontalScrollBarPolicy(QtCore.Qt.ScrollBarPolicy.ScrollBarAlwaysOff)
+        form.setMaximumWidth(350)
+        form.setMinimumWidth(300)
+        root.addWidget(form, 0)
         centre = QtWidgets.QVBoxLayout()
         self.prompt = PromptWidget()
         self.state_label = QtWidgets.QLabel()
         self.state_label.setAlignment(QtCore.Qt.AlignmentFlag.AlignCenter)
         self.state_label.setStyleSheet("font-size: 15pt;")
+        self.state_label.setWordWrap(True)  # the page fits a 1000-pixel-wide screen
         self.counters = QtWidgets.QLabel()
+        self.counters.setWordWrap(True)
         self.counters.setAlignment(QtCore.Qt.AlignmentFlag.AlignCenter)
         self.counters.setStyleSheet("font-size: 11pt; font-family: monospace;")
         self.takes_list = QtWidgets.QListWidget()
@@ -129,12 +138,12 @@ class RecordPage(Page):
             from touche.ui.scene import SceneView
 
             self.scene = SceneView()
-            self.scene.setMinimumSize(320, 240)
+            self.scene.setMinimumSize(220, 180)
             self.scene.set_camera(distance=3.6, elevation=15.0, azimuth=-60.0, center=(0.0, 1.3, -0.4))
             right.addWidget(self.scene, 3)
         self.plots = LivePlots([("upper hand (m)", ["x", "y", "z"]), ("head (m)", ["x", "y", "z"]),
                                 ("button / label", ["button", "label / 8"])], window_s=8.0)
-        self.plots.setMinimumSize(320, 240)
+        self.plots.setMinimumSize(220, 240)
         right.addWidget(self.plots, 3)
         root.addLayout(right, 3)
         self._shortcuts()

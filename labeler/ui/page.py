@@ -88,7 +88,7 @@ class LabelPage(Page):
         self.qa.runRequested.connect(self.run_qa)
         self.sides.addWidget(self.qa)
         self.sides.setStretchFactor(1, 1)
-        self.sides.setSizes([300, 900, 260])
+        self.sides.setSizes([260, 900, 240])
         self.help = HelpOverlay(self)
         self._build_actions()
 
@@ -127,8 +127,10 @@ class LabelPage(Page):
             bar.addWidget(w)
         bar.addStretch(1)
         bar.addWidget(self.class_label)
-        bar.addWidget(self.position)
+        # the position gets a line of its own, so that the page fits a 1000-pixel-wide screen
+        self.position.setSizePolicy(QtWidgets.QSizePolicy.Policy.Ignored, QtWidgets.QSizePolicy.Policy.Preferred)
         self._central_layout.addLayout(bar)
+        self._central_layout.addWidget(self.position)
 
     def _build_actions(self) -> None:
         act = self.add_action

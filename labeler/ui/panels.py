@@ -110,7 +110,8 @@ class QAPanel(QtWidgets.QWidget):
     def __init__(self, parent: QtWidgets.QWidget | None = None) -> None:
         super().__init__(parent)
         layout = QtWidgets.QVBoxLayout(self)
-        self.button = QtWidgets.QPushButton("Run QA (on the edits as they stand)")
+        self.button = QtWidgets.QPushButton("Run QA")
+        self.button.setToolTip("run the quality checks on the file with the edits as they stand")
         self.button.clicked.connect(self.runRequested.emit)
         layout.addWidget(self.button)
         self.summary = QtWidgets.QLabel("")

@@ -11,17 +11,19 @@ def register(sub) -> None:
     p.add_argument("--page", choices=page_names(), help="the page to show first")
     p.add_argument("--no-3d", action="store_true", help="leave the 3D views out (no OpenGL needed)")
     p.add_argument("--screenshot", metavar="PNG", help="render the window once to PNG and quit")
+    p.add_argument("--size", metavar="WxH", help="the window's size (default: fit the screen)")
     p.set_defaults(func=run)
 
 
 def run(args, pages: tuple[str, ...] | None = None) -> int:
     """The window with ``pages`` (default: all); a bad FILE fails here, in one line, before any window."""
+    from touche import ToucheError
+
     if args.file:
         from pathlib import Path
 
         from studio.app import dataset_kind
         from studio.pages import MOCAP_SUFFIXES
-        from touche import ToucheError
 
         path = Path(args.file)
         if not path.is_file():
@@ -36,6 +38,11 @@ def run(args, pages: tuple[str, ...] | None = None) -> int:
 
     app = application()
     window = StudioWindow(args.file, with_3d=not args.no_3d, page=getattr(args, "page", None), pages=pages)
+    if getattr(args, "size", None):
+        w, _, h = args.size.partition("x")
+        if not (w.isdigit() and h.isdigit()):
+            raise ToucheError(f"--size {args.size}: expected WIDTHxHEIGHT, e.g. 1600x1000")
+        window.resize(int(w), int(h))
     hook = ExceptionHook(window).install()
     window.show()
     if getattr(args, "screenshot", None):

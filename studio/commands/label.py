@@ -9,6 +9,7 @@ def register(sub) -> None:
     p.add_argument("file", nargs="?", help="a .h5 dataset of schema v1 (or open one from File > Open)")
     p.add_argument("--no-3d", action="store_true", help="leave the 3D view out (no OpenGL needed)")
     p.add_argument("--screenshot", metavar="PNG", help="render the window once to PNG and quit")
+    p.add_argument("--size", metavar="WxH", help="the window's size (default: fit the screen)")
     p.set_defaults(func=run)
 
 
