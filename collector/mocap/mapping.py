@@ -644,12 +644,20 @@ def map_bvh(clip: Any, mapping: Mapping, *, skeleton: Skeleton | None = None) ->
                 missing.append(spec.names[0])
             else:
                 direct[name] = gpos[:, i]
+    blade_points: dict[str, np.ndarray] = {}  # blades from BVH joints (a sword joint): tip, hilt
+    for blade in (mapping.sword, mapping.opponent_sword):
+        for want in () if blade is None or blade.from_hand else blade.tip + blade.hilt:
+            i = _bvh_lookup(names, want)
+            if i is None:
+                missing.append(want)
+            else:
+                blade_points[want] = gpos[:, i]
     if missing:
         raise MappingError(origin, f"joints {', '.join(missing[:5])} named by the mapping {Path(mapping.path).name} are not in the BVH")
     frames: dict[str, np.ndarray] = {}
     if mapping.rotations == "source":
         frames = _source_frames(clip, mapping, scale, A)
-    out = _solve(direct, frames, mapping, skeleton, {})
+    out = _solve(direct, frames, mapping, skeleton, blade_points)
     out.info["units_scale"] = scale
     out.info["rotations"] = mapping.rotations
     return out
