@@ -93,6 +93,8 @@ class SegmentFlag(enum.IntFlag):
     WRONG_DIRECTION = 128  # the performer struck another direction than prompted (known to a
     #                         generator or set by a curator)
     HESITATION = 256  # the performer hesitated (known to a generator or set by a curator)
+    PROPOSED = 512  # found by an automatic segmenter (``touche mocap-to-stream --segment auto``):
+    #                 a curator has not checked its bounds and class yet
 
 
 class FrameFlag(enum.IntFlag):

@@ -1,0 +1,156 @@
+"""How strikes move: the measures that calibrate the virtual player against real people.
+
+Every measure is taken the same way on any gestures stream (a virtual player's, or mocap
+turned into a stream by ``collector.mocap.to_stream``), on the strikes that
+``collector.strike_segments`` finds, so that both sides are cut by one rule. The blade's tip
+is followed in the player's view (``strike_segments.tip_in_view``); speeds are smoothed as the
+segmenter smooths them.
+
+Per strike (``MEASURES``):
+
+| measure | meaning |
+| --- | --- |
+| ``duration_s`` | the segment's length |
+| ``peak_speed``, ``mean_speed`` | the tip's peak and mean speed over the strike (m/s) |
+| ``peak_hand_speed`` | the peak speed of the hand carrying the blade (m/s) |
+| ``peak_at`` | where the peak falls, as a share of the strike (0 start, 1 end) |
+| ``path_m`` | the length of the tip's path |
+| ``curvature`` | how far the path bulges from its chord, per metre of chord |
+| ``windup_s`` | how long the wind-up lasted: the run, just before the strike (through a turn of at most ``WINDUP_DIP_S``), in which the tip moved against the strike's direction faster than ``WINDUP_FRAC`` of the strike's peak, at most ``WINDUP_MAX_S``; NaN when there is none (the strike starts from rest) |
+| ``windup_height_m`` | how far that wind-up raised the blade's tip, for strikes that go down (classes with a downward part); NaN otherwise |
+
+Per stream: ``hands_together``, the share of frames with the two controllers less than
+``TOGETHER_M`` apart. :func:`speed_profiles` gives each strike's tip speed over its progress,
+divided by its peak.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from collector.strike_segments import SegmentConfig, carrier_pose, find_strikes, speed, tip_in_view, velocity
+from touche.data import GestureStream
+from touche.data.schema import CLASS_DIRECTIONS
+
+MEASURES = ("duration_s", "peak_speed", "mean_speed", "peak_hand_speed", "peak_at", "path_m", "curvature",
+            "windup_s", "windup_height_m")
+STREAM_MEASURES = ("hands_together",)
+TOGETHER_M = 0.25
+WINDUP_FRAC = 0.15
+WINDUP_MAX_S = 1.5
+WINDUP_DIP_S = 0.2  # the blade slows down while it turns from the wind-up into the strike
+PROFILE_POINTS = 21
+
+
+@dataclass
+class StrikeTable:
+    """Per-strike measures (arrays of one length) and per-stream measures of some streams."""
+
+    strikes: dict[str, list[float]] = field(default_factory=lambda: {m: [] for m in MEASURES})
+    streams: dict[str, list[float]] = field(default_factory=lambda: {m: [] for m in STREAM_MEASURES})
+    profiles: list[np.ndarray] = field(default_factory=list)
+    labels: list[int] = field(default_factory=list)
+
+    def add(self, stream: GestureStream, segments: np.ndarray | None = None, cfg: SegmentConfig = SegmentConfig()) -> None:
+        """Measure ``stream`` on ``segments`` (default: the strikes the segmenter finds)."""
+        seg = find_strikes(stream, cfg) if segments is None else segments
+        tip = tip_in_view(stream)
+        v = velocity(tip, stream.fps, cfg.smooth_s)
+        sp = np.linalg.norm(v, axis=1)
+        hand = carrier_pose(stream)[:, :3]
+        hand_sp = speed(hand, stream.fps, cfg.smooth_s)
+        for row in seg:
+            a, b = int(row["start"]), int(row["stop"])
+            if b - a < 3:
+                continue
+            m = _strike(tip, v, hand, hand_sp, a, b, int(row["label"]), stream.fps)
+            for k in MEASURES:
+                self.strikes[k].append(m[k])
+            self.profiles.append(np.interp(np.linspace(0, 1, PROFILE_POINTS), np.linspace(0, 1, b - a), sp[a:b] / sp[a:b].max()))
+            self.labels.append(int(row["label"]))
+        gap = np.linalg.norm(stream.left[:, :3].astype(np.float64) - stream.right[:, :3], axis=1)
+        self.streams["hands_together"].append(float(np.mean(gap < TOGETHER_M)))
+
+    def values(self, measure: str) -> np.ndarray:
+        v = np.asarray(self.strikes[measure] if measure in self.strikes else self.streams[measure], dtype=np.float64)
+        return v[np.isfinite(v)]
+
+    @property
+    def n_strikes(self) -> int:
+        return len(self.labels)
+
+
+def _strike(tip, v, hand, hand_sp, a: int, b: int, label: int, fps: float) -> dict[str, float]:
+    sp = np.linalg.norm(v, axis=1)
+    path = tip[a:b]
+    chord = path[-1] - path[0]
+    length = float(np.linalg.norm(chord))
+    off = path - path[0]
+    if length > 1e-9:
+        u = chord / length
+        off = off - np.outer(off @ u, u)
+    across = chord[:2] / max(float(np.linalg.norm(chord[:2])), 1e-9)
+    windup = _windup_start(v[:, :2] @ across, a, float(sp[a:b].max()), fps)
+    goes_down = CLASS_DIRECTIONS[label][1] < -0.1 if label in CLASS_DIRECTIONS else False
+    return {
+        "duration_s": (b - a) / fps,
+        "peak_speed": float(sp[a:b].max()),
+        "mean_speed": float(sp[a:b].mean()),
+        "peak_hand_speed": float(hand_sp[a:b].max()),
+        "peak_at": float(np.argmax(sp[a:b])) / max(b - a - 1, 1),
+        "path_m": float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1))),
+        "curvature": float(np.linalg.norm(off, axis=1).max()) / max(length, 1e-9),
+        "windup_s": (a - windup) / fps if windup is not None else np.nan,
+        "windup_height_m": float(tip[a, 1] - tip[windup, 1]) if windup is not None and goes_down else np.nan,
+    }
+
+
+def _windup_start(along: np.ndarray, a: int, peak: float, fps: float) -> int | None:
+    """First frame of the wind-up of a strike starting at ``a``, from the tip's velocity along
+    the strike's direction (``along``, m/s): back over the strike's own rise, through the turn
+    (a short stretch of slow motion), then over the run that went the other way. None when
+    the blade did not move against the strike just before it (it started from rest)."""
+    lo = max(0, a - int(WINDUP_MAX_S * fps))
+    thr = WINDUP_FRAC * peak
+    i = a
+    while i > lo and along[i - 1] > thr:  # the strike's rise
+        i -= 1
+    turn = i
+    while i > lo and abs(along[i - 1]) <= thr:  # the turn
+        i -= 1
+        if turn - i > WINDUP_DIP_S * fps:
+            return None
+    start = i
+    while start > lo and along[start - 1] < -thr:  # against the strike: the wind-up
+        start -= 1
+    return start if i - start >= 0.05 * fps else None
+
+
+def speed_profiles(table: StrikeTable) -> np.ndarray:
+    """(S, PROFILE_POINTS) tip speed over each strike's progress, divided by its peak."""
+    return np.array(table.profiles).reshape(-1, PROFILE_POINTS)
+
+
+def summary(values: np.ndarray) -> dict[str, float]:
+    """Median and interquartile range."""
+    v = np.asarray(values, dtype=np.float64)
+    if v.size == 0:
+        return {"n": 0, "median": float("nan"), "q1": float("nan"), "q3": float("nan")}
+    q1, med, q3 = np.percentile(v, [25, 50, 75])
+    return {"n": int(v.size), "median": float(med), "q1": float(q1), "q3": float(q3)}
+
+
+def overlap(a: dict[str, float], b: dict[str, float]) -> bool:
+    """Each median within the other's interquartile range."""
+    return bool(b["q1"] <= a["median"] <= b["q3"] and a["q1"] <= b["median"] <= a["q3"])
+
+
+def compare(virtual: StrikeTable, real: StrikeTable) -> dict[str, dict]:
+    """Per measure: both summaries and whether they overlap."""
+    out = {}
+    for m in MEASURES + STREAM_MEASURES:
+        v, r = summary(virtual.values(m)), summary(real.values(m))
+        out[m] = {"virtual": v, "real": r, "overlap": overlap(v, r)}
+    return out
