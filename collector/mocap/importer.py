@@ -214,7 +214,7 @@ def resample_mapped(mapped: Mapped, rate: float, fps: float) -> Mapped:
     if abs(rate - fps) < 1e-4 * fps or T < 2:  # BVH frame times are rounded (0.0333333)
         return mapped
     t_src = np.arange(T) / rate
-    t_new = np.arange(0.0, t_src[-1] + 1e-9, 1.0 / fps)
+    t_new = np.minimum(np.arange(0.0, t_src[-1] + 1e-9, 1.0 / fps), t_src[-1])  # slerp refuses t > t_src[-1] by 1 ulp
 
     def lin(a: np.ndarray) -> np.ndarray:
         flat = a.reshape(T, -1)

@@ -78,7 +78,7 @@ def read_clips(path: str | os.PathLike, mapping: Mapping | None, fps: float = GE
 def _dataset_clips(path: Path, fps: float) -> tuple[list[MocapClip], float]:
     try:
         with Dataset.open(path, kind="mocap") as ds:
-            skeleton = ds.skeleton()
+            skeleton = ds.skeleton
             clips = list(ds.clips())
     except (DatasetError, OSError) as e:
         raise MocapStreamError(str(e) if str(path) in str(e) else f"{path}: {e}") from None
@@ -175,3 +175,57 @@ def clip_to_stream(clip: MocapClip, rig: StreamRig = StreamRig(), *, name: str =
     if problems:
         raise MocapStreamError(f"{clip.source or clip.name}: the stream is not valid: {problems[0]}")
     return stream
+
+
+# --- files -> a gestures dataset -------------------------------------------------------------
+@dataclass
+class Converted:
+    """What became of one input file: its streams, or the one-line error."""
+
+    path: Path
+    streams: list[GestureStream]
+    error: str = ""
+
+
+def convert_file(path: str | os.PathLike, mapping: Mapping | None, rig: StreamRig = StreamRig(), *,
+                 segment: str = "auto", seg_config: Any = None) -> Converted:
+    """One file's clips as streams, with proposed strike segments when ``segment == "auto"``."""
+    from collector.strike_segments import SegmentConfig, find_strikes
+
+    path = Path(path)
+    try:
+        clips, height = read_clips(path, mapping, rig.fps)
+        streams = []
+        for clip in clips:
+            name = clip.name if len(clips) > 1 else path.stem
+            attrs = {"mapping": Path(mapping.path).name} if mapping is not None else {}
+            s = clip_to_stream(clip, rig, name=name, subject=path.stem, height_m=height, attrs=attrs)
+            if segment == "auto":
+                s = s.with_segments(find_strikes(s, seg_config or SegmentConfig()))
+            streams.append(s)
+        return Converted(path, streams)
+    except ToucheError as e:
+        return Converted(path, [], str(e) if str(path) in str(e) or path.name in str(e) else f"{path}: {e}")
+
+
+def write_streams(converted: list[Converted], out: str | os.PathLike, *, overwrite: bool = False) -> int:
+    """Every converted stream into one gestures dataset (atomically); returns how many."""
+    out = Path(out)
+    for c in converted:
+        if c.path.resolve() == out.resolve():
+            raise MocapStreamError(f"{out}: is one of the inputs; choose another --out")
+    streams = [s for c in converted for s in c.streams]
+    names = [s.name for s in streams]
+    dup = next((n for n in names if names.count(n) > 1), None)
+    if dup:
+        raise MocapStreamError(f"{out}: two inputs give the stream name {dup!r}; rename one file")
+    with Dataset.create(out, "gestures", writer=_writer(), overwrite=overwrite) as ds:
+        for s in streams:
+            ds.write_stream(s)
+    return len(streams)
+
+
+def _writer() -> str:
+    from touche.data.store import default_writer
+
+    return default_writer("touche mocap-to-stream")

@@ -1,0 +1,50 @@
+"""``touche mocap-to-stream FILES --mapping MAP --out gestures.h5``: mocap as gesture streams.
+
+Each BVH, C3D or Nexus CSV file (mapped onto the 24-joint skeleton by MAP, as import-mocap
+does) or each clip of a mocap dataset (.h5) becomes one gestures stream at 90 Hz: the head
+from the head joint (plus --eye-offset), the controllers from the hands (plus --grip), the
+blade from the mapping's sword. --segment auto (the default) proposes the strikes found from
+the blade's motion, labelled with its direction as the player sees it, each flagged PROPOSED
+for a curator to check in the Labeler. See docs/collector.md ("Mocap as a gesture stream").
+"""
+
+from __future__ import annotations
+
+
+def register(sub) -> None:
+    p = sub.add_parser("mocap-to-stream", help="turn mocap into head + controller gesture streams", description=__doc__)
+    p.add_argument("files", nargs="+", metavar="FILE", help=".bvh, .c3d, .csv (Nexus trajectories) or a mocap .h5")
+    p.add_argument("--mapping", metavar="MAP", help="mapping file or shipped name (needed for .bvh/.c3d/.csv)")
+    p.add_argument("--out", required=True, metavar="OUT.h5", help="the gestures dataset to write")
+    p.add_argument("--segment", choices=["auto", "none"], default="auto", help="propose strike segments (default auto)")
+    p.add_argument("--eye-offset", nargs=3, type=float, metavar=("X", "Y", "Z"), default=[0.0, 0.08, 0.10],
+                   help="eyes from the head joint in its frame, metres (+Y up, +Z forward; default 0 0.08 0.10)")
+    p.add_argument("--grip", type=float, default=0.08, metavar="M", help="controller origin this far along the hand from the wrist (default 0.08)")
+    p.add_argument("--overwrite", action="store_true", help="replace OUT.h5 if it exists")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    import sys
+
+    from collector.mocap.mapping import load_mapping
+    from collector.mocap.to_stream import StreamRig, convert_file, write_streams
+    from touche import ToucheError
+    from touche.data.schema import CLASSES
+
+    mapping = load_mapping(args.mapping) if args.mapping else None
+    rig = StreamRig(eye_offset=tuple(args.eye_offset), grip_m=args.grip)
+    converted = [convert_file(f, mapping, rig, segment=args.segment) for f in args.files]
+    for c in converted:
+        if c.error:
+            print(f"touche mocap-to-stream: error: {c.error}", file=sys.stderr)
+        for s in c.streams:
+            counts = ", ".join(f"{CLASSES[k]} {n}" for k, n in enumerate(s.class_counts()) if k and n)
+            found = f"{len(s.segments)} proposed strikes ({counts})" if args.segment == "auto" else "no segments"
+            print(f"{c.path}: {s.name}: {s.n_frames} frames ({s.duration:.1f} s), {s.handedness}-handed, "
+                  f"blade {s.attrs['blade_m']:.2f} m, {found}")
+    if not any(c.streams for c in converted):
+        raise ToucheError("no input could be converted; nothing written")
+    n = write_streams(converted, args.out, overwrite=args.overwrite)
+    print(f"{args.out}: {n} streams")
+    return 2 if any(c.error for c in converted) else 0
