@@ -53,8 +53,9 @@ class StrikeTable:
     profiles: list[np.ndarray] = field(default_factory=list)
     labels: list[int] = field(default_factory=list)
 
-    def add(self, stream: GestureStream, segments: np.ndarray | None = None, cfg: SegmentConfig = SegmentConfig()) -> None:
+    def add(self, stream: GestureStream, segments: np.ndarray | None = None, cfg: SegmentConfig | None = None) -> None:
         """Measure ``stream`` on ``segments`` (default: the strikes the segmenter finds)."""
+        cfg = cfg or SegmentConfig()
         seg = find_strikes(stream, cfg) if segments is None else segments
         tip = tip_in_view(stream)
         v = velocity(tip, stream.fps, cfg.smooth_s)
