@@ -50,7 +50,7 @@ class SegmentConfig:
     across_share: float = 0.5  # ... at least this share of its travel in 3D
     min_s: float = 0.1
     max_s: float = 1.0
-    pair_gap_s: float = 0.6  # opposite bursts closer than this, one clearly slower ...
+    pair_gap_s: float = 0.8  # opposite bursts closer than this, one clearly weaker ...
     slower: float = 0.7  # ... (peak speed x travel below this share of the other's): a wind-up or recovery
     opposite_cos: float = -0.3
 

@@ -44,6 +44,37 @@ class PlayerStyle:
     reaction_s: tuple[float, float] = (0.3, 1.0)
 
 
+@dataclass(frozen=True)
+class StrikeRanges:
+    """The ranges a strike is drawn from (uniform), fitted to real strikes.
+
+    ``bench/bench_calibration.py`` measures the virtual player and the real clips of
+    ``../shared/data`` the same way (``collector.calibration``) and prints both; the fit and its
+    plots are in ``docs/virtual-player.md``. Per player: the tempo, the wind-up tempo, the
+    guard, and whether and how often the lower hand lets go; per strike the rest. Durations
+    are seconds before the tempos and the per-strike jitter scale them.
+    """
+
+    tempo: tuple[float, float] = (0.8, 1.25)  # per player: > 1 slower
+    wind_tempo: tuple[float, float] = (0.45, 1.1)  # per player, on top of the tempo for wind-ups
+    guard_pitch: tuple[float, float] = (0.81, 0.81)  # per player: the blade's elevation in guard (rad)
+    jitter: tuple[float, float] = (0.85, 1.15)  # per strike, times the tempo
+    wind_s: tuple[float, float] = (0.18, 0.38)  # per metre of the tip's way from the guard (0.25..2.5 m)
+    strike_s: tuple[float, float] = (0.75, 1.2)
+    follow_s: tuple[float, float] = (0.12, 0.28)
+    recover_s: tuple[float, float] = (0.55, 0.85)  # per metre of the tip's way back to the guard
+    centre_h: float = 0.62  # the hands' centre during a strike, x body height
+    hand_travel: tuple[float, float] = (0.6, 1.0)  # the hands' travel along the class direction, x reach
+    hand_bulge_m: tuple[float, float] = (0.45, 0.65)  # ... bowing forward mid-strike
+    sweep: tuple[float, float] = (2.1, 3.0)  # the blade's turn about the hands (rad) ...
+    lead: tuple[float, float] = (0.35, 0.45)  # ... this share of it before pointing at the target
+    curvature: float = 0.4  # sideways bend of the turn, |share of the blade| below this
+    skew: tuple[float, float] = (0.65, 1.15)  # time warp of the strike (u ** skew): < 1 peaks early
+    one_hand: tuple[float, float] = (0.3, 1.0)  # per player: share of strikes struck one-handed ...
+    two_handed_players: float = 0.35  # ... except this share of players, who never let go
+    free_hand_m: tuple[float, float] = (0.35, 0.6)  # the free hand's distance out to its side
+
+
 @dataclass
 class Strike:
     """One planned strike; times are absolute (seconds on the player's clock)."""
@@ -56,10 +87,14 @@ class Strike:
     E: np.ndarray
     PS: np.ndarray  # hand centre at S and at E
     PE: np.ndarray
-    curvature: float  # sideways bulge of the arc, fraction of the amplitude
-    bulge: float  # forward bulge of the tip mid-strike (m)
+    sweep: float  # the blade's turn about the hands (rad)
+    hand_bulge: float  # the hands' forward bow mid-strike (m)
+    lead: float  # the share of the turn before the blade points at the target
+    skew: float  # the strike's time warp: its speed peaks early (< 1) or late (> 1)
+    curvature: float  # sideways bend of the turn, share of the blade
     roll: float  # wrist roll at the hit (rad)
     hesitation: tuple[float, float] | None  # (progress where it stops, pause seconds)
+    free: np.ndarray | None  # one-handed: where the lower hand goes meanwhile (body frame)
     press: float
     release: float
     tap: tuple[float, float] | None = None
@@ -124,6 +159,7 @@ class VirtualPlayer:
         blade_m: float = DEFAULT_BLADE_M,
         seed: int = 0,
         style: PlayerStyle | None = None,
+        ranges: StrikeRanges | None = None,
     ) -> None:
         if handedness not in HANDEDNESS:
             raise ValueError(f"handedness must be one of {HANDEDNESS}, not {handedness!r}")
@@ -134,11 +170,12 @@ class VirtualPlayer:
         self.arm_m = float(arm_length_m) if arm_length_m else 0.44 * self.height_m
         self.blade_m = float(blade_m)
         self.style = style or PlayerStyle()
+        self.ranges = r = ranges or StrikeRanges()
         self.rng = np.random.default_rng(seed)
         rng = self.rng
         self.side = 1.0 if handedness == "right" else -1.0  # mirrors the body, not the classes
         self.grip_m = float(rng.uniform(0.08, 0.20))
-        self.tempo = float(rng.uniform(0.85, 1.2))  # > 1: slower
+        self.tempo = float(rng.uniform(*r.tempo))  # > 1: slower
         self.reach = float(rng.uniform(0.9, 1.1)) * self.arm_m / 0.77
         self.stance = np.array([rng.normal(0, 0.12), 0.0, rng.normal(0, 0.12)])
         self.yaw0 = float(rng.normal(0.0, 0.08))
@@ -146,7 +183,8 @@ class VirtualPlayer:
         h = self.height_m
         s = self.side
         self.guard_P = np.array([s * 0.07, 0.58 * h, -0.30 * self.reach])
-        self.guard_T = self.guard_P + np.array([-s * 0.12, 0.72, -0.68])
+        pitch = float(rng.uniform(*self.ranges.guard_pitch))
+        self.guard_T = self.guard_P + np.array([-s * 0.12, math.sin(pitch), -math.cos(pitch)])
         # slow yaw drift, sway, breathing, hand jitter, head look-around
         self._yaw = _Wobble(rng, 1, 0.14, (0.004, 0.03))
         self._sway = _Wobble(rng, 3, (0.015, 0.0, 0.012), (0.08, 0.35))
@@ -155,6 +193,8 @@ class VirtualPlayer:
         self._tip = _Wobble(rng, 3, 0.035, (0.15, 0.6))
         self._look = _Wobble(rng, 2, (0.07, 0.04), (0.05, 0.4))
         self._roll = _Wobble(rng, 2, 0.06, (0.1, 0.5))
+        self.one_hand = 0.0 if rng.random() < r.two_handed_players else float(rng.uniform(*r.one_hand))
+        self.wind_tempo = float(rng.uniform(*r.wind_tempo))
         self.strikes: list[Strike] = []
         self._ends: list[float] = []  # last_event of each strike, for bisect
 
@@ -193,21 +233,10 @@ class VirtualPlayer:
         if rng.random() < st.p_hesitation:
             hesitation = (float(rng.uniform(0.25, 0.5)), float(rng.uniform(0.15, 0.35)))
             flags |= SegmentFlag.HESITATION
-        k = self.tempo * float(rng.uniform(0.85, 1.15))
-        wind = k * float(rng.uniform(0.22, 0.42))
-        strike = k * float(rng.uniform(0.24, 0.48))
-        follow = k * float(rng.uniform(0.12, 0.28))
-        recover = k * float(rng.uniform(0.45, 0.85))
+        arc = self._arc_of(label)
+        wind, strike, follow, recover = self._durations(arc)
         if hesitation:
             strike += hesitation[1]
-        dx, dy = CLASS_DIRECTIONS[label]
-        d = np.array([dx, dy, 0.0])
-        A = self.reach * float(rng.uniform(0.95, 1.45))
-        C = np.array([s * 0.03 + rng.normal(0, 0.05), 0.80 * h + rng.normal(0, 0.05), -0.85 * self.reach])
-        Pc = np.array([s * 0.04 + rng.normal(0, 0.03), 0.70 * h + rng.normal(0, 0.03), -0.40 * self.reach])
-        hand_gain = float(rng.uniform(0.38, 0.5))
-        S, E = C - 0.5 * A * d, C + 0.5 * A * d
-        PS, PE = Pc - 0.5 * hand_gain * A * d, Pc + 0.5 * hand_gain * A * d
         t_strike = t0 + wind
         t_hit_end = t_strike + strike
         press = t_strike + float(np.clip(rng.normal(-0.03, 0.035), -0.1, 0.06))
@@ -218,12 +247,40 @@ class VirtualPlayer:
         if rng.random() < st.p_fumble:
             on = t0 - float(rng.uniform(0.15, 0.3))
             tap = (on, on + float(rng.uniform(0.03, 0.08)))
+        free = None
+        if rng.random() < self.one_hand:  # the lower hand lets go, out to its side
+            out = float(rng.uniform(*self.ranges.free_hand_m))
+            free = np.array([-s * out, 0.55 * h + rng.normal(0, 0.05), -0.15 * self.reach])
         return Strike(
-            prompted=prompted, label=label, t0=t0, durations=(wind, strike, follow, recover),
-            S=S, E=E, PS=PS, PE=PE, curvature=float(rng.uniform(-0.18, 0.18)),
-            bulge=float(rng.uniform(0.1, 0.3)), roll=float(rng.normal(0, 0.25)),
-            hesitation=hesitation, press=press, release=release, tap=tap, flags=int(flags),
+            prompted=prompted, label=label, t0=t0, durations=(wind, strike, follow, recover), **arc,
+            roll=float(rng.normal(0, 0.25)), hesitation=hesitation, free=free, press=press, release=release,
+            tap=tap, flags=int(flags),
         )
+
+    def _arc_of(self, label: int) -> dict:
+        """The geometry of a strike of class ``label`` (body frame), as Strike fields."""
+        rng, r, h, s = self.rng, self.ranges, self.height_m, self.side
+        dx, dy = CLASS_DIRECTIONS[label]
+        d = np.array([dx, dy, 0.0])
+        Pc = np.array([s * 0.04 + rng.normal(0, 0.03), r.centre_h * h + rng.normal(0, 0.03), -0.40 * self.reach])
+        travel = 0.5 * self.reach * float(rng.uniform(*r.hand_travel)) * d
+        arc = {"PS": Pc - travel, "PE": Pc + travel, "sweep": float(rng.uniform(*r.sweep)), "lead": float(rng.uniform(*r.lead)),
+               "curvature": float(rng.uniform(-r.curvature, r.curvature)), "hand_bulge": float(rng.uniform(*r.hand_bulge_m)),
+               "skew": float(rng.uniform(*r.skew))}
+        (arc["S"], arc["E"]), _ = _blade_arc(d, arc["sweep"], arc["lead"], arc["curvature"], arc["hand_bulge"],
+                                             arc["PS"], arc["PE"], np.array([0.0, 1.0]))
+        return arc
+
+    def _durations(self, arc: dict) -> tuple[float, float, float, float]:
+        """Wind-up, strike, follow-through, recovery (s): the player's tempo, a per-strike
+        jitter, and for the wind-up and the recovery the tip's way to and from the guard."""
+        rng, r = self.rng, self.ranges
+        k = self.tempo * float(rng.uniform(*r.jitter))
+        wind, strike, follow, recover = (k * float(rng.uniform(*span)) for span in (r.wind_s, r.strike_s, r.follow_s, r.recover_s))
+        S, E = arc["S"], arc["E"]
+        way_in = float(np.linalg.norm(S - self.guard_T))
+        way_out = float(np.linalg.norm(E + 0.15 * (E - S) - self.guard_T))
+        return wind * self.wind_tempo * float(np.clip(way_in, 0.25, 2.5)), strike, follow, recover * float(np.clip(way_out, 0.5, 2.5))
 
     def take_truth(self, t_start: float, t_stop: float) -> tuple[int, int] | None:
         """(label actually struck, flags) of the strike whose press lies in [t_start, t_stop)."""
@@ -250,11 +307,14 @@ class VirtualPlayer:
         roll = np.full(n, 0.15 * self.side) + self._roll(t)[:, 0]
         lean = np.zeros(n)
         button = np.zeros(n, dtype=bool)
+        free_w, free_p = np.zeros(n), np.zeros((n, 3))  # the lower hand off the hilt: weight, place
         lo = bisect.bisect_left(self._ends, float(t[0]))
         for strike in self.strikes[lo:]:
             if strike.first_event > t[-1]:
                 break
             self._apply(strike, t, T, P, roll, lean, button)
+            if strike.free is not None:
+                self._let_go(strike, t, free_w, free_p)
         # two hands on the hilt: the upper one carries the blade
         D = T - P
         D /= np.linalg.norm(D, axis=1, keepdims=True)
@@ -262,6 +322,7 @@ class VirtualPlayer:
         D = T - upper
         D /= np.linalg.norm(D, axis=1, keepdims=True)
         lower = upper - self.grip_m * D
+        lower += free_w[:, None] * (free_p - lower)
         el = np.arcsin(np.clip(D[:, 1], -1.0, 1.0))
         az = np.arctan2(-D[:, 0], -D[:, 2])
         r_upper = Rotation.from_euler("YXZ", np.column_stack([az, el, roll]))
@@ -327,10 +388,21 @@ class VirtualPlayer:
             button |= (t >= k.tap[0]) & (t < k.tap[1])
 
     @staticmethod
+    def _let_go(k: Strike, t: np.ndarray, w: np.ndarray, p: np.ndarray) -> None:
+        """A one-handed strike: the lower hand leaves the hilt over the wind-up, swings out to
+        ``k.free`` and comes back over the recovery."""
+        m = (t >= k.t0) & (t < k.t_end)
+        if m.any():
+            x = t[m]
+            a = np.minimum(_min_jerk((x - k.t0) / k.durations[0]), 1.0 - _min_jerk((x - k.t_recover) / k.durations[3]))
+            w[m] = np.maximum(w[m], a)
+            p[m] = k.free
+
+    @staticmethod
     def _strike_progress(u: np.ndarray, k: Strike) -> np.ndarray:
         """Progress 0..1 along the arc for normalised time u in [0, 1), with a pause if hesitant."""
         if k.hesitation is None:
-            return _min_jerk(u)
+            return _min_jerk(np.clip(u, 0.0, 1.0) ** k.skew)
         stop_at, pause = k.hesitation
         total = k.durations[1]
         t1 = (total - pause) * stop_at / total  # normalised time of reaching the pause
@@ -344,13 +416,25 @@ class VirtualPlayer:
 
     @staticmethod
     def _arc(k: Strike, sp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        d = k.E - k.S
-        A = float(np.linalg.norm(d))
-        n = np.array([-d[1], d[0], 0.0]) / max(A, 1e-9)
-        bump = np.sin(math.pi * sp)[:, None]
-        T = k.S + sp[:, None] * d + bump * (k.curvature * A * n + np.array([0.0, 0.0, -k.bulge]))
-        P = k.PS + sp[:, None] * (k.PE - k.PS) + bump * (0.3 * k.curvature * A * n + np.array([0.0, 0.0, -0.12]))
-        return T, P
+        dx, dy = CLASS_DIRECTIONS[k.label]
+        return _blade_arc(np.array([dx, dy, 0.0]), k.sweep, k.lead, k.curvature, k.hand_bulge, k.PS, k.PE, sp)
+
+
+TIP_TARGET_M = 0.9  # the tip target's distance from the hands during a strike
+
+
+def _blade_arc(d, sweep, lead, curvature, hand_bulge, PS, PE, sp) -> tuple[np.ndarray, np.ndarray]:
+    """Tip target T and hand centre P at strike progress ``sp`` (N,): the hands travel from PS
+    to PE while the blade turns through ``sweep`` about them in the plane of the class
+    direction ``d`` and ahead (-Z): from pointing against ``d`` (``lead`` of the turn), through
+    the target, on along ``d``, bent sideways by ``curvature``; the hands bow forward by
+    ``hand_bulge``. Body frame."""
+    n = np.array([-d[1], d[0], 0.0])
+    bump = np.sin(math.pi * sp)[:, None]
+    phi = (sweep * (sp - lead))[:, None]
+    D = np.cos(phi) * np.array([0.0, 0.0, -1.0]) + np.sin(phi) * d + curvature * bump * n
+    P = PS + sp[:, None] * (PE - PS) + bump * (0.3 * curvature * n + np.array([0.0, 0.0, -hand_bulge]))
+    return P + TIP_TARGET_M * D / np.linalg.norm(D, axis=1, keepdims=True), P
 
 
 class QuaternionContinuity:

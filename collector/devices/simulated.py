@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from collector.devices.base import DeviceLost, Sample
-from collector.virtual_player import PlayerStyle, QuaternionContinuity, VirtualPlayer
+from collector.virtual_player import PlayerStyle, QuaternionContinuity, StrikeRanges, VirtualPlayer
 from touche.geometry import DEFAULT_BLADE_M
 
 DESCRIPTION = "a virtual player that answers the prompts (no hardware)"
@@ -36,13 +36,14 @@ class SimulatedDevice:
         blade_m: float = DEFAULT_BLADE_M,
         arm_length_m: float | None = None,
         style: PlayerStyle | None = None,
+        ranges: StrikeRanges | None = None,
         disconnect_at: float | None = None,
         lost_for_s: float = 2.0,
         tracking_loss: tuple[tuple[float, float, int], ...] = (),
     ) -> None:
         self.player = VirtualPlayer(
             height_m=height_m, handedness=handedness, seed=seed, blade_m=blade_m,
-            arm_length_m=arm_length_m, style=style,
+            arm_length_m=arm_length_m, style=style, ranges=ranges,
         )
         self.disconnect_at = disconnect_at
         self.lost_for_s = float(lost_for_s)
