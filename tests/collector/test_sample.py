@@ -34,8 +34,9 @@ def test_sample_is_long_varied_and_valid(sample):
     assert set(splits) == {"train", "val", "test"}
     for s in streams:
         follows_schema(s)
-        taps = (s.segments["flags"] & SegmentFlag.TOO_SHORT) != 0
-        assert np.all(segment_directions(s)[~taps] > 0.8)
+        # a fumbled tap, or a press held on through the recovery, is no measure of the strike
+        off = (s.segments["flags"] & (SegmentFlag.TOO_SHORT | SegmentFlag.TOO_LONG)) != 0
+        assert np.all(segment_directions(s)[~off] > 0.8)
         assert s.class_counts()[1:].min() >= 5
 
 

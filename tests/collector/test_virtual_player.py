@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from collector.sample import generate_stream
-from collector.virtual_player import PlayerStyle, VirtualPlayer
+from collector.virtual_player import PlayerStyle, StrikeRanges, VirtualPlayer
 from tests.collector.helpers import follows_schema, segment_directions
 from touche.data import SegmentFlag
 from touche.geometry import blade_from_controller
@@ -44,16 +44,38 @@ def test_wrong_direction_takes_are_labelled_with_the_direction_struck():
 
 def test_grip_two_hands_on_the_hilt_and_plausible_heights(stream):
     gap = np.linalg.norm(stream.right[:, :3] - stream.left[:, :3], axis=1)
-    assert 0.079 <= gap.min() and gap.max() <= 0.201
-    assert np.ptp(gap) < 1e-3  # the same grip all along
+    grip = stream.attrs["grip_m"]
+    assert 0.08 <= grip <= 0.20
+    on_hilt = np.abs(gap - grip) < 1e-3  # the same grip whenever both hands hold the hilt
+    assert on_hilt.mean() > 0.2
     upper, lower = (stream.right, stream.left) if stream.handedness == "right" else (stream.left, stream.right)
     blade = blade_from_controller(upper, 1.0)
     # the lower hand sits on the hilt, behind the upper one (away from the tip)
     towards_tip = np.einsum("ij,ij->i", lower[:, :3] - upper[:, :3], blade[:, 0] - blade[:, 1])
-    assert np.all(towards_tip < 0)
+    assert np.all(towards_tip[on_hilt] < 0)
+    # it lets go only around a take (a one-handed strike) and comes back
+    near_take = np.zeros(stream.n_frames, bool)
+    for seg in stream.segments:
+        near_take[max(0, seg["start"] - int(2.5 * stream.fps)):seg["stop"] + int(3 * stream.fps)] = True
+    assert np.all(near_take[~on_hilt]) and on_hilt[-1]
     eye = stream.head[:, 1]
     assert abs(np.median(eye) - 0.93 * stream.height_m) < 0.06
     assert np.ptp(eye) > 0.01  # breathing, leaning
+
+
+@pytest.mark.parametrize("two_handed, apart", [(1.0, False), (0.0, True)])
+def test_one_handed_strikes_follow_the_players_habit(two_handed, apart):
+    ranges = StrikeRanges(two_handed_players=two_handed, one_hand=(1.0, 1.0))
+    s = generate_stream("vp", subject="vp", height_m=1.75, handedness="right", reps=1, seed=4, ranges=ranges)
+    gap = np.linalg.norm(s.right[:, :3] - s.left[:, :3], axis=1)
+    if not apart:
+        assert np.ptp(gap) < 1e-3  # never lets go
+        return
+    good = s.segments[(s.segments["flags"] & SegmentFlag.TOO_SHORT) == 0]  # not the fumbled taps
+    for seg in good:  # every strike one-handed: the free hand out at its side
+        assert gap[seg["start"]:seg["stop"]].max() > 0.3
+    for a, b in zip(good[:-1], good[1:]):  # and back on the hilt between strikes
+        assert np.abs(gap[a["stop"]:b["start"]] - s.attrs["grip_m"]).min() < 1e-3
 
 
 def test_idle_motion_between_strikes_and_yaw_drift(stream):
