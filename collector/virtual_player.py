@@ -6,15 +6,19 @@ facing -Z, its right is +X); the body frame drifts slowly in yaw and sways in th
 
 The sword is held with both hands on the hilt, ``grip_m`` (8-20 cm) apart along the blade; the
 upper hand (the right one for a right-handed player) carries the blade along its -Z axis
-(ARCHITECTURE.md). A strike is planned as a *tip target* T(t) and a *hand centre* P(t):
+(ARCHITECTURE.md). Some players strike some of their strikes one-handed: the lower hand lets
+go during the wind-up, swings out to its side and comes back during the recovery. A strike is
+planned as a *tip target* T(t) and a *hand centre* P(t):
 
-    guard --wind-up--> S --strike (curved arc, maybe a hesitation)--> E --follow-through--> F
-          --recovery--> guard
+    guard --wind-up--> S --strike--> E --follow-through--> F --recovery--> guard
 
-with S = C - A/2·d and E = C + A/2·d in the view plane for the class direction d (right, up)
-as the player sees it. The blade direction is D = normalise(T - upper hand), so the tip
-travels the way T does. Everything is a smooth function of time, evaluated on whole arrays of
-sample times, so generation at full speed is vectorised and the same code runs in real time.
+In the strike the hands travel along the class direction d (right, up as the player sees it)
+while the blade turns about them through ``sweep`` in the plane of d and ahead: from pointing
+against d, through the target, on along d (``_blade_arc``), so the tip sweeps a wide curved
+arc as real cuts do. The blade direction is D = normalise(T - upper hand). Everything is a
+smooth function of time, evaluated on whole arrays of sample times, so generation at full
+speed is vectorised and the same code runs in real time. The ranges everything is drawn from
+(``StrikeRanges``) are fitted to real strikes (``docs/virtual-player.md``).
 
 Randomness comes from one seeded generator; the same seed and the same prompts give the same
 motion.
