@@ -43,7 +43,7 @@ def arc_stream() -> tuple[GestureStream, tuple[int, int]]:
 
 
 def test_measures_of_a_half_circle():
-    s, (a, b) = arc_stream()
+    s, _ = arc_stream()
     table = StrikeTable()
     table.add(s, s.segments)
     m = {k: v[0] for k, v in table.strikes.items()}

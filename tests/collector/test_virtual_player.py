@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -74,7 +76,7 @@ def test_one_handed_strikes_follow_the_players_habit(two_handed, apart):
     good = s.segments[(s.segments["flags"] & SegmentFlag.TOO_SHORT) == 0]  # not the fumbled taps
     for seg in good:  # every strike one-handed: the free hand out at its side
         assert gap[seg["start"]:seg["stop"]].max() > 0.3
-    for a, b in zip(good[:-1], good[1:]):  # and back on the hilt between strikes
+    for a, b in itertools.pairwise(good):  # and back on the hilt between strikes
         assert np.abs(gap[a["stop"]:b["start"]] - s.attrs["grip_m"]).min() < 1e-3
 
 
