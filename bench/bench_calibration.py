@@ -76,6 +76,19 @@ def print_segments(streams) -> None:
         print(f"  {s.name}: {len(rows)}: " + ", ".join(rows))
 
 
+def print_hand_places(virt_s, real_s) -> None:
+    """Not fitted: where the hands are, seen from the eyes (the recogniser's features see this)."""
+    from touche.features.gesture import FeatureSpec, stream_features
+
+    def places(streams):
+        f = np.concatenate([stream_features(s, FeatureSpec()) for s in streams])
+        return np.median(f[:, [8, 9]], axis=0)  # the right hand: y (up), z (back) in the head frame
+
+    (vy, vz), (ry, rz) = places(virt_s), places(real_s)
+    print(f"\nnot fitted: the right hand from the eyes, median: virtual {-vy:.2f} m below, {-vz:.2f} m ahead; "
+          f"real {-ry:.2f} m below, {-rz:.2f} m ahead")
+
+
 def print_agreement(streams) -> None:
     tot = np.zeros(5, int)
     for s in streams:
@@ -175,6 +188,7 @@ def main() -> int:
     print_mapping_checks(shared)
     print_segments(real_s)
     print_agreement(virt_s)
+    print_hand_places(virt_s, real_s)
     if args.plots:
         plot(result, virt, real, Path(args.plots))
         plot_segments(real_s, Path(args.plots))

@@ -34,7 +34,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from touche.data.schema import CLASS_DIRECTIONS, HANDEDNESS, SegmentFlag
-from touche.geometry import DEFAULT_BLADE_M, continuous_quaternions
+from touche.geometry import DEFAULT_BLADE_M, continuous_quaternions, turn_ahead_to
 
 
 @dataclass(frozen=True)
@@ -327,7 +327,7 @@ class VirtualPlayer:
         D /= np.linalg.norm(D, axis=1, keepdims=True)
         lower = upper - self.grip_m * D
         lower += free_w[:, None] * (free_p - lower)
-        aim = _aim_forward_to(D)  # the blade turns over the top in big strikes: no Euler angles
+        aim = turn_ahead_to(D)  # the blade turns over the top in big strikes: no Euler angles
         r_upper = aim * Rotation.from_rotvec(np.outer(roll, [0.0, 0.0, 1.0]))
         tilt = self._roll(t)[:, 1]  # the lower hand is a little misaligned on the hilt
         r_lower = aim * Rotation.from_euler("YXZ", np.column_stack([0.05 * tilt, np.full(n, 0.06), roll - 0.2 * self.side + tilt]))
@@ -421,15 +421,6 @@ class VirtualPlayer:
     def _arc(k: Strike, sp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         dx, dy = CLASS_DIRECTIONS[k.label]
         return _blade_arc(np.array([dx, dy, 0.0]), k.sweep, k.lead, k.curvature, k.hand_bulge, k.PS, k.PE, sp)
-
-
-def _aim_forward_to(D: np.ndarray) -> Rotation:
-    """The smallest rotations turning ahead (-Z) onto the unit directions ``D`` (N, 3): smooth
-    for every direction a blade takes in front of the body (singular only straight back)."""
-    axis = np.cross([0.0, 0.0, -1.0], D)
-    s = np.linalg.norm(axis, axis=1, keepdims=True)
-    angle = np.arctan2(s, -D[:, 2:3])
-    return Rotation.from_rotvec(axis * np.where(s > 1e-9, angle / np.maximum(s, 1e-12), 1.0))
 
 
 TIP_TARGET_M = 0.9  # the tip target's distance from the hands during a strike

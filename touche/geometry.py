@@ -173,6 +173,17 @@ class HeadFrameSmoother:
 
 
 # --- blades ---------------------------------------------------------------------------------
+def turn_ahead_to(D: np.ndarray) -> Rotation:
+    """The smallest rotations turning ahead (-Z) onto the unit directions ``D`` (N, 3): a
+    controller held with no roll pointing its blade along ``D``. Smooth for every direction
+    but straight back (+Z), so a blade may pass over the top (Euler angles flip there)."""
+    D = np.asarray(D, dtype=np.float64).reshape(-1, 3)
+    axis = np.cross([0.0, 0.0, -1.0], D)
+    s = np.linalg.norm(axis, axis=1, keepdims=True)
+    angle = np.arctan2(s, -D[:, 2:3])
+    return Rotation.from_rotvec(axis * np.where(s > 1e-9, angle / np.maximum(s, 1e-12), 1.0))
+
+
 def blade_from_controller(pose: np.ndarray, length: float = DEFAULT_BLADE_M) -> np.ndarray:
     """(..., 2, 3) blade [tip, hilt] of a controller pose: the blade runs along its -Z axis."""
     pose = np.asarray(pose, dtype=np.float64)

@@ -13,8 +13,9 @@ world (facing -Z, right = +X, ARCHITECTURE.md), resampled to 90 Hz, and read lik
   sword joint or sword markers), so the stream's blade (``blade_m`` long, ARCHITECTURE.md) ends
   at the mocap's tip. The other controller points along the blade too while its grip is within
   ``together_m`` of the carrier's (both hands on one hilt), else along its own hand's forward
-  axis, blended over the last ``blend_m``. +Y of both: the back of the hand (the hand joint's
-  +Y in the rest T-pose, palms down) made square to -Z.
+  axis, blended over the last ``blend_m``. Neither rolls: each is the smallest turn of the
+  body's ahead (its heading, the root's yaw) onto its -Z, as the virtual player holds its
+  controllers; the hands' own roll differs from rig to rig and is not used.
 
 Glossary (``touche.geometry``): p positions (..., 3), R ``Rotation`` stacks, a pose p ‖ Q.
 """
@@ -34,6 +35,7 @@ from collector.mocap.mapping import Mapped, Mapping
 from touche import ToucheError
 from touche.data import Dataset, DatasetError, GestureStream, MocapClip
 from touche.data.schema import GESTURE_FPS
+from touche.geometry import turn_ahead_to
 from touche.skeleton import JOINTS, default_skeleton
 
 J = {n: i for i, n in enumerate(JOINTS)}
@@ -104,15 +106,6 @@ def _unit(v: np.ndarray) -> np.ndarray:
     return v / np.where(n < 1e-12, 1.0, n)
 
 
-def _frame(minus_z: np.ndarray, up: np.ndarray) -> Rotation:
-    """Rotations whose -Z is ``minus_z`` and whose +Y is ``up`` made square to it."""
-    z = -_unit(minus_z)
-    y = up - np.sum(up * z, axis=1, keepdims=True) * z
-    fallback = np.cross(z, [1.0, 0.0, 0.0])  # up along the blade: any square axis
-    y = _unit(np.where(np.linalg.norm(y, axis=1, keepdims=True) < 1e-6, fallback, y))
-    return Rotation.from_matrix(np.stack([np.cross(y, z), y, z], axis=-1))
-
-
 def _hand(clip: MocapClip, side: str, grip_m: float) -> tuple[np.ndarray, Rotation]:
     """Grip position and hand rotation of one hand, in the player's world."""
     j = J[f"{side}_hand"]
@@ -138,18 +131,23 @@ def controller_poses(clip: MocapClip, rig: StreamRig = StreamRig()) -> tuple[np.
     carrier = sword_hand(clip, rig)
     other = "left" if carrier == "right" else "right"
     tip = HALF_TURN.apply(clip.sword[:, 0].astype(np.float64))
-    p_c, r_c = _hand(clip, carrier, rig.grip_m)
+    p_c, _ = _hand(clip, carrier, rig.grip_m)
     p_o, r_o = _hand(clip, other, rig.grip_m)
     blade = tip - p_c
     blade_m = float(np.median(np.linalg.norm(blade, axis=1)))
-    ups = {s: r.apply([0.0, 1.0, 0.0]) for s, r in ((carrier, r_c), (other, r_o))}
-    q_c = _frame(blade, ups[carrier])
     # the other hand: along the blade on the hilt, its own forward axis when free
     w = np.clip((rig.together_m - np.linalg.norm(p_o - p_c, axis=1)) / max(rig.blend_m, 1e-9), 0.0, 1.0)[:, None]
-    q_o = _frame(w * _unit(blade) + (1.0 - w) * r_o.apply([0.0, 0.0, 1.0]), ups[other])
-    head = _head_pose(clip, rig)
-    poses = {carrier: np.concatenate([p_c, q_c.as_quat()], axis=1), other: np.concatenate([p_o, q_o.as_quat()], axis=1)}
-    return head, poses["left"], poses["right"], blade_m, carrier
+    aim_o = w * _unit(blade) + (1.0 - w) * r_o.apply([0.0, 0.0, 1.0])
+    body = Rotation.from_quat(clip.joint_rot[:, J["root"]].astype(np.float64))  # heading (yaw): ahead is -Z at rest
+    q = {carrier: _held(body, blade), other: _held(body, aim_o)}
+    poses = {carrier: np.concatenate([p_c, q[carrier]], axis=1), other: np.concatenate([p_o, q[other]], axis=1)}
+    return _head_pose(clip, rig), poses["left"], poses["right"], blade_m, carrier
+
+
+def _held(body: Rotation, minus_z: np.ndarray) -> np.ndarray:
+    """(N, 4) a controller pointing its -Z along ``minus_z`` with no roll: the smallest turn of
+    the body's ahead onto it (as the virtual player holds its controllers)."""
+    return (body * turn_ahead_to(_unit(body.inv().apply(minus_z)))).as_quat()
 
 
 def _head_pose(clip: MocapClip, rig: StreamRig) -> np.ndarray:
