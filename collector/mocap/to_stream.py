@@ -8,8 +8,8 @@ world (facing -Z, right = +X, ARCHITECTURE.md), resampled to 90 Hz, and read lik
 - **head**: the head joint plus ``eye_offset`` in the head's own frame (+Y up, +Z forward:
   the eyes, where a headset's origin sits); the headset looks where the head faces.
 - **controllers**: origin at the hand joint plus ``grip_m`` along the hand (the fist's centre,
-  where a held controller's origin sits). The hand nearer the clip's hilt carries the sword:
-  its controller's -Z points at the blade's tip (the mapping's blade, along the hands' line, a
+  where a held controller's origin sits). The hand that holds the sword (the one whose
+  distance to the blade's tip varies least) carries it: its controller's -Z points at the blade's tip (the mapping's blade, along the hands' line, a
   sword joint or sword markers), so the stream's blade (``blade_m`` long, ARCHITECTURE.md) ends
   at the mocap's tip. The other controller points along the blade too while its grip is within
   ``together_m`` of the carrier's (both hands on one hilt), else along its own hand's forward
