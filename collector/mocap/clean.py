@@ -44,12 +44,13 @@ from scipy.interpolate import CubicSpline
 from scipy.signal import butter, sosfiltfilt
 from scipy.spatial.transform import Rotation, Slerp
 
-from collector.mocap.clean_faults import apply_swaps, find_clusters, find_spikes, find_swaps, pair_spreads
-from collector.mocap.clean_gaps import choose_donor, fill_pattern, fill_rigid, fill_spline, fill_two_donors, find_gaps
+from collector.mocap.clean_faults import apply_swaps, find_clusters, find_spikes, find_swaps
+from collector.mocap.clean_fill import PREFERENCE, FillOptions, fill_gaps
+from collector.mocap.clean_gaps import find_gaps
 from collector.mocap.markers import UNIT_SCALE_TO_M, Markers
 from touche import ToucheError
 
-FILL_METHODS = ("spline", "rigid", "pattern", "two_markers")
+FILL_METHODS = PREFERENCE  # rigid, pattern, spline, two_markers
 
 
 class CleaningError(ToucheError):
@@ -84,7 +85,8 @@ class CleanConfig:
     spline_min_context: int = 5  # Nexus: at least 5 valid frames on each side
     spline_kind: str = "gcv"  # "gcv": cubic smoothing spline, GCV-chosen (Woltring's idea); "quintic": interpolating
     rigid_min_markers: int = 3
-    rigid_partners: bool = True  # last resort: Kabsch from any markers rigid with it in this take
+    rigid_max_donors: int = 6
+    rigid_partners: bool = True  # given clusters: donors from any marker when the cluster has too few
     rigid_max_gap: int | None = None
     pattern_max_gap: int = 50  # translation-only: good for short gaps, poor once the segment turns
     donors: dict[str, str] = field(default_factory=dict)  # marker -> donor for pattern fill
@@ -311,8 +313,9 @@ def clean(markers: Markers, config: CleanConfig | dict | None = None) -> tuple[M
             "missing": int(missing_before[:, m].sum()),
             "spikes": [],
             "swaps": [],
-            "filled": {k: 0 for k in (*FILL_METHODS, "partners")},
+            "filled": {k: 0 for k in FILL_METHODS},
             "fills": [],
+            "gap_fills": [],
         }
 
     # clusters (for swaps, rigid fill and pattern donors)
@@ -355,32 +358,13 @@ def clean(markers: Markers, config: CleanConfig | dict | None = None) -> tuple[M
 
     # 5. gaps
     if cfg.fill:
-        donors = {}
-        for k, v in cfg.donors.items():
-            i, j = _resolve(labels, k), _resolve(labels, v)
-            if i is not None and j is not None:
-                donors[i] = j
-        for method in cfg.fill:
-            for m in range(M):
-                for gap in find_gaps(np.isnan(P[:, m, 0])):
-                    if method == "spline":
-                        n = fill_spline(P, m, gap, cfg.spline_max_gap, cfg.spline_min_context, cfg.spline_kind)
-                    elif method == "rigid":
-                        c = cluster_of.get(m)
-                        n = fill_rigid(P, m, gap, c, cfg.rigid_min_markers, cfg.rigid_max_gap) if c else 0
-                    elif method == "two_markers":
-                        c = cluster_of.get(m)
-                        n = fill_two_donors(P, m, gap, c, cfg.two_markers_max_offset) if c else 0
-                    else:
-                        cand = [donors[m]] if m in donors else [j for j in cluster_of.get(m, []) if j != m]
-                        d = choose_donor(P, m, gap, cand) if cand else None
-                        n = fill_pattern(P, m, d, gap, cfg.pattern_max_gap) if d is not None else 0
-                    if n:
-                        per[labels[m]]["filled"][method] += n
-                        per[labels[m]]["fills"].append([gap[0], gap[1], method])
-                        res[gap[0] : gap[1], m] = 0.0  # C3D: residual 0 = interpolated
-        if "rigid" in cfg.fill and cfg.rigid_partners:
-            _fill_from_partners(P, res, per, labels, cfg)
+        for g in fill_gaps(P, _fill_options(cfg, labels, rate, cluster_of)):
+            entry = per[labels[g.marker]]
+            entry["gap_fills"].append(g.to_report(labels))
+            if g.method is not None:
+                entry["filled"][g.method] += g.stop - g.start
+                entry["fills"].append([g.start, g.stop, g.method])
+                res[g.start : g.stop, g.marker] = 0.0  # C3D: residual 0 = interpolated
         steps.append("gaps")
     missing_after = np.isnan(P[..., 0])
     res[missing_after] = -1.0
@@ -447,30 +431,33 @@ def clean(markers: Markers, config: CleanConfig | dict | None = None) -> tuple[M
     return cleaned, report
 
 
-def _fill_from_partners(P: np.ndarray, res: np.ndarray, per: dict, labels: list[str], cfg: CleanConfig) -> None:
-    """Rigid-body fill of the gaps still open from markers of *any* cluster that kept a constant
-    distance to the marker over the take (a marker on a hinge axis is rigid with both
-    segments; two planted feet with each other). Reported as method ``partners``."""
-    open_gaps = [(m, g) for m in range(P.shape[1]) for g in find_gaps(np.isnan(P[:, m, 0]))]
-    if not open_gaps:
-        return
-    rows = sorted({m for m, _ in open_gaps})
-    S = pair_spreads(P, cfg.cluster_max_size_m, rows=rows)
-    for m, gap in open_gaps:
-        s = S[rows.index(m)]
-        partners = [int(j) for j in np.argsort(s) if j != m and s[j] <= cfg.cluster_tolerance]
-        if len(partners) < cfg.rigid_min_markers:
-            continue
-        n = fill_rigid(P, m, gap, [m, *partners], cfg.rigid_min_markers, cfg.rigid_max_gap)
-        if n:
-            per[labels[m]]["filled"]["partners"] += n
-            per[labels[m]]["fills"].append([gap[0], gap[1], "partners"])
-            res[gap[0] : gap[1], m] = 0.0
+def _fill_options(cfg: CleanConfig, labels: list[str], rate: float, cluster_of: dict[int, list[int]]) -> FillOptions:
+    donors = {}
+    for k, v in cfg.donors.items():
+        i, j = _resolve(labels, k), _resolve(labels, v)
+        if i is not None and j is not None:
+            donors[i] = j
+    return FillOptions(
+        methods=cfg.fill,
+        rate=rate,
+        spline_max_gap=cfg.spline_max_gap,
+        spline_min_context=cfg.spline_min_context,
+        spline_kind=cfg.spline_kind,
+        rigid_min_markers=cfg.rigid_min_markers,
+        rigid_max_donors=cfg.rigid_max_donors,
+        rigid_max_gap=cfg.rigid_max_gap,
+        pattern_max_gap=cfg.pattern_max_gap,
+        two_markers_max_offset=cfg.two_markers_max_offset,
+        max_size_m=cfg.cluster_max_size_m,
+        clusters=cluster_of if cfg.clusters is not None else {},
+        widen=cfg.rigid_partners,
+        pattern_donors=donors,
+    )
 
 
 def _summary(per, labels, T, rate_in, rate_out, T_out, swaps, dropped) -> dict[str, Any]:
     tot = lambda key: int(sum(v[key] for v in per.values()))  # noqa: E731
-    filled = {k: int(sum(v["filled"][k] for v in per.values())) for k in (*FILL_METHODS, "partners")}
+    filled = {k: int(sum(v["filled"][k] for v in per.values())) for k in FILL_METHODS}
     spikes = int(sum(len(v["spikes"]) for v in per.values()))
     return {
         "markers": len(labels),
@@ -486,7 +473,6 @@ def _summary(per, labels, T, rate_in, rate_out, T_out, swaps, dropped) -> dict[s
         "filled_rigid": filled["rigid"],
         "filled_pattern": filled["pattern"],
         "filled_two_markers": filled["two_markers"],
-        "filled_partners": filled["partners"],
         "spikes_found": spikes,
         "spikes_fixed": tot("spikes_fixed"),
         "swaps_found": len(swaps),
@@ -505,7 +491,7 @@ def format_report(report: dict[str, Any], max_markers: int = 12) -> str:
         f" -> {s['frames_out']:,} at {s['rate_out']:g} Hz",
         f"  gaps {s['gaps']} in {s['markers_with_gaps']} markers (longest {s['longest_gap']} fr, {s['missing_before']:,} samples missing)",
         f"  filled spline {s['filled_spline']:,}, rigid {s['filled_rigid']:,}, pattern {s['filled_pattern']:,}, "
-        f"two markers {s['filled_two_markers']:,}, partners {s['filled_partners']:,}; "
+        f"two markers {s['filled_two_markers']:,}; "
         f"spikes {s['spikes_found']} found, {s['spikes_fixed']} fixed; swaps {s['swaps_found']} found and fixed",
         f"  left missing {s['missing_after']:,} samples in {s['gaps_left']} gaps",
     ]

@@ -1,8 +1,10 @@
-"""Gap filling of marker trajectories: spline, pattern (donor) and rigid-body (Kabsch).
+"""Gap-filling predictors for marker trajectories: rigid body (Kabsch), pattern, spline, two markers.
 
-Glossary: ``P`` positions (T, M, 3) in metres with NaN gaps; a gap is a run of missing frames
-``[start, stop)`` of one marker. Every function fills in place and returns what it filled, so
-the pipeline (``clean.py``) can report frames filled per method and per marker.
+Glossary: ``P`` positions (T, M, 3) in metres with NaN gaps; a gap or a *segment* is a run of
+frames ``[start, stop)`` of one marker. Every predictor is pure: it returns the predicted
+positions of the segments it is given and writes nothing, so the planner (``clean_fill.py``) can
+run the same predictor on the real gap and on stretches of known data cut the same way (the
+expected error of a fill), and choose.
 """
 
 from __future__ import annotations
@@ -10,7 +12,9 @@ from __future__ import annotations
 from functools import lru_cache
 
 import numpy as np
-from scipy.interpolate import make_interp_spline, make_smoothing_spline
+from scipy.interpolate import CubicSpline, make_interp_spline
+
+Segment = tuple[int, int]
 
 
 def find_gaps(missing: np.ndarray) -> list[tuple[int, int]]:
@@ -22,13 +26,20 @@ def find_gaps(missing: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(starts.tolist(), stops.tolist()))
 
 
-def interior(gap: tuple[int, int], n: int) -> bool:
+def interior(gap: Segment, n: int) -> bool:
     """A gap with valid frames on both sides (not touching the clip's start or end)."""
     return gap[0] > 0 and gap[1] < n
 
 
+def linear_predict(P: np.ndarray, i: int, seg: Segment) -> np.ndarray:
+    """(L, 3) straight line between the frames just before and just after the segment."""
+    s, e = seg
+    w = ((np.arange(s, e) - (s - 1)) / (e - (s - 1)))[:, None]
+    return P[s - 1, i] * (1 - w) + P[e, i] * w
+
+
 # --- spline ---------------------------------------------------------------------------------
-def spline_context(valid: np.ndarray, gap: tuple[int, int], min_each_side: int) -> np.ndarray | None:
+def spline_context(valid: np.ndarray, gap: Segment, min_each_side: int) -> np.ndarray | None:
     """Frames to seed the spline of one gap, after Nexus's pipeline rule, or None.
 
     Nexus's Woltring fill looks for (gap length / 2) + 5 valid frames on each side of the gap
@@ -47,33 +58,28 @@ def spline_context(valid: np.ndarray, gap: tuple[int, int], min_each_side: int) 
     return np.concatenate([before, after])
 
 
-def fill_spline(
-    P: np.ndarray, i: int, gap: tuple[int, int], max_gap: int, min_each_side: int, kind: str = "gcv"
-) -> int:
-    """Fill one gap of marker ``i`` by a spline through the context frames.
+def spline_predict(
+    P: np.ndarray, i: int, seg: Segment, valid: np.ndarray, min_each_side: int, kind: str = "gcv"
+) -> np.ndarray | None:
+    """(L, 3) spline through the context of one segment of marker ``i``, or None (thin context).
 
-    ``kind`` ``"gcv"`` (default): a cubic smoothing spline whose smoothing is chosen by
+    ``valid`` (T,) says which frames of the marker may seed it (the caller removes a trial cut
+    from it). ``kind`` ``"gcv"``: a cubic smoothing spline whose smoothing is chosen by
     generalised cross-validation (``scipy.interpolate.make_smoothing_spline``), the idea of
     Woltring's GCVSPL that Nexus uses (there quintic); it does not chase the measurement noise
-    of the context. ``"quintic"``: the interpolating quintic through the context. Returns the
-    frames filled (0 when the gap is too long or its context too thin).
+    of the context. ``"quintic"``: the interpolating quintic through the context.
     """
-    s, e = gap
-    if e - s > max_gap or not interior(gap, P.shape[0]):
-        return 0
-    valid = ~np.isnan(P[:, i, 0])
-    ctx = spline_context(valid, gap, min_each_side)
+    s, e = seg
+    if not interior(seg, P.shape[0]):
+        return None
+    ctx = spline_context(valid, seg, min_each_side)
     if ctx is None:
-        return 0
-    x = ctx.astype(np.float64)
-    q = np.arange(s, e, dtype=np.float64)
+        return None
     if kind == "gcv" and len(ctx) >= 5:
-        P[s:e, i] = _gcv_fill(tuple((ctx - s).tolist()), e - s, P[ctx, i])
-    else:
-        k = int(min(5, len(ctx) - 1))
-        k -= 1 - k % 2  # odd degrees keep the not-a-knot interpolation symmetric
-        P[s:e, i] = make_interp_spline(x, P[ctx, i], k=k)(q)
-    return e - s
+        return _gcv_fill(tuple((ctx - s).tolist()), e - s, P[ctx, i])
+    k = int(min(5, len(ctx) - 1))
+    k -= 1 - k % 2  # odd degrees keep the not-a-knot interpolation symmetric
+    return make_interp_spline(ctx.astype(np.float64), P[ctx, i], k=k)(np.arange(s, e, dtype=np.float64))
 
 
 # smoothing weights tried by the GCV search (x in frames); the spline's penalty is lam * int f''^2
@@ -81,158 +87,141 @@ GCV_LAMBDAS = np.logspace(-4, 5, 28)
 
 
 @lru_cache(maxsize=4096)
-def _smoothers(rel_ctx: tuple[int, ...], length: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Hat matrices H (K, n, n), gap evaluators E (K, L, n) and traces of a context pattern.
+def _smoother(rel_ctx: tuple[int, ...], length: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The natural cubic smoothing spline of a context pattern, for every smoothing weight at once.
 
-    A smoothing spline is linear in the data, so fitting it to the identity gives the matrices
-    once per pattern of context frames; gaps of the same shape (most of them) share them.
+    Fitted values are ``(I + lam K)^-1 y`` with the roughness matrix ``K = Q R^-1 Q^T`` of the
+    knots (Green and Silverman's formulation, the spline of ``make_smoothing_spline``); with
+    ``K = U diag(k) U^T`` every weight costs a rescaling. Returns U (n, n), k (n,) and the
+    natural cubic interpolation matrix S (L, n) from knot values to the gap's frames. Gaps of
+    the same shape (most of them) share it.
     """
     x = np.asarray(rel_ctx, dtype=np.float64)
     n = len(x)
-    q = np.arange(length, dtype=np.float64)
-    eye = np.eye(n)
-    H = np.empty((len(GCV_LAMBDAS), n, n))
-    E = np.empty((len(GCV_LAMBDAS), length, n))
-    for k, lam in enumerate(GCV_LAMBDAS):
-        spl = make_smoothing_spline(x, eye, lam=lam)
-        H[k], E[k] = spl(x), spl(q)
-    return H, E, np.trace(H, axis1=1, axis2=2)
+    h = np.diff(x)
+    Q = np.zeros((n, n - 2))
+    j = np.arange(n - 2)
+    Q[j, j], Q[j + 1, j], Q[j + 2, j] = 1 / h[:-1], -1 / h[:-1] - 1 / h[1:], 1 / h[1:]
+    R = np.diag((h[:-1] + h[1:]) / 3) + np.diag(h[1:-1] / 6, 1) + np.diag(h[1:-1] / 6, -1)
+    k, U = np.linalg.eigh(Q @ np.linalg.solve(R, Q.T))
+    S = CubicSpline(x, np.eye(n), bc_type="natural")(np.arange(length, dtype=np.float64))
+    return U, np.maximum(k, 0.0), S
 
 
 def _gcv_fill(rel_ctx: tuple[int, ...], length: int, y: np.ndarray) -> np.ndarray:
     """(L, 3) the gap from the GCV-best smoothing spline of the context samples y (n, 3)."""
-    H, E, tr = _smoothers(rel_ctx, length)
+    U, k, S = _smoother(rel_ctx, length)
     n = len(rel_ctx)
-    rss = np.sum((y[None] - H @ y[None]) ** 2, axis=(1, 2))
-    gcv = n * rss / np.maximum(n - tr, 1e-9) ** 2
-    return E[int(np.argmin(gcv))] @ y
+    z2 = np.sum((U.T @ y) ** 2, axis=1)  # (n,) energy of the data along each eigenvector
+    lk = GCV_LAMBDAS[:, None] * k[None]  # (L, n)
+    keep = 1.0 / (1.0 + lk)
+    rss = ((1.0 - keep) ** 2) @ z2
+    gcv = n * rss / np.maximum(n - keep.sum(axis=1), 1e-9) ** 2
+    fitted = U @ (keep[int(np.argmin(gcv))][:, None] * (U.T @ y))
+    return S @ fitted
 
 
 # --- pattern fill from a donor -------------------------------------------------------------
-def fill_pattern(P: np.ndarray, i: int, donor: int, gap: tuple[int, int], max_gap: int) -> int:
+def pattern_predict(P: np.ndarray, i: int, donor: int, seg: Segment) -> np.ndarray:
     """Nexus's pattern fill: the target's linear interpolation plus the donor's deviation from
-    its own linear interpolation, ``F(t) = V_F(t) - V_D(t) + D(t)``. Refused when the donor has
-    a gap inside the region or either is missing at the frames around the gap.
-    """
-    s, e = gap
-    if e - s > max_gap or not interior(gap, P.shape[0]):
-        return 0
-    t0, t1 = s - 1, e
-    d = P[t0 : t1 + 1, donor]
-    if np.isnan(d).any() or np.isnan(P[[t0, t1], i]).any():
-        return 0
-    w = ((np.arange(s, e) - t0) / (t1 - t0))[:, None]
-    v_f = P[t0, i] * (1 - w) + P[t1, i] * w
-    v_d = P[t0, donor] * (1 - w) + P[t1, donor] * w
-    P[s:e, i] = v_f - v_d + P[s:e, donor]
-    return e - s
-
-
-def choose_donor(P: np.ndarray, i: int, gap: tuple[int, int], candidates: list[int]) -> int | None:
-    """The nearest candidate valid over the gap and its two ends (rotation of the segment moves
-    a near donor least relative to the target, so it predicts it best)."""
-    s, e = gap
-    lo, hi = max(0, s - 1), min(P.shape[0], e + 1)
-    best, best_d = None, np.inf
-    for j in candidates:
-        if j == i or np.isnan(P[lo:hi, j, 0]).any():
-            continue
-        ends = [t for t in (s - 1, e) if 0 <= t < P.shape[0] and not np.isnan(P[t, i, 0])]
-        if not ends:
-            continue
-        d = float(np.mean([np.linalg.norm(P[t, i] - P[t, j]) for t in ends]))
-        if d < best_d:
-            best, best_d = j, d
-    return best
+    its own linear interpolation, ``F(t) = V_F(t) - V_D(t) + D(t)``. The caller makes sure the
+    donor is valid over the segment and both are valid at its two ends."""
+    s, e = seg
+    return linear_predict(P, i, seg) - linear_predict(P, donor, seg) + P[s:e, donor]
 
 
 # --- rigid-body fill (Kabsch) --------------------------------------------------------------
-def kabsch(A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def kabsch(
+    A: np.ndarray, B: np.ndarray, w: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Rotations R (L, 3, 3) and centroids so that ``B ≈ R (A - a) + b`` for point sets (L, K, 3).
 
-    ``A`` may be (K, 3) (one reference for every frame). Proper rotations only (det +1).
+    ``A`` may be (K, 3) (one reference for every frame); ``w`` (K,) weights the points (a donor
+    known to be more rigid counts more). Proper rotations only (det +1).
     """
     A = np.broadcast_to(A, B.shape)
-    a, b = A.mean(axis=-2), B.mean(axis=-2)
-    H = np.einsum("lki,lkj->lij", A - a[:, None], B - b[:, None])
+    w = np.full(B.shape[-2], 1.0 / B.shape[-2]) if w is None else np.asarray(w, dtype=np.float64) / np.sum(w)
+    a, b = np.einsum("k,lki->li", w, A), np.einsum("k,lki->li", w, B)
+    H = np.einsum("k,lki,lkj->lij", w, A - a[:, None], B - b[:, None])
     U, _, Vt = np.linalg.svd(H)
-    d = np.sign(np.linalg.det(np.einsum("lij,ljk->lik", U, Vt)))
-    D = np.zeros_like(H)
-    D[:, 0, 0], D[:, 1, 1], D[:, 2, 2] = 1.0, 1.0, d
-    R = np.einsum("lji,ljk,lkm->lim", Vt, D, np.swapaxes(U, -1, -2))
+    d = np.sign(np.linalg.det(U @ Vt))
+    Vt[:, 2] *= d[:, None]  # reflections flipped to the nearest rotation
+    R = np.swapaxes(U @ Vt, -1, -2)
     return R, a, b
 
 
-def fill_rigid(
-    P: np.ndarray, i: int, gap: tuple[int, int], cluster: list[int], min_donors: int = 3, max_gap: int | None = None
-) -> int:
-    """Fill marker ``i`` as a rigid part of ``cluster`` (>= ``min_donors`` markers valid over the gap).
+def rigid_predict(
+    P: np.ndarray, i: int, donors: list[int], weights: np.ndarray, segments: list[Segment]
+) -> list[np.ndarray]:
+    """(L, 3) per segment: marker ``i`` carried as a rigid part of ``donors`` (valid over it).
 
-    The target's place relative to the donors is taken at the valid frame just before the gap
-    and at the one just after (where target and donors are all present); with both, the two
-    predictions are blended linearly across the gap so slow drift of the cluster is shared.
+    The target's place among the donors is taken at the frame just before each segment and at
+    the one just after (where target and donors are valid; a segment at the clip's start or end
+    has one) and carried through it by the weighted Kabsch rotation of the donors; with both,
+    the two predictions are blended linearly across the segment, so the fill meets the data at
+    both ends and a slow drift of the target against its donors (skin, a joint) is shared out.
+    All segments go through one batched rotation fit.
     """
-    s, e = gap
-    n = P.shape[0]
-    if max_gap is not None and e - s > max_gap:
-        return 0
-    donors = [j for j in cluster if j != i and not np.isnan(P[s:e, j, 0]).any()]
-    if len(donors) < min_donors:
-        return 0
-    refs = []
-    for r in (s - 1, e):
-        if 0 <= r < n and not np.isnan(P[r, [i, *donors], 0]).any():
-            refs.append(r)
-    if not refs:
-        ok = ~np.isnan(P[:, [i, *donors], 0]).any(axis=1)
-        cand = np.flatnonzero(ok)
-        if len(cand) == 0:
-            return 0
-        refs = [int(cand[np.argmin(np.abs(cand - s))])]
-    B = P[s:e][:, donors]  # (L, K, 3)
-    preds = []
-    for r in refs:
-        R, a, b = kabsch(P[r, donors], B)
-        preds.append(np.einsum("lij,j->li", R, P[r, i] - a[0]) + b)
-    if len(preds) == 2:
-        w = ((np.arange(s, e) - (s - 1)) / (e - (s - 1)))[:, None]
-        P[s:e, i] = preds[0] * (1 - w) + preds[1] * w
-    else:
-        P[s:e, i] = preds[0]
-    return e - s
+    T = P.shape[0]
+    frames, pre, post, blend = [], [], [], []
+    for s, e in segments:
+        refs = [r for r in (s - 1, e) if 0 <= r < T]
+        a, b = refs[0], refs[-1]
+        frames.append(np.arange(s, e))
+        pre.append(np.full(e - s, a))
+        post.append(np.full(e - s, b))
+        blend.append((np.arange(s, e) - (s - 1)) / (e - (s - 1)) if a != b else np.zeros(e - s))
+    f, r0, r1, w = (np.concatenate(x) for x in (frames, pre, post, blend))
+    B = P[f][:, donors]  # (N, K, 3)
+    out = np.zeros((len(f), 3))
+    for ref, share in ((r0, 1.0 - w), (r1, w)):
+        R, a, b = kabsch(P[ref][:, donors], B, weights)
+        out += share[:, None] * (np.einsum("lij,lj->li", R, P[ref, i] - a) + b)
+    cuts = np.cumsum([e - s for s, e in segments])[:-1]
+    return np.split(out, cuts)
 
 
-def fill_two_donors(P: np.ndarray, i: int, gap: tuple[int, int], cluster: list[int], max_offset: float = 0.06) -> int:
-    """Fill marker ``i`` from the two members of its cluster valid over the gap.
+def spread_rank(rank_frames: np.ndarray, P: np.ndarray, i: int, candidates: np.ndarray) -> np.ndarray:
+    """(C,) how much each candidate's distance to marker ``i`` varies over ``rank_frames``
+    (standard deviation, metres; inf where they are seen together in fewer than 5 frames)."""
+    d = np.linalg.norm(P[rank_frames][:, candidates] - P[rank_frames, i][:, None], axis=-1)  # (F, C)
+    ok = ~np.isnan(d)
+    n = ok.sum(axis=0)
+    mean = np.where(ok, d, 0.0).sum(axis=0) / np.maximum(n, 1)
+    var = np.where(ok, (d - mean) ** 2, 0.0).sum(axis=0) / np.maximum(n - 1, 1)
+    return np.where(n >= 5, np.sqrt(var), np.inf)
 
-    Two markers fix the segment but for its roll about their line: the target is carried by
-    the smallest rotation turning the donors' line from a reference frame (just before the
-    gap, else just after) to each frame. Exact when the segment does not roll about that line,
-    off by (distance from the line) x (roll) otherwise, so it is used only for targets within
-    ``max_offset`` of the line (a blade's markers lie along it). Returns the frames filled.
+
+def non_collinear(points: np.ndarray, min_spread_m: float = 0.01) -> bool:
+    """Whether (K, 3) points fix a rotation: they do not lie (nearly) on one line."""
+    c = points - points.mean(axis=0)
+    return len(points) >= 3 and float(np.linalg.svd(c, compute_uv=False)[1]) > min_spread_m
+
+
+# --- two markers ---------------------------------------------------------------------------
+def two_marker_predict(P: np.ndarray, i: int, pair: tuple[int, int], seg: Segment, max_offset: float) -> np.ndarray | None:
+    """(L, 3) marker ``i`` carried by the two markers ``pair`` (valid over the segment), or None.
+
+    Two markers fix a segment but for its roll about their line: the target is carried by the
+    smallest rotation turning their line from the reference frame (just before the segment,
+    else just after) to each frame. Exact when the segment does not roll about that line, off
+    by (distance from the line) x (roll) otherwise, so it is used only for targets within
+    ``max_offset`` of the line (a blade's markers lie along it).
     """
-    s, e = gap
-    n = P.shape[0]
-    donors = [j for j in cluster if j != i and not np.isnan(P[s:e, j, 0]).any()]
-    if len(donors) < 2:
-        return 0
-    # the pair furthest apart gives the best-defined line
-    a, b = max(
-        ((x, y) for k, x in enumerate(donors) for y in donors[k + 1 :]),
-        key=lambda xy: np.nanmedian(np.linalg.norm(P[:, xy[0]] - P[:, xy[1]], axis=-1)),
-    )
-    refs = [r for r in (s - 1, e) if 0 <= r < n and not np.isnan(P[r, [i, a, b], 0]).any()]
+    s, e = seg
+    a, b = pair
+    refs = [r for r in (s - 1, e) if 0 <= r < P.shape[0] and not np.isnan(P[r, [i, a, b], 0]).any()]
     if not refs:
-        return 0
+        return None
     r = refs[0]
     u_r = P[r, b] - P[r, a]
-    L = np.linalg.norm(u_r)
-    if L < 1e-6:
-        return 0
-    u_r /= L
+    length = np.linalg.norm(u_r)
+    if length < 1e-6:
+        return None
+    u_r /= length
     off = P[r, i] - P[r, a]
     if np.linalg.norm(off - (off @ u_r) * u_r) > max_offset:
-        return 0
+        return None
     u = P[s:e, b] - P[s:e, a]
     u /= np.maximum(np.linalg.norm(u, axis=-1, keepdims=True), 1e-12)
     axis = np.cross(u_r, u)
@@ -241,5 +230,4 @@ def fill_two_donors(P: np.ndarray, i: int, gap: tuple[int, int], cluster: list[i
     k = np.where(sin[:, None] > 1e-12, axis / np.maximum(sin[:, None], 1e-12), 0.0)
     # Rodrigues: rotate ``off`` about k by the angle between u_r and u
     rot = off * cos[:, None] + np.cross(k, off) * sin[:, None] + k * (k @ off)[:, None] * (1 - cos[:, None])
-    P[s:e, i] = P[s:e, a] + rot
-    return e - s
+    return P[s:e, a] + rot

@@ -61,6 +61,10 @@ def walking_markers(n: int = 120, gaps: bool = True) -> Markers:
     opp_tip = opp_hilt + world.apply([0.5, 0.0, -0.8])
     pos = np.concatenate([joints[:, 1:], hipf[:, None], tip[:, None], hand[:, None], opp_tip[:, None], opp_hilt[:, None]], axis=1)
     labels = [f"Actor:J_{n}" for n in JOINTS[1:]] + ["Actor:HIPF", "Actor:SW_TIP", "Actor:SW_HILT", "Sword:OPP_TIP", "Sword:OPP_HILT"]
+    # the spine marker sways on the skin (zero at the first frame), so no markers carry it
+    # rigidly: its short gap is the spline's
+    t = np.arange(n) / RATE
+    pos[:, labels.index("Actor:J_spine")] += world.apply([0.02, 0.0, 0.0]) * np.sin(2 * np.pi * 1.3 * t)[:, None]
     pos = yup_to_vicon(pos)
     if gaps:
         pos[40:46, labels.index("Actor:J_spine")] = np.nan  # a short gap: spline-filled

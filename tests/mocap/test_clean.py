@@ -296,13 +296,51 @@ def test_two_marker_fill_along_a_blade():
 
 
 def test_rigid_fill_from_partners_outside_the_cluster():
-    """A marker whose own cluster is too small is filled from markers rigid with it anyway."""
+    """A marker whose given cluster is too small is carried by markers rigid with it anyway."""
     truth = rigid_body()
     P = truth.copy()
     P[150:260, 1] = np.nan
     cfg = {**NONE, "clusters": [["M0", "M1"], ["M2", "M3"]], "fill": ["rigid"]}
     out, rep = clean(markers(P), cfg)
-    assert rep["markers"]["M1"]["filled"]["partners"] == 110 and rep["summary"]["filled_partners"] == 110
+    assert rep["markers"]["M1"]["filled"]["rigid"] == 110
+    (fill,) = rep["markers"]["M1"]["gap_fills"]
+    assert sorted(fill["donors"]) == ["M0", "M2", "M3"]
     assert np.abs(out.positions[150:260, 1] - truth[150:260, 1]).max() < 1e-9
     _, rep = clean(markers(P), {**cfg, "rigid_partners": False})
     assert rep["markers"]["M1"]["gaps_left"] == [[150, 260]]
+
+
+def two_bodies(T: int = 600, noise: float = 0.0, seed: int = 3) -> np.ndarray:
+    """(T, 8, 3): two rigid bodies turning independently, 0.4 m apart."""
+    a = rigid_body(T, seed=seed)
+    b = rigid_body(T, seed=seed + 1) + np.array([0.4, 0.0, 0.0])
+    P = np.concatenate([a, b], axis=1)
+    return P + np.random.default_rng(seed).normal(0.0, noise, P.shape)
+
+
+def test_donors_are_chosen_per_gap_and_reported():
+    truth = two_bodies(noise=0.0003)
+    P = truth.copy()
+    P[200:240, 5] = np.nan  # a marker of the second body, 40 frames
+    out, rep = clean(markers(P), {**NONE, "fill": ["rigid", "pattern", "spline"]})
+    (fill,) = rep["markers"]["M5"]["gap_fills"]
+    assert fill["method"] == "rigid" and sorted(fill["donors"]) == ["M4", "M6", "M7"]
+    assert fill["trials"] >= 2 and fill["trial_frames"] == 40
+    err = np.sqrt(np.mean(np.sum((out.positions[200:240, 5] - truth[200:240, 5]) ** 2, axis=-1)))
+    assert err < 0.002 and fill["expected_error_m"] < 0.002  # the estimate is of the same order
+    assert fill["linear_error_m"] > 3 * fill["expected_error_m"]
+    assert set(fill["candidates"]) == {"rigid", "pattern"}  # 40 frames: too long for the spline
+    assert rep["markers"]["M5"]["fills"] == [[200, 240, "rigid"]]
+
+
+def test_gaps_without_donors_stay_open_with_a_reason():
+    truth = smooth(T=400, M=2)  # two independent markers: nothing carries either
+    P = truth.copy()
+    P[100:160, 0] = np.nan
+    P[300:305, 0] = np.nan
+    out, rep = clean(markers(P), {**NONE, "fill": ["rigid", "spline"]})
+    long_gap, short_gap = rep["markers"]["M0"]["gap_fills"]
+    assert long_gap["method"] is None and "no donors" in long_gap["reason"]
+    assert np.isnan(out.positions[100:160, 0]).all()
+    assert short_gap["method"] == "spline" and short_gap["expected_error_m"] < 0.001
+    assert not np.isnan(out.positions[300:305, 0]).any()

@@ -1,0 +1,378 @@
+"""Gap filling, one gap at a time: donors chosen per gap, the method chosen by its expected error.
+
+For each gap of each marker the planner finds what could fill it, in this order of preference:
+
+1. ``rigid``: the marker carried by three or more *donors*, the markers valid over the gap whose
+   distance to it stayed most constant around the gap (whatever their segment), by a weighted
+   Kabsch fit blended between the two ends of the gap (``clean_gaps.rigid_predict``);
+2. ``pattern``: the marker's line across the gap plus the deviation of one correlated donor (the
+   one whose velocity matched the marker's best around the gap);
+3. ``spline``: a GCV smoothing spline, only for short gaps (``spline_max_gap``);
+4. ``two_markers``: carried by the rotation of the line of two donors (markers near that line).
+
+Each candidate's *expected error* is measured on the same marker: stretches of known data near
+the gap, as long as the gap, are cut and filled the same way (same donors) and compared with
+what was recorded; so is plain linear interpolation. The candidate with the lowest expected
+error fills the gap, unless it does no better than linear interpolation would (then the gap is
+left open: the fill would be made up, and a mapping interpolates linearly anyway). A gap that
+no candidate can fill is left open and reported with the reason; nothing is extrapolated.
+
+Gaps are filled from recorded samples first; gaps still open are tried once more with filled
+samples allowed as donors (reported as ``donors_filled``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from collector.mocap.clean_gaps import (
+    Segment,
+    find_gaps,
+    interior,
+    linear_predict,
+    non_collinear,
+    pattern_predict,
+    rigid_predict,
+    spline_predict,
+    spread_rank,
+    two_marker_predict,
+)
+
+PREFERENCE = ("rigid", "pattern", "spline", "two_markers")
+MAX_TRIALS = 4
+MIN_TRIAL_FRAMES = 1
+TRUSTED_SPREAD_M = 0.01  # rigid donors whose distance to the marker varies less than this
+SURE_ERROR_M = 0.005  # a measured expected error this small fills in the first pass
+CLOSE_ENOUGH_M = 0.003  # a fill expected this close is kept even where a line would do as well
+UNKNOWN_ERROR_M = 0.02  # what a fill without a measured error is assumed to be off by, as a donor
+
+
+@dataclass
+class GapFill:
+    """What happened to one gap (frames of the source, 0-based, stop exclusive)."""
+
+    marker: int
+    start: int
+    stop: int
+    method: str | None = None
+    donors: list[int] = field(default_factory=list)
+    expected_error_m: float | None = None
+    linear_error_m: float | None = None
+    trials: int = 0
+    trial_frames: int = 0
+    donors_filled: bool = False
+    reason: str = ""
+    candidates: dict[str, float | None] = field(default_factory=dict)
+
+    def to_report(self, labels: list[str]) -> dict[str, Any]:
+        out: dict[str, Any] = {"start": self.start, "stop": self.stop, "method": self.method}
+        if self.donors:
+            out["donors"] = [labels[j] for j in self.donors]
+        for key in ("expected_error_m", "linear_error_m"):
+            v = getattr(self, key)
+            out[key] = None if v is None else round(float(v), 6)
+        out["trials"] = self.trials
+        if self.trials:
+            out["trial_frames"] = self.trial_frames
+        if self.donors_filled:
+            out["donors_filled"] = True
+        if self.reason:
+            out["reason"] = self.reason
+        if self.candidates:
+            out["candidates"] = {k: None if v is None else round(float(v), 6) for k, v in self.candidates.items()}
+        return out
+
+
+@dataclass
+class FillOptions:
+    methods: tuple[str, ...]
+    rate: float
+    spline_max_gap: int = 10
+    spline_min_context: int = 5
+    spline_kind: str = "gcv"
+    rigid_min_markers: int = 3
+    rigid_max_donors: int = 6
+    rigid_max_gap: int | None = None
+    pattern_max_gap: int = 50
+    two_markers_max_offset: float = 0.06
+    max_size_m: float = 1.3
+    clusters: dict[int, list[int]] = field(default_factory=dict)  # marker -> its given cluster
+    widen: bool = True  # rigid donors beyond a given cluster when it has too few
+    pattern_donors: dict[int, int] = field(default_factory=dict)
+
+
+@dataclass
+class _Candidate:
+    """One way to fill a gap: ``predict(P, i, valid_i, segment)`` gives (L, 3) or None, where
+    ``valid_i`` (T,) are the marker's usable frames; ``many(P, i, segments)`` does a batch."""
+
+    method: str
+    donors: list[int]
+    predict: Callable[[np.ndarray, int, np.ndarray, Segment], np.ndarray | None]
+    many: Callable[[np.ndarray, int, list[Segment]], list[np.ndarray]] | None = None
+    trusted: bool = False  # good enough to use without a measured expected error
+
+
+def fill_gaps(P: np.ndarray, opts: FillOptions) -> list[GapFill]:
+    """Fill the gaps of P (T, M, 3) in place; one :class:`GapFill` per gap, in marker order.
+
+    First pass: donors are recorded samples only, and a gap is filled now only when its fill is
+    trustworthy (rigid donors that stayed rigid with it, a short spline, or a measured expected
+    error under SURE_ERROR_M); the others wait. Second pass: the waiting gaps, with samples
+    filled in the first pass allowed as donors, counted as less rigid by their own expected
+    error (a foot marker whose two partners were hidden too is better carried by the partners
+    once they are filled than by a marker on another segment).
+    """
+    recorded = ~np.isnan(P[..., 0])
+    doubt = np.zeros(recorded.shape)  # metres of expected error of each sample (0: recorded)
+    plans = [GapFill(m, s, e) for m in range(P.shape[1]) for s, e in find_gaps(~recorded[:, m])]
+    waiting = []
+    for g in plans:
+        choice = _plan(P, recorded, recorded, doubt, g, opts)
+        if choice is not None and (choice.cand.trusted or (choice.err is not None and choice.err <= SURE_ERROR_M)):
+            _apply(P, doubt, g, choice)
+        elif choice is not None:
+            waiting.append((np.inf if choice.err is None else choice.err, len(waiting), g))
+    usable = ~np.isnan(P[..., 0])
+    for _, _, g in sorted(waiting):  # the surest first: they may lend to the others
+        choice = _plan(P, recorded, usable, doubt, g, opts)
+        if choice is not None:
+            _apply(P, doubt, g, choice)
+            g.donors_filled = bool(choice.cand.donors) and not recorded[g.start : g.stop, choice.cand.donors].all()
+        usable[g.start : g.stop, g.marker] = ~np.isnan(P[g.start : g.stop, g.marker, 0])
+    return plans
+
+
+@dataclass
+class _Choice:
+    cand: _Candidate
+    err: float | None
+    trials: list[Segment]
+
+
+def _plan(
+    P: np.ndarray, truth: np.ndarray, usable: np.ndarray, doubt: np.ndarray, gap: GapFill, opts: FillOptions
+) -> _Choice | None:
+    """The best way to fill one gap, or None (``gap.reason`` says why). ``truth``: recorded
+    samples (trial cuts are scored on them); ``usable``: samples a donor may lend; ``doubt``:
+    the expected error of each usable sample (0 where recorded)."""
+    m, seg = gap.marker, (gap.start, gap.stop)
+    gap.candidates, gap.reason = {}, ""
+    if not truth[:, m].any():
+        gap.reason = "no recorded sample of this marker"
+        return None
+    cands = _candidates(P, usable, doubt, m, seg, opts)
+    if not cands:
+        gap.reason = _why_open(seg, P.shape[0], opts)
+        return None
+    trials = _trial_segments(truth[:, m], usable, seg, cands)
+    gap.trials = len(trials)
+    gap.trial_frames = trials[0][1] - trials[0][0] if trials else 0
+    gap.linear_error_m = _rmse(P, m, trials, [linear_predict(P, m, t) for t in trials]) if trials else None
+    scored = []
+    for c in cands:
+        err = _expected_error(P, m, truth[:, m], c, trials) if trials else None
+        gap.candidates[c.method] = err
+        scored.append((err, c))
+    err, best = _choose(scored)
+    lin = gap.linear_error_m
+    if err is not None and lin is not None and err >= max(lin, CLOSE_ENOUGH_M) and interior(seg, P.shape[0]):
+        gap.reason = f"no method beats linear interpolation here (best {best.method} {err * 1e3:.1f} mm)"
+        return None
+    return _Choice(best, err, trials)
+
+
+def _apply(P: np.ndarray, doubt: np.ndarray, gap: GapFill, choice: _Choice) -> None:
+    seg = (gap.start, gap.stop)
+    valid_i = ~np.isnan(P[:, gap.marker, 0])
+    pred = choice.cand.predict(P, gap.marker, valid_i, seg)
+    if pred is None or np.isnan(pred).any():
+        gap.reason = f"{choice.cand.method} fill failed on the gap itself"
+        return
+    P[seg[0] : seg[1], gap.marker] = pred
+    doubt[seg[0] : seg[1], gap.marker] = UNKNOWN_ERROR_M if choice.err is None else choice.err
+    gap.method, gap.donors, gap.expected_error_m, gap.reason = choice.cand.method, choice.cand.donors, choice.err, ""
+
+
+def _choose(scored: list[tuple[float | None, _Candidate]]) -> tuple[float | None, _Candidate]:
+    """The candidate with the lowest expected error; without estimates, the first preferred."""
+    known = [(err, i, c) for i, (err, c) in enumerate(scored) if err is not None]
+    if known:
+        err, _, c = min(known, key=lambda x: (x[0], x[1]))
+        return err, c
+    return None, scored[0][1]
+
+
+def _why_open(seg: Segment, T: int, opts: FillOptions) -> str:
+    length = seg[1] - seg[0]
+    if not interior(seg, T):
+        return "at the start or end of the take, with fewer than three donors to carry it"
+    if length > opts.spline_max_gap:
+        return f"{length} frames and no donors cover it (spline only up to {opts.spline_max_gap})"
+    return "no donors cover it and too little recorded context for a spline"
+
+
+# --- candidates ----------------------------------------------------------------------------
+def _context_frames(T: int, seg: Segment, rate: float) -> np.ndarray:
+    """Frames around a gap (both sides) that judge which donors move with the marker."""
+    s, e = seg
+    w = max(2 * (e - s), int(round(0.5 * rate)), 10)
+    return np.concatenate([np.arange(max(0, s - w), s), np.arange(e, min(T, e + w))])
+
+
+def _candidates(
+    P: np.ndarray, valid: np.ndarray, doubt: np.ndarray, m: int, seg: Segment, opts: FillOptions
+) -> list[_Candidate]:
+    T = P.shape[0]
+    s, e = seg
+    length = e - s
+    ends = [r for r in (s - 1, e) if 0 <= r < T]
+    ends_ok = [r for r in ends if valid[r, m]]
+    if not ends_ok:
+        return []
+    covers = valid[s:e].all(axis=0) & valid[ends_ok].all(axis=0)
+    covers[m] = False
+    pool = np.flatnonzero(covers)
+    ctx = _context_frames(T, seg, opts.rate)
+    spread = spread_rank(ctx, P, m, pool) if len(pool) else np.zeros(0)
+    spread = np.hypot(spread, doubt[s:e, pool].max(axis=0, initial=0.0)) if len(pool) else spread
+    near = np.nanmedian(np.linalg.norm(P[ends_ok][:, pool] - P[ends_ok, m][:, None], axis=-1), axis=0) if len(pool) else spread
+    keep = np.isfinite(spread) & (near < opts.max_size_m)
+    pool, spread = pool[keep], spread[keep]
+    order = np.argsort(spread, kind="stable")
+    pool, spread = pool[order], spread[order]
+    out: list[_Candidate] = []
+    has_both = interior(seg, T)
+    for method in sorted(opts.methods, key=PREFERENCE.index):
+        if method == "rigid" and (opts.rigid_max_gap is None or length <= opts.rigid_max_gap):
+            c = _rigid_candidate(P, m, ends_ok[0], pool, spread, opts)
+        elif method == "pattern" and has_both and length <= opts.pattern_max_gap and len(pool):
+            c = _pattern_candidate(P, m, ctx, pool, opts)
+        elif method == "spline" and has_both and length <= opts.spline_max_gap:
+            c = _Candidate("spline", [], _spline(opts), trusted=True)
+            if spline_predict(P, m, seg, valid[:, m], opts.spline_min_context, opts.spline_kind) is None:
+                c = None
+        elif method == "two_markers" and len(pool) >= 2:
+            c = _two_marker_candidate(P, m, seg, pool, opts)
+        else:
+            c = None
+        if c is not None:
+            out.append(c)
+    return out
+
+
+def _rigid_candidate(P, m, ref, pool, spread, opts: FillOptions) -> _Candidate | None:
+    given = opts.clusters.get(m)
+    if given is not None:
+        inside = np.isin(pool, given)
+        if inside.sum() >= opts.rigid_min_markers or not opts.widen:
+            pool, spread = pool[inside], spread[inside]
+    if len(pool) < opts.rigid_min_markers:
+        return None
+    # the most rigid few, and more of nearly the same rigidity (up to rigid_max_donors)
+    k = opts.rigid_min_markers
+    limit = 1.5 * spread[k - 1] + 1e-4
+    n = int(min(opts.rigid_max_donors, max(k, np.sum(spread <= limit))))
+    while n <= len(pool) and not non_collinear(P[ref, pool[:n]]):
+        n += 1
+    if n > len(pool):
+        return None
+    donors = pool[:n].tolist()
+    weights = 1.0 / (spread[:n] + 5e-4) ** 2
+
+    def many(P_, i, segs):
+        return rigid_predict(P_, i, donors, weights, segs)
+
+    trusted = bool(spread[k - 1] <= TRUSTED_SPREAD_M)
+    return _Candidate("rigid", donors, lambda P_, i, valid_i, seg: many(P_, i, [seg])[0], many, trusted)
+
+
+def _pattern_candidate(P, m, ctx, pool, opts: FillOptions) -> _Candidate | None:
+    if m in opts.pattern_donors:
+        d = opts.pattern_donors[m]
+        if d not in pool:
+            return None
+    else:
+        # the donor whose frame-to-frame motion matched the marker's best around the gap
+        f = ctx[np.isin(ctx + 1, ctx)]
+        v = P[f + 1] - P[f]
+        diff = np.linalg.norm(v[:, pool] - v[:, m][:, None], axis=-1)
+        n = (~np.isnan(diff)).sum(axis=0)
+        score = np.where(n >= 5, np.nanmean(np.where(np.isnan(diff), np.nan, diff ** 2), axis=0), np.inf)
+        if not np.isfinite(score).any():
+            return None
+        d = int(pool[int(np.argmin(score))])
+    return _Candidate("pattern", [d], lambda P_, i, valid_i, seg: pattern_predict(P_, i, d, seg))
+
+
+def _spline(opts: FillOptions):
+    def predict(P_, i, valid_i, seg):
+        return spline_predict(P_, i, seg, valid_i, opts.spline_min_context, opts.spline_kind)
+
+    return predict
+
+
+def _two_marker_candidate(P, m, seg, pool, opts: FillOptions) -> _Candidate | None:
+    best = pool[:3]
+    pairs = [(int(a), int(b)) for k, a in enumerate(best) for b in best[k + 1 :]]
+    pair = max(pairs, key=lambda ab: np.nanmedian(np.linalg.norm(P[:, ab[0]] - P[:, ab[1]], axis=-1)))
+    if two_marker_predict(P, m, pair, seg, opts.two_markers_max_offset) is None:
+        return None
+    return _Candidate(
+        "two_markers", list(pair), lambda P_, i, valid_i, s_: two_marker_predict(P_, i, pair, s_, opts.two_markers_max_offset)
+    )
+
+
+# --- expected errors -----------------------------------------------------------------------
+def _trial_segments(truth_i: np.ndarray, usable: np.ndarray, seg: Segment, cands: list[_Candidate]) -> list[Segment]:
+    """Up to MAX_TRIALS stretches near the gap, as long as it, where the marker was recorded and
+    every candidate's donors are usable (with a frame on each side). Where the take is too
+    short for that, shorter stretches (half, a quarter), down to MIN_TRIAL_FRAMES."""
+    s, e = seg
+    need = sorted({j for c in cands for j in c.donors})
+    ok = truth_i & usable[:, need].all(axis=1) if need else truth_i.copy()
+    csum = np.concatenate([[0], np.cumsum(ok)])
+    length = e - s
+    while length >= MIN_TRIAL_FRAMES:
+        win = length + 2
+        if len(ok) >= win:
+            starts = np.flatnonzero(csum[win:] - csum[:-win] == win) + 1  # ok over [c-1, c+L]
+            out = _spread_out(starts[starts + length < s][::-1], length) + _spread_out(starts[starts > e], length)
+            if out:
+                return [(c, c + length) for c in out]
+        length //= 2
+    return []
+
+
+def _spread_out(starts: np.ndarray, length: int) -> list[int]:
+    taken: list[int] = []
+    for c in starts.tolist():
+        if all(abs(c - t) >= length for t in taken):
+            taken.append(c)
+        if len(taken) == MAX_TRIALS // 2:
+            break
+    return taken
+
+
+def _expected_error(P: np.ndarray, m: int, truth_i: np.ndarray, c: _Candidate, trials: list[Segment]) -> float | None:
+    if c.many is not None:
+        preds = c.many(P, m, trials)
+    else:
+        preds = []
+        for t in trials:
+            v = truth_i.copy()
+            v[t[0] : t[1]] = False  # the cut, so a spline cannot seed itself from it
+            preds.append(c.predict(P, m, v, t))
+    keep = [(t, p) for t, p in zip(trials, preds) if p is not None]
+    if not keep:
+        return None
+    return _rmse(P, m, [t for t, _ in keep], [p for _, p in keep])
+
+
+def _rmse(P: np.ndarray, m: int, segs: list[Segment], preds: list[np.ndarray]) -> float:
+    truth = np.concatenate([P[s:e, m] for s, e in segs])
+    return float(np.sqrt(np.mean(np.sum((np.concatenate(preds) - truth) ** 2, axis=-1))))
