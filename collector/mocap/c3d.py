@@ -1,31 +1,46 @@
-"""C3D: read markers through ezc3d (pure-Python ``c3d`` as the fallback) and write them back.
+"""C3D: read markers (our numpy reader; ezc3d or the ``c3d`` package in a child process as the
+fallback) and write them back.
 
 What the C3D specification and practice require (``docs/mocap-import.md``):
 - a sample is missing when its residual word is negative (XYZ = 0 alone is not a gap);
 - more than 255 labels continue in ``POINT:LABELS2``, ``LABELS3``, ...;
 - more than 65,535 frames: the true count is in ``TRIAL:ACTUAL_END_FIELD`` (two 16-bit words)
-  or ``POINT:LONG_FRAMES``; ezc3d stops at 65,535, so the remaining frames are read here from
-  the point data block;
+  or ``POINT:LONG_FRAMES`` (a scalar: no dimensions);
 - Vicon model outputs stored as points are listed in ``POINT:ANGLES``, ``FORCES``, ``MOMENTS``,
-  ``POWERS``, ``SCALARS``, ``REACTIONS`` (and the groups ``POINT:TYPE_GROUPS`` names): they are
-  kept apart from the markers;
-- Intel, DEC and MIPS processors, integer and float storage (ezc3d refuses MIPS: the ``c3d``
-  package reads those).
+  ``POWERS``, ``SCALARS``, ``REACTIONS`` (and the groups ``POINT:TYPE_GROUPS`` names); Plug-in
+  Gait's segment points (``PELO``, ``PELA``, ``PELL``, ``PELP``, ... all four of a segment) are
+  its "bones": all are kept apart from the markers;
+- Intel, DEC and MIPS processors, integer and float storage.
+
+Reading order: ``c3d_format.parse_c3d`` (pure numpy, every size checked against the file, so it
+cannot crash or allocate from a lie). A file whose structure it finds broken gives one line at
+once; one it cannot read for another reason is tried by ezc3d, then by the ``c3d`` package,
+each in a child process with a time and memory limit (``c3d_isolated``), so that a native crash
+or a slow file cannot take the caller down.
 """
 
 from __future__ import annotations
 
 import os
-import warnings
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from collector.mocap.c3d_format import (
+    C3DContent,
+    C3DFormatError,
+    frame_count,
+    parse_c3d,
+    read_header,
+    read_points,
+    residual_from_word,
+)
+from collector.mocap.c3d_isolated import read_isolated
 from collector.mocap.markers import UNIT_SCALE_TO_M, Markers
 from touche import ToucheError
 
-PROCESSORS = {84: "intel", 85: "dec", 86: "mips"}
+READERS = ("auto", "touche", "ezc3d", "c3d")
 MODEL_OUTPUT_GROUPS = {
     "ANGLES": "angles",
     "FORCES": "forces",
@@ -34,7 +49,9 @@ MODEL_OUTPUT_GROUPS = {
     "SCALARS": "scalars",
     "REACTIONS": "reactions",
 }
-MAX_C3D_FRAMES = 50_000_000
+# Plug-in Gait's segments: each writes an origin and three axis points (O, A, L, P)
+PIG_BONE_SEGMENTS = ("PEL", "HED", "TRX", "LCL", "RCL", "LHU", "RHU", "LRA", "RRA", "LHN", "RHN",
+                     "LFE", "RFE", "LTI", "RTI", "LFO", "RFO", "LTO", "RTO")
 
 
 class MocapReadError(ToucheError):
@@ -45,342 +62,165 @@ class MocapReadError(ToucheError):
         super().__init__(f"{path}: {problem}")
 
 
-# --- the raw header --------------------------------------------------------------------------
-def _raw_header(path: Path) -> dict[str, Any]:
-    """Processor type and storage from the first bytes, before any library touches the file."""
-    with open(path, "rb") as f:
-        head = f.read(512)
-        if len(head) < 512 or head[1] != 0x50:
-            raise MocapReadError(path, "not a C3D file (no C3D header: byte 2 is not 0x50)")
-        f.seek((head[0] - 1) * 512)
-        pblock = f.read(4)
-    if len(pblock) < 4 or pblock[3] not in PROCESSORS:
-        raise MocapReadError(path, f"corrupt parameter section (processor byte {pblock[3] if len(pblock) == 4 else 'missing'}; expected 84 Intel, 85 DEC or 86 MIPS)")
-    proc = PROCESSORS[pblock[3]]
-    endian = ">" if proc == "mips" else "<"
-    scale = _decode_float(head[12:16], proc)
-    return {
-        "processor": proc,
-        "endian": endian,
-        "points": int(np.frombuffer(head[2:4], endian + "u2")[0]),
-        "analog_per_frame": int(np.frombuffer(head[4:6], endian + "u2")[0]),
-        "first_frame": int(np.frombuffer(head[6:8], endian + "u2")[0]),
-        "last_frame": int(np.frombuffer(head[8:10], endian + "u2")[0]),
-        "scale": scale,
-        "data_start": int(np.frombuffer(head[16:18], endian + "u2")[0]),
-        "storage": "float" if scale < 0 else "integer",
-    }
-
-
-def _decode_float(raw: bytes, proc: str, count: int = 1) -> np.ndarray | float:
-    b = np.frombuffer(raw, np.uint8).reshape(-1, 4)
-    if proc == "mips":
-        out = b.copy().view(">f4").reshape(-1).astype(np.float64)
-    elif proc == "dec":
-        out = b[:, [2, 3, 0, 1]].copy().view("<f4").reshape(-1).astype(np.float64) / 4.0
-    else:
-        out = b.copy().view("<f4").reshape(-1).astype(np.float64)
-    return float(out[0]) if count == 1 and out.size == 1 else out
-
-
-def _parameter_section_problem(path: Path) -> str:
-    """Walk the parameter records (cheap) and describe the first inconsistency, or ''.
-
-    ezc3d takes many seconds to give up on some corrupt sections; this check fails fast.
-    """
-    data = path.read_bytes()
-    start = (data[0] - 1) * 512
-    end = min(len(data), start + data[start + 2] * 512)
-    endian = ">" if data[start + 3] == 86 else "<"
-
-    def s8(x: int) -> int:
-        return x - 256 if x > 127 else x
-
-    i = start + 4
-    for _ in range(100_000):
-        if i + 2 > end:
-            return f"a record runs past the end of the section (byte {i})"
-        n = abs(s8(data[i]))
-        if n == 0:
-            return ""
-        name = data[i + 2:i + 2 + n]
-        if not all(32 < c < 127 for c in name):
-            return f"unreadable parameter name at byte {i}"
-        j = i + 2 + n
-        nxt = int(np.frombuffer(data[j:j + 2], endian + "i2")[0])
-        if s8(data[i + 1]) > 0:  # a parameter: type, dimensions, data
-            typ = s8(data[j + 2])
-            if typ not in (-1, 1, 2, 4):
-                return f"parameter {name.decode()} has type {typ}"
-            nd = data[j + 3]
-            size = abs(typ) * int(np.prod(list(data[j + 4:j + 4 + nd]))) if nd else abs(typ)
-            if nxt and j + 4 + nd + size > j + nxt:
-                return f"parameter {name.decode()} overruns the next record"
-        if nxt == 0:
-            return ""
-        if nxt < 0 or j + nxt > end:
-            return f"record {name.decode()} points outside the section"
-        i = j + nxt
-    return "too many records"
-
-
-# --- parameters, one interface over both libraries ------------------------------------------
-class _Params:
-    def __init__(self, get) -> None:
-        self._get = get
-
-    def get(self, group: str, name: str) -> Any:
-        try:
-            return self._get(group, name)
-        except (KeyError, AttributeError, ValueError, TypeError):
-            return None
-
-    def strings(self, group: str, name: str) -> list[str]:
-        v = self.get(group, name)
-        if v is None:
-            return []
-        if isinstance(v, str):
-            return [v.strip()]
-        return [str(s).strip() for s in np.asarray(v).reshape(-1)]
-
-    def numbers(self, group: str, name: str) -> np.ndarray:
-        v = self.get(group, name)
-        if v is None:
-            return np.zeros(0)
-        try:
-            return np.asarray(v, dtype=np.float64).reshape(-1)
-        except (TypeError, ValueError):
-            return np.zeros(0)
-
-    def continued(self, group: str, name: str) -> list[str]:
-        """``NAME`` then ``NAME2``, ``NAME3``, ... concatenated (labels beyond 255)."""
-        out = self.strings(group, name)
-        k = 2
-        while True:
-            more = self.get(group, f"{name}{k}")
-            if more is None:
-                return out
-            out += self.strings(group, f"{name}{k}")
-            k += 1
-
-
-def _ezc3d_params(c: Any) -> _Params:
-    prm = c["parameters"]
-
-    def get(group: str, name: str) -> Any:
-        return prm[group][name]["value"]
-
-    return _Params(get)
-
-
-def _c3dpkg_params(reader: Any) -> _Params:
-    def get(group: str, name: str) -> Any:
-        p = reader.get(f"{group}:{name}")
-        if p is None:
-            raise KeyError(name)
-        if p.bytes_per_element == -1:
-            return list(p.string_array.reshape(-1)) if len(p.dimensions) > 1 else [p.string_value]
-        if p.bytes_per_element == 4:
-            return p.float_array
-        if p.bytes_per_element == 2:
-            return p.int16_array
-        return p.int8_array
-
-    return _Params(get)
-
-
 # --- reading -------------------------------------------------------------------------------
-def _true_frame_count(params: _Params, header_frames: int) -> int:
-    end = params.numbers("TRIAL", "ACTUAL_END_FIELD")
-    start = params.numbers("TRIAL", "ACTUAL_START_FIELD")
-    n = header_frames
-    if end.size >= 2:
-        e = int(end[0]) % 65536 + int(end[1]) * 65536
-        s = int(start[0]) % 65536 + int(start[1]) * 65536 if start.size >= 2 else 1
-        n = max(n, e - s + 1)
-    long = params.numbers("POINT", "LONG_FRAMES")
-    if long.size:
-        n = max(n, int(long[0]))
-    return n
+def read_c3d(path: str | os.PathLike, reader: str = "auto") -> Markers:
+    """Markers (file units, NaN gaps, residuals) and model outputs of a C3D file.
 
-
-def _first_frame(params: _Params, header_first: int) -> int:
-    start = params.numbers("TRIAL", "ACTUAL_START_FIELD")
-    if start.size >= 2:
-        return int(start[0]) % 65536 + int(start[1]) * 65536
-    return header_first
-
-
-def _read_point_block(path: Path, hdr: dict[str, Any], n_points: int, analog_words: int, start: int, stop: int) -> tuple[np.ndarray, np.ndarray]:
-    """Frames [start, stop) of the point data: positions (T, M, 3) and residual words (T, M)."""
-    is_float = hdr["storage"] == "float"
-    size = 4 if is_float else 2
-    frame_words = 4 * n_points + analog_words
-    frame_bytes = frame_words * size
-    offset = (hdr["data_start"] - 1) * 512 + start * frame_bytes
-    count = stop - start
-    with open(path, "rb") as f:
-        f.seek(offset)
-        raw = f.read(count * frame_bytes)
-    count = len(raw) // frame_bytes
-    raw = raw[: count * frame_bytes]
-    if is_float:
-        vals = _decode_float(raw, hdr["processor"], count=0)
-        vals = np.asarray(vals).reshape(count, frame_words)[:, : 4 * n_points].reshape(count, n_points, 4)
-        xyz = vals[..., :3]
-        word = vals[..., 3]
-    else:
-        vals = np.frombuffer(raw, hdr["endian"] + "i2").reshape(count, frame_words)[:, : 4 * n_points]
-        vals = vals.reshape(count, n_points, 4).astype(np.float64)
-        xyz = vals[..., :3] * abs(hdr["scale"])
-        word = vals[..., 3]
-    return xyz, word
-
-
-def _residual_from_word(word: np.ndarray, scale: float) -> np.ndarray:
-    """Residual from the fourth word: negative = missing; else one byte × |POINT:SCALE|.
-
-    The byte is the one ezc3d decodes (the high byte of the 16-bit word), so that every reader
-    path gives the same residuals; the ``c3d`` package decodes the other byte (its "cameras").
+    ``reader``: ``"auto"`` (ours, then the libraries for what ours cannot read), ``"touche"``
+    (ours only), ``"ezc3d"`` or ``"c3d"`` (that library only, in a child process).
     """
-    w = np.asarray(word, dtype=np.float64)
-    iw = np.where(np.isfinite(w), w, -1).astype(np.int64)
-    return np.where(iw < 0, -1.0, ((iw >> 8) & 0xFF) * abs(scale))
-
-
-def _via_ezc3d(path: Path) -> tuple[np.ndarray, np.ndarray, _Params, dict[str, Any], Any]:
-    import ezc3d
-
-    c = ezc3d.c3d(str(path))
-    pts = np.asarray(c["data"]["points"], dtype=np.float64)  # (4, M, T)
-    res = np.asarray(c["data"]["meta_points"]["residuals"], dtype=np.float64)  # (1, M, T)
-    xyz = np.transpose(pts[:3], (2, 1, 0))
-    residuals = res[0].T if res.size else np.zeros(xyz.shape[:2])
-    h = c["header"]["points"]
-    info = {"rate": float(h["frame_rate"]), "first_frame": int(h["first_frame"]) + 1, "reader": "ezc3d"}
-    rotations = c["data"].get("rotations") if hasattr(c["data"], "get") else None
-    return xyz, residuals, _ezc3d_params(c), info, rotations
-
-
-def _via_c3dpkg(path: Path) -> tuple[np.ndarray, np.ndarray, _Params, dict[str, Any], Any]:
-    import c3d as c3dpkg
-
-    with open(path, "rb") as handle, warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        reader = c3dpkg.Reader(handle)
-        frames = [p.copy() for _, p, _ in reader.read_frames(copy=False)]
-        rate = float(reader.point_rate)
-        first = int(reader.first_frame)
-        params = _c3dpkg_params(reader)
-    m = len(frames[0]) if frames else int(reader.point_used)
-    arr = np.stack(frames) if frames else np.zeros((0, m, 5))
-    xyz = arr[..., :3].astype(np.float64)
-    residuals = arr[..., 3].astype(np.float64)
-    return xyz, residuals, params, {"rate": rate, "first_frame": first, "reader": "c3d"}, None
-
-
-def read_c3d(path: str | os.PathLike) -> Markers:
-    """Markers (file units, NaN gaps, residuals) and model outputs of a C3D file."""
     path = Path(path)
+    if reader not in READERS:
+        raise ValueError(f"reader must be one of {READERS}, not {reader!r}")
     if path.is_dir():
         raise MocapReadError(path, "is a directory, not a C3D file")
     if not path.exists():
         raise FileNotFoundError(2, "No such file or directory", str(path))
-    hdr = _raw_header(path)
-    errors = []
-    result = None
-    problem = _parameter_section_problem(path) if hdr["processor"] != "mips" else ""
-    if problem:
-        errors.append(f"corrupt parameter section: {problem}")
-    elif hdr["processor"] != "mips":
-        try:
-            result = _via_ezc3d(path)
-        except (RuntimeError, OSError, ValueError, IndexError, MemoryError) as e:
-            errors.append("ezc3d: " + (str(e).splitlines()[0].split(". If you want")[0] if str(e) else type(e).__name__))
-    if result is None:
-        try:
-            result = _via_c3dpkg(path)
-        except Exception as e:  # any failure of the fallback means a bad file
-            errors.append(f"c3d: {str(e).splitlines()[0] if str(e) else type(e).__name__}")
-    if result is None:
-        raise MocapReadError(path, "cannot read this C3D (" + "; ".join(errors) + ")")
-    xyz, residuals, params, info, rotations = result
-    if info["reader"] == "c3d" and xyz.shape[1]:
-        # residuals as ezc3d decodes them (see _residual_from_word), from the same words
-        _, word = _read_point_block(path, hdr, xyz.shape[1], int(hdr["analog_per_frame"]), 0, xyz.shape[0])
-        if word.shape == residuals.shape:
-            residuals = np.where(residuals < 0, -1.0, _residual_from_word(word, hdr["scale"]))
+    content, errors = _content(path, reader)
+    return _markers(path, content, errors)
 
-    labels = params.continued("POINT", "LABELS")
-    n_points = xyz.shape[1]
+
+def _content(path: Path, reader: str) -> tuple[C3DContent, list[str]]:
+    errors: list[str] = []
+    if reader in ("auto", "touche"):
+        try:
+            return parse_c3d(path), errors
+        except C3DFormatError as e:
+            errors.append(e.problem)
+            if e.corrupt or reader == "touche":
+                raise MocapReadError(path, f"cannot read this C3D ({e.problem})") from None
+    for lib in ("ezc3d", "c3d") if reader == "auto" else (reader,):
+        try:
+            return _beyond_65535(path, read_isolated(path, lib)), errors
+        except C3DFormatError as e:
+            errors.append(e.problem)
+    raise MocapReadError(path, "cannot read this C3D (" + "; ".join(errors) + ")")
+
+
+def _beyond_65535(path: Path, c: C3DContent) -> C3DContent:
+    """Frames the libraries do not read (ezc3d stops at 65,535), from the point block."""
+    T, M = c.xyz.shape[:2]
+    n = frame_count(c.params, T)
+    if n <= T or not M:
+        return c
+    xyz, word = read_points(path, read_header(path), M, T, n)
+    c.xyz = np.concatenate([c.xyz, xyz])
+    c.residuals = np.concatenate([c.residuals, residual_from_word(word, c.scale)])
+    return c
+
+
+def _strings(params: dict, group: str, name: str) -> list[str]:
+    """A char parameter's strings ([] when absent); a number where text belongs is damage."""
+    v = params.get(group, {}).get(name)
+    if v is None:
+        return []
+    if not isinstance(v, list):
+        raise C3DFormatError(f"{group}:{name} holds numbers where the C3D format wants text")
+    return [str(x).strip() for x in v]
+
+
+def _numbers(params: dict, group: str, name: str) -> np.ndarray:
+    v = params.get(group, {}).get(name)
+    return np.asarray(v, dtype=np.float64).reshape(-1) if isinstance(v, np.ndarray) else np.zeros(0)
+
+
+def _continued(params: dict, group: str, name: str) -> list[str]:
+    """``NAME`` then ``NAME2``, ``NAME3``, ... concatenated (labels beyond 255)."""
+    out = _strings(params, group, name)
+    k = 2
+    while f"{name}{k}" in params.get(group, {}):
+        out += _strings(params, group, f"{name}{k}")
+        k += 1
+    return out
+
+
+def _output_types(params: dict, labels: list[str]) -> dict[str, str]:
+    """label -> type for every point that is a model output, not a marker."""
+    groups = dict(MODEL_OUTPUT_GROUPS)
+    tg = _strings(params, "POINT", "TYPE_GROUPS")
+    for i in range(0, len(tg) - 1, 2):
+        kind = tg[i + 1].lower()
+        groups.setdefault(tg[i].upper(), kind if kind.endswith("s") else kind + "s")
+    out: dict[str, str] = {}
+    for grp, typ in groups.items():
+        for lab in _continued(params, "POINT", grp):
+            if lab:
+                out[lab] = typ
+    short = [lab.split(":", 1)[-1] for lab in labels]
+    present = set(short)
+    for lab, sh in zip(labels, short):
+        seg = sh[:3]
+        if len(sh) == 4 and seg in PIG_BONE_SEGMENTS and sh[3] in "OALP" and all(seg + k in present for k in "OALP"):
+            out.setdefault(lab, "bones")
+    return out
+
+
+def _markers(path: Path, c: C3DContent, errors: list[str]) -> Markers:
+    try:
+        return _markers_of(path, c, errors)
+    except C3DFormatError as e:
+        raise MocapReadError(path, f"cannot read this C3D ({e.problem})") from None
+
+
+def _markers_of(path: Path, c: C3DContent, errors: list[str]) -> Markers:
+    params = c.params
+    n_points = c.xyz.shape[1]
+    labels = _continued(params, "POINT", "LABELS")
     if len(labels) < n_points:
         labels += [f"unlabelled_{i}" for i in range(len(labels), n_points)]
     labels = labels[:n_points]
-    # frames beyond what the library read (files over 65,535 frames)
-    n_true = _true_frame_count(params, xyz.shape[0])
-    if n_true > MAX_C3D_FRAMES:
-        raise MocapReadError(path, f"claims {n_true:,} frames: corrupt or absurd")
-    if n_true > xyz.shape[0] and n_points:
-        analog_words = int(hdr["analog_per_frame"])
-        extra, word = _read_point_block(path, hdr, n_points, analog_words, xyz.shape[0], n_true)
-        xyz = np.concatenate([xyz, extra])
-        residuals = np.concatenate([residuals, _residual_from_word(word, hdr["scale"])])
     # gaps from the residual word, never from XYZ = 0
-    missing = residuals < 0
-    xyz = xyz.copy()
-    xyz[missing] = np.nan
-    residuals = np.where(missing, -1.0, residuals)
-
-    # model outputs apart from markers
-    groups = dict(MODEL_OUTPUT_GROUPS)
-    tg = params.strings("POINT", "TYPE_GROUPS")
-    for i in range(0, len(tg) - 1, 2):
-        groups.setdefault(tg[i].upper(), tg[i + 1].lower() + "s" if not tg[i + 1].lower().endswith("s") else tg[i + 1].lower())
-    output_type: dict[str, str] = {}
-    for grp, typ in groups.items():
-        for lab in params.continued("POINT", grp):
-            if lab:
-                output_type[lab] = typ
-    keep = [i for i, lab in enumerate(labels) if lab not in output_type]
-    outputs = {labels[i]: xyz[:, i] for i in range(n_points) if labels[i] in output_type}
-    types = {k: output_type[k] for k in outputs}
-
-    units = (params.strings("POINT", "UNITS") or ["mm"])[0].lower() or "mm"
-    meta: dict[str, Any] = {
-        "reader": info["reader"],
-        "processor": hdr["processor"],
-        "storage": hdr["storage"],
-        "fallback_reason": "; ".join(errors),
-    }
+    missing = c.residuals < 0
+    xyz = np.where(missing[..., None], np.nan, c.xyz)
+    residuals = np.where(missing, -1.0, c.residuals)
+    types = _output_types(params, labels)
+    keep = [i for i, lab in enumerate(labels) if lab not in types]
+    outputs: dict[str, np.ndarray] = {}
+    output_types: dict[str, str] = {}
+    for i, lab in enumerate(labels):
+        if lab in types:
+            name = lab if lab not in outputs else f"{lab}_{i}"  # duplicate labels keep both
+            outputs[name], output_types[name] = xyz[:, i], types[lab]
+    units = (_strings(params, "POINT", "UNITS") or ["mm"])[0].lower() or "mm"
     if units not in UNIT_SCALE_TO_M:
         raise MocapReadError(path, f"POINT:UNITS is {units!r}; expected one of {', '.join(UNIT_SCALE_TO_M)}")
-    if rotations is not None and np.asarray(rotations).size:
-        rot = np.asarray(rotations, dtype=np.float64)  # (4, 4, K, T)
-        meta["rotations"] = np.transpose(rot, (3, 2, 0, 1))  # (T, K, 4, 4)
-        meta["rotation_labels"] = params.continued("ROTATION", "LABELS")
-        r = params.numbers("ROTATION", "RATE")
-        meta["rotation_rate"] = float(r[0]) if r.size else info["rate"]
-    prefixes = params.strings("SUBJECTS", "LABEL_PREFIXES")
-    if prefixes:
-        meta["subject_prefixes"] = prefixes
-    rate = info["rate"]
-    if not rate > 0:
-        pr = params.numbers("POINT", "RATE")
-        rate = float(pr[0]) if pr.size and pr[0] > 0 else 0.0
-    if not rate > 0:
-        raise MocapReadError(path, "has no point rate (POINT:RATE and the header are 0)")
     return Markers(
         positions=xyz[:, keep],
         labels=tuple(labels[i] for i in keep),
-        rate=rate,
+        rate=c.rate,
         units=units,
         residuals=residuals[:, keep],
-        first_frame=_first_frame(params, info["first_frame"]),
+        first_frame=c.first_frame,
         model_outputs=outputs,
-        model_output_types=types,
+        model_output_types=output_types,
         source=str(path),
-        meta=meta,
+        meta=_meta(c, labels, errors),
     )
+
+
+def _meta(c: C3DContent, labels: list[str], errors: list[str]) -> dict[str, Any]:
+    params = c.params
+    meta: dict[str, Any] = {
+        "reader": c.reader,
+        "processor": c.processor,
+        "storage": c.storage,
+        "fallback_reason": "; ".join(errors),
+    }
+    dups = sorted({lab for lab in labels if labels.count(lab) > 1})
+    if dups:
+        meta["duplicate_labels"] = dups
+    if c.rotations is not None and c.rotations.size:
+        meta["rotations"] = c.rotations  # (T, K, 4, 4)
+        meta["rotation_labels"] = _continued(params, "ROTATION", "LABELS")
+        r = _numbers(params, "ROTATION", "RATE")
+        meta["rotation_rate"] = float(r[0]) if r.size else c.rate
+    prefixes = _strings(params, "SUBJECTS", "LABEL_PREFIXES")
+    if prefixes:
+        meta["subject_prefixes"] = prefixes
+    processing = {k: float(v[0]) for k, v in params.get("PROCESSING", {}).items() if isinstance(v, np.ndarray) and v.size == 1}
+    if processing:
+        meta["processing"] = processing  # subject measurements (Plug-in Gait: mm, degrees, kg)
+    return meta
 
 
 # --- writing -------------------------------------------------------------------------------

@@ -30,7 +30,7 @@ def test_every_encoding_reads_to_the_same_data(shared_data):
         tol = 1e-9 if "real" in name.lower() else abs(0.2811819) + 1e-6
         assert np.nanmax(np.abs(m.positions - ref.positions)) <= tol, name
         np.testing.assert_allclose(m.residuals, ref.residuals, atol=0.29)
-    assert read_c3d(folder / "sgi_real.c3d").meta["reader"] == "c3d"  # ezc3d refuses MIPS
+    assert read_c3d(folder / "sgi_real.c3d").meta["reader"] == "touche"  # ezc3d refuses MIPS; we do not
     assert read_c3d(folder / "sgi_real.c3d").meta["processor"] == "mips"
     assert read_c3d(folder / "DEC_INT.C3D").meta["processor"] == "dec"
 
@@ -54,9 +54,11 @@ def test_vicon_file_subjects_and_gaps(shared_data):
 
 def test_plug_in_gait_model_outputs_are_kept_apart(shared_data):
     m = read_c3d(shared_data / "vicon-pig" / "PiG_Calibration-FlatFoot-Full.c3d")
-    assert len(m.model_outputs) == 26 and set(m.model_output_types.values()) == {"angles"}
+    kinds = list(m.model_output_types.values())
+    assert kinds.count("angles") == 26 and kinds.count("bones") == 19 * 4 and len(kinds) == 102
     assert "LKneeAngles" in m.model_outputs and "LKneeAngles" not in m.labels
-    assert "LASI" in m.labels
+    assert m.model_output_types["LFEO"] == "bones" and "LFEO" not in m.labels
+    assert "LASI" in m.labels and m.n_markers == 35
     assert m.model_outputs["LKneeAngles"].shape == (m.n_frames, 3)
     one = read_c3d(shared_data / "vicon-pig" / "PiG_Calibration-FlatFoot-One.c3d")
     assert one.n_frames == 1
@@ -131,17 +133,51 @@ def test_not_a_c3d_file(tmp_path):
         read_c3d(short)
 
 
-def test_point_block_reader_matches_the_libraries_on_every_encoding(shared_data):
-    # the reader used for frames beyond 65,535 must decode every processor and storage alike
-    from collector.mocap.c3d import _raw_header, _read_point_block, _residual_from_word
+def _isolated(path, lib):
+    from collector.mocap.c3d_format import C3DFormatError
+    from collector.mocap.c3d_isolated import read_isolated
 
-    for name in ENCODINGS:
-        path = shared_data / "c3d-encodings" / name
-        ref = read_c3d(path)
-        hdr = _raw_header(path)
-        xyz, word = _read_point_block(path, hdr, hdr["points"], hdr["analog_per_frame"], 0, ref.n_frames)
-        res = _residual_from_word(word, hdr["scale"])
-        np.testing.assert_array_equal(res < 0, ref.missing, err_msg=name)
-        ok = ~ref.missing
-        np.testing.assert_allclose(xyz[ok], ref.positions[ok], atol=1e-6, err_msg=name)
-        np.testing.assert_allclose(res[ok], ref.residuals[ok], atol=1e-6, err_msg=name)
+    try:
+        return read_isolated(path, lib)
+    except C3DFormatError as e:
+        return e.problem
+
+
+@pytest.mark.slow
+def test_our_reader_agrees_with_ezc3d_and_the_c3d_package(shared_data):
+    """Every real C3D through our reader, ezc3d and the c3d package (both in a child process):
+    the same labels, rate, first frame, gaps and coordinates wherever a library reads it, and
+    the libraries' known refusals and disagreements (docs/mocap-import.md)."""
+    from collector.mocap.c3d_format import parse_c3d
+
+    files = sorted(p for p in shared_data.rglob("*") if p.suffix.lower() == ".c3d" and "broken" not in p.parts[-2])
+    refusals = {}
+    for path in files:
+        ours = parse_c3d(path)
+        for lib in ("ezc3d", "c3d"):
+            other = _isolated(path, lib)
+            if isinstance(other, str):
+                refusals[(path.name, lib)] = other
+                continue
+            assert other.xyz.shape == ours.xyz.shape and other.rate == ours.rate, (path.name, lib)
+            assert other.first_frame == ours.first_frame, (path.name, lib)
+            assert other.params["POINT"].get("LABELS") == ours.params["POINT"].get("LABELS") or not ours.xyz.shape[1]
+            np.testing.assert_array_equal(other.residuals < 0, ours.residuals < 0, err_msg=f"{path.name} {lib}")
+            ok = ours.residuals >= 0
+            # the c3d package scales integer storage in float32: 1.2e-4 mm at these magnitudes
+            tol = 0.0 if lib == "ezc3d" or ours.storage == "float" else 2e-4
+            assert np.abs(other.xyz[ok] - ours.xyz[ok]).max(initial=0.0) <= tol, (path.name, lib)
+            if ours.rotations is not None:
+                np.testing.assert_array_equal(other.rotations, ours.rotations)
+    assert set(refusals) == {
+        ("sgi_int.c3d", "ezc3d"), ("sgi_real.c3d", "ezc3d"),  # ezc3d: MIPS not supported
+        ("PiG_Calibration-FlatFoot-Full.c3d", "c3d"), ("PiG_Calibration-FlatFoot-Hole.c3d", "c3d"),
+        ("PiG_Calibration-FlatFoot-One.c3d", "c3d"),  # duplicate PROCESSING parameters
+        ("C3DRotationExample.c3d", "c3d"),
+    }
+    assert "MIPS" in refusals[("sgi_int.c3d", "ezc3d")] and "BODYMASS" in refusals[("PiG_Calibration-FlatFoot-Full.c3d", "c3d")]
+    # Plug-in Gait writes its PROCESSING group twice: the computed subject measurements first,
+    # the session's defaults after. We keep the first; ezc3d keeps the last.
+    pig = shared_data / "vicon-pig" / "PiG_Calibration-FlatFoot-Full.c3d"
+    assert parse_c3d(pig).params["PROCESSING"]["INTERASISDISTANCE"][0] == pytest.approx(199.902, abs=1e-3)
+    assert _isolated(pig, "ezc3d").params["PROCESSING"]["INTERASISDISTANCE"][0] == 0.0
