@@ -217,12 +217,21 @@ def lowpass(P: np.ndarray, rate: float, cutoff_hz: float, total_order: int) -> i
     sos = butter(n_pass, wn, output="sos")
     padlen = 3 * (2 * len(sos) + 1)
     done = 0
-    for m in range(P.shape[1]):
-        for s, e in find_gaps(~np.isnan(P[:, m, 0])):
-            if e - s > padlen:
-                P[s:e, m] = sosfiltfilt(sos, P[s:e, m], axis=0)
-                done += 1
+    for (s, e), ms in valid_runs(P).items():
+        if e - s > padlen:  # every marker with this run at once
+            P[s:e, ms] = sosfiltfilt(sos, P[s:e, ms], axis=0)
+            done += len(ms)
     return done
+
+
+def valid_runs(P: np.ndarray) -> dict[tuple[int, int], list[int]]:
+    """Runs of valid samples ``(start, stop)`` -> the markers that have that run (after filling,
+    most markers share one: the whole take), so filters and splines go in one call per run."""
+    runs: dict[tuple[int, int], list[int]] = {}
+    for m in range(P.shape[1]):
+        for run in find_gaps(~np.isnan(P[:, m, 0])):
+            runs.setdefault(run, []).append(m)
+    return runs
 
 
 # --- 7. resampling -----------------------------------------------------------------------------
@@ -232,17 +241,18 @@ def resample_positions(P: np.ndarray, rate_in: float, rate_out: float) -> np.nda
     n_out = int(np.floor((T - 1) * rate_out / rate_in + 1e-9)) + 1 if T else 0
     t_out = np.arange(n_out) / rate_out
     out = np.full((n_out, P.shape[1], 3), np.nan)
-    for m in range(P.shape[1]):
-        for s, e in find_gaps(~np.isnan(P[:, m, 0])):
-            t0, t1 = s / rate_in, (e - 1) / rate_in
-            sel = (t_out >= t0 - 1e-9) & (t_out <= t1 + 1e-9)
-            if not sel.any():
-                continue
-            if e - s >= 4:
-                out[sel, m] = CubicSpline(np.arange(s, e) / rate_in, P[s:e, m], axis=0)(t_out[sel])
-            else:
+    for (s, e), ms in valid_runs(P).items():
+        t0, t1 = s / rate_in, (e - 1) / rate_in
+        sel = np.flatnonzero((t_out >= t0 - 1e-9) & (t_out <= t1 + 1e-9))
+        if not sel.size:
+            continue
+        t_src = np.arange(s, e) / rate_in
+        if e - s >= 4:
+            out[sel[:, None], ms] = CubicSpline(t_src, P[s:e, ms], axis=0)(t_out[sel])
+        else:
+            for m in ms:
                 for k in range(3):
-                    out[sel, m, k] = np.interp(t_out[sel], np.arange(s, e) / rate_in, P[s:e, m, k])
+                    out[sel, m, k] = np.interp(t_out[sel], t_src, P[s:e, m, k])
     return out
 
 

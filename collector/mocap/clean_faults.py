@@ -112,25 +112,17 @@ def find_spikes(
 # --- clusters -------------------------------------------------------------------------------
 def pair_distances(P: np.ndarray) -> np.ndarray:
     """(T, M, M) distances between every pair of markers (NaN where either is missing)."""
-    return np.linalg.norm(P[:, :, None, :] - P[:, None, :, :], axis=-1)
+    d = P[:, :, None, :] - P[:, None, :, :]
+    return np.sqrt(np.einsum("tijk,tijk->tij", d, d))
 
 
 def pair_spreads(
-    P: np.ndarray,
-    max_size_m: float = 1.3,
-    max_frames: int = 1000,
-    min_frames: int = 10,
-    share: float = 0.9,
-    rows: list[int] | None = None,
+    P: np.ndarray, max_size_m: float = 1.3, max_frames: int = 250, min_frames: int = 10, share: float = 0.9
 ) -> np.ndarray:
-    """(R, M) robust spread of each pair's distance, metres (1000 where the pair cannot be
-    partners: seen together too rarely or too far apart), for markers ``rows`` (all when None)
-    against every marker. See :func:`find_clusters`."""
-    T = P.shape[0]
-    step = max(1, T // max_frames)
-    Q = P[::step]
-    R = Q if rows is None else Q[:, rows]
-    D = np.linalg.norm(R[:, :, None, :] - Q[:, None, :, :], axis=-1)
+    """(M, M) robust spread of each pair's distance, metres (1000 where the pair cannot be
+    partners: seen together too rarely or too far apart). See :func:`find_clusters`."""
+    step = -(-P.shape[0] // max_frames)  # at most max_frames frames, spread over the take
+    D = pair_distances(P[::step])
     both = ~np.isnan(D)
     n_both = both.sum(axis=0)
     # robust per-pair statistics without nan-aware sorting: missing samples sort last
@@ -142,9 +134,8 @@ def pair_spreads(
     med = np.where(n_both > 0, med, np.nan)
     ok = (n_both >= max(min_frames, 0.2 * D.shape[0])) & (np.nan_to_num(med, nan=np.inf) < max_size_m)
     S = np.where(ok, np.nan_to_num(spread, nan=1e3), 1e3)
-    if rows is None:
-        S = np.maximum(S, S.T)
-        np.fill_diagonal(S, 0.0)
+    S = np.maximum(S, S.T)
+    np.fill_diagonal(S, 0.0)
     return S
 
 
@@ -152,7 +143,7 @@ def find_clusters(
     P: np.ndarray,
     tolerance: float,
     max_size_m: float = 1.3,
-    max_frames: int = 1000,
+    max_frames: int = 250,
     min_frames: int = 10,
     share: float = 0.9,
 ) -> list[list[int]]:

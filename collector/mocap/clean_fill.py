@@ -37,6 +37,7 @@ from collector.mocap.clean_gaps import (
     non_collinear,
     pattern_predict,
     rigid_predict,
+    spline_context,
     spline_predict,
     spread_rank,
     two_marker_predict,
@@ -115,6 +116,7 @@ class _Candidate:
     predict: Callable[[np.ndarray, int, np.ndarray, Segment], np.ndarray | None]
     many: Callable[[np.ndarray, int, list[Segment]], list[np.ndarray]] | None = None
     trusted: bool = False  # good enough to use without a measured expected error
+    gap_pred: np.ndarray | None = None  # the gap's prediction, when made with the trials
 
 
 def fill_gaps(P: np.ndarray, opts: FillOptions) -> list[GapFill]:
@@ -165,17 +167,17 @@ def _plan(
     if not truth[:, m].any():
         gap.reason = "no recorded sample of this marker"
         return None
-    cands = _candidates(P, usable, doubt, m, seg, opts)
+    cands, guide = _candidates(P, usable, doubt, m, seg, opts)
     if not cands:
         gap.reason = _why_open(seg, P.shape[0], opts)
         return None
-    trials = _trial_segments(truth[:, m], usable, seg, cands)
+    trials = _trial_segments(P, truth[:, m], usable, seg, cands, guide)
     gap.trials = len(trials)
     gap.trial_frames = trials[0][1] - trials[0][0] if trials else 0
     gap.linear_error_m = _rmse(P, m, trials, [linear_predict(P, m, t) for t in trials]) if trials else None
     scored = []
     for c in cands:
-        err = _expected_error(P, m, truth[:, m], c, trials) if trials else None
+        err = _expected_error(P, m, truth[:, m], c, trials, seg) if trials else None
         gap.candidates[c.method] = err
         scored.append((err, c))
     err, best = _choose(scored)
@@ -188,8 +190,9 @@ def _plan(
 
 def _apply(P: np.ndarray, doubt: np.ndarray, gap: GapFill, choice: _Choice) -> None:
     seg = (gap.start, gap.stop)
-    valid_i = ~np.isnan(P[:, gap.marker, 0])
-    pred = choice.cand.predict(P, gap.marker, valid_i, seg)
+    pred = choice.cand.gap_pred
+    if pred is None:
+        pred = choice.cand.predict(P, gap.marker, ~np.isnan(P[:, gap.marker, 0]), seg)
     if pred is None or np.isnan(pred).any():
         gap.reason = f"{choice.cand.method} fill failed on the gap itself"
         return
@@ -226,21 +229,23 @@ def _context_frames(T: int, seg: Segment, rate: float) -> np.ndarray:
 
 def _candidates(
     P: np.ndarray, valid: np.ndarray, doubt: np.ndarray, m: int, seg: Segment, opts: FillOptions
-) -> list[_Candidate]:
+) -> tuple[list[_Candidate], int | None]:
+    """What could fill the gap, in order of preference, and the marker that moves most like
+    this one around it (None when no marker covers the gap)."""
     T = P.shape[0]
     s, e = seg
     length = e - s
     ends = [r for r in (s - 1, e) if 0 <= r < T]
     ends_ok = [r for r in ends if valid[r, m]]
     if not ends_ok:
-        return []
+        return [], None
     covers = valid[s:e].all(axis=0) & valid[ends_ok].all(axis=0)
     covers[m] = False
     pool = np.flatnonzero(covers)
     ctx = _context_frames(T, seg, opts.rate)
     spread = spread_rank(ctx, P, m, pool) if len(pool) else np.zeros(0)
     spread = np.hypot(spread, doubt[s:e, pool].max(axis=0, initial=0.0)) if len(pool) else spread
-    near = np.nanmedian(np.linalg.norm(P[ends_ok][:, pool] - P[ends_ok, m][:, None], axis=-1), axis=0) if len(pool) else spread
+    near = np.linalg.norm(P[ends_ok][:, pool] - P[ends_ok, m][:, None], axis=-1).mean(axis=0)  # valid there
     keep = np.isfinite(spread) & (near < opts.max_size_m)
     pool, spread = pool[keep], spread[keep]
     order = np.argsort(spread, kind="stable")
@@ -254,15 +259,15 @@ def _candidates(
             c = _pattern_candidate(P, m, ctx, pool, opts)
         elif method == "spline" and has_both and length <= opts.spline_max_gap:
             c = _Candidate("spline", [], _spline(opts), trusted=True)
-            if spline_predict(P, m, seg, valid[:, m], opts.spline_min_context, opts.spline_kind) is None:
+            if spline_context(valid[:, m], seg, opts.spline_min_context) is None:
                 c = None
-        elif method == "two_markers" and len(pool) >= 2:
+        elif method == "two_markers" and len(pool) >= 2 and not any(c.method == "rigid" and c.trusted for c in out):
             c = _two_marker_candidate(P, m, seg, pool, opts)
         else:
             c = None
         if c is not None:
             out.append(c)
-    return out
+    return out, (int(pool[0]) if len(pool) else None)
 
 
 def _rigid_candidate(P, m, ref, pool, spread, opts: FillOptions) -> _Candidate | None:
@@ -298,9 +303,10 @@ def _pattern_candidate(P, m, ctx, pool, opts: FillOptions) -> _Candidate | None:
             return None
     else:
         # the donor whose frame-to-frame motion matched the marker's best around the gap
-        f = ctx[np.isin(ctx + 1, ctx)]
-        v = P[f + 1] - P[f]
-        diff = np.linalg.norm(v[:, pool] - v[:, m][:, None], axis=-1)
+        f = ctx[:-1][np.diff(ctx) == 1]
+        sub = P[:, np.append(pool, m)]
+        v = sub[f + 1] - sub[f]
+        diff = np.linalg.norm(v[:, :-1] - v[:, -1:], axis=-1)
         n = (~np.isnan(diff)).sum(axis=0)
         score = np.where(n >= 5, np.nanmean(np.where(np.isnan(diff), np.nan, diff ** 2), axis=0), np.inf)
         if not np.isfinite(score).any():
@@ -319,7 +325,8 @@ def _spline(opts: FillOptions):
 def _two_marker_candidate(P, m, seg, pool, opts: FillOptions) -> _Candidate | None:
     best = pool[:3]
     pairs = [(int(a), int(b)) for k, a in enumerate(best) for b in best[k + 1 :]]
-    pair = max(pairs, key=lambda ab: np.nanmedian(np.linalg.norm(P[:, ab[0]] - P[:, ab[1]], axis=-1)))
+    ref = seg[0] - 1 if seg[0] > 0 else seg[1]
+    pair = max(pairs, key=lambda ab: float(np.linalg.norm(P[ref, ab[0]] - P[ref, ab[1]])))
     if two_marker_predict(P, m, pair, seg, opts.two_markers_max_offset) is None:
         return None
     return _Candidate(
@@ -328,39 +335,58 @@ def _two_marker_candidate(P, m, seg, pool, opts: FillOptions) -> _Candidate | No
 
 
 # --- expected errors -----------------------------------------------------------------------
-def _trial_segments(truth_i: np.ndarray, usable: np.ndarray, seg: Segment, cands: list[_Candidate]) -> list[Segment]:
-    """Up to MAX_TRIALS stretches near the gap, as long as it, where the marker was recorded and
-    every candidate's donors are usable (with a frame on each side). Where the take is too
-    short for that, shorter stretches (half, a quarter), down to MIN_TRIAL_FRAMES."""
+def _trial_segments(
+    P: np.ndarray, truth_i: np.ndarray, usable: np.ndarray, seg: Segment, cands: list[_Candidate], guide: int | None
+) -> list[Segment]:
+    """Up to MAX_TRIALS stretches as long as the gap where the marker was recorded and every
+    candidate's donors are usable (with a frame on each side), not overlapping each other.
+
+    A fill's error grows with how much the segment moves across the gap, so the stretches
+    chosen are those where ``guide`` (the marker that moves most like this one; recorded through
+    the gap) bent away from a straight line about as much as it does across the gap itself,
+    the nearest first among equals. Where the take is too short for stretches as long as the
+    gap, shorter ones (half, a quarter, ...) down to MIN_TRIAL_FRAMES."""
     s, e = seg
+    T = len(truth_i)
     need = sorted({j for c in cands for j in c.donors})
     ok = truth_i & usable[:, need].all(axis=1) if need else truth_i.copy()
     csum = np.concatenate([[0], np.cumsum(ok)])
     length = e - s
     while length >= MIN_TRIAL_FRAMES:
         win = length + 2
-        if len(ok) >= win:
-            starts = np.flatnonzero(csum[win:] - csum[:-win] == win) + 1  # ok over [c-1, c+L]
-            out = _spread_out(starts[starts + length < s][::-1], length) + _spread_out(starts[starts > e], length)
-            if out:
-                return [(c, c + length) for c in out]
+        starts = np.flatnonzero(csum[win:] - csum[:-win] == win) + 1 if T >= win else np.zeros(0, int)
+        if len(starts):
+            rank = np.abs(starts - s) / T
+            if guide is not None and interior(seg, T):
+                bend = _bend(P[:, guide], starts, length) + 1e-4
+                rank = rank + np.abs(np.log(bend / (_bend(P[:, guide], np.array([s]), length)[0] + 1e-4)))
+            taken: list[int] = []
+            for c in starts[np.argsort(rank, kind="stable")].tolist():
+                if all(abs(c - t) >= length for t in taken):
+                    taken.append(c)
+                    if len(taken) == MAX_TRIALS:
+                        break
+            return [(c, c + length) for c in taken]
         length //= 2
     return []
 
 
-def _spread_out(starts: np.ndarray, length: int) -> list[int]:
-    taken: list[int] = []
-    for c in starts.tolist():
-        if all(abs(c - t) >= length for t in taken):
-            taken.append(c)
-        if len(taken) == MAX_TRIALS // 2:
-            break
-    return taken
+def _bend(x: np.ndarray, starts: np.ndarray, length: int) -> np.ndarray:
+    """(S,) RMS distance of a trajectory x (T, 3) from the chord across each [c, c+length)."""
+    idx = starts[:, None] + np.arange(length)[None]
+    w = ((np.arange(length) + 1) / (length + 1))[None, :, None]
+    chord = x[starts - 1][:, None] * (1 - w) + x[starts + length][:, None] * w
+    return np.sqrt(np.mean(np.sum((x[idx] - chord) ** 2, axis=-1), axis=1))
 
 
-def _expected_error(P: np.ndarray, m: int, truth_i: np.ndarray, c: _Candidate, trials: list[Segment]) -> float | None:
+def _expected_error(
+    P: np.ndarray, m: int, truth_i: np.ndarray, c: _Candidate, trials: list[Segment], seg: Segment
+) -> float | None:
+    """RMSE of the candidate on the trial cuts. A batched candidate predicts the gap itself in
+    the same call (kept in ``c.gap_pred`` for the fill)."""
     if c.many is not None:
-        preds = c.many(P, m, trials)
+        preds = c.many(P, m, [*trials, seg])
+        c.gap_pred = preds.pop()
     else:
         preds = []
         for t in trials:

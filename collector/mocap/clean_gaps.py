@@ -172,11 +172,12 @@ def rigid_predict(
         post.append(np.full(e - s, b))
         blend.append((np.arange(s, e) - (s - 1)) / (e - (s - 1)) if a != b else np.zeros(e - s))
     f, r0, r1, w = (np.concatenate(x) for x in (frames, pre, post, blend))
+    n = len(f)
     B = P[f][:, donors]  # (N, K, 3)
-    out = np.zeros((len(f), 3))
-    for ref, share in ((r0, 1.0 - w), (r1, w)):
-        R, a, b = kabsch(P[ref][:, donors], B, weights)
-        out += share[:, None] * (np.einsum("lij,lj->li", R, P[ref, i] - a) + b)
+    refs = np.concatenate([r0, r1])  # both ends in one batched fit
+    R, a, b = kabsch(P[refs][:, donors], np.concatenate([B, B]), weights)
+    pred = np.einsum("lij,lj->li", R, P[refs, i] - a) + b
+    out = (1.0 - w)[:, None] * pred[:n] + w[:, None] * pred[n:]
     cuts = np.cumsum([e - s for s, e in segments])[:-1]
     return np.split(out, cuts)
 

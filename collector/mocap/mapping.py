@@ -261,6 +261,12 @@ def mapping_from_dict(data: Any, path: str | os.PathLike = "") -> Mapping:
             raise MappingError(path, f"{key} must be X, Y or Z (optionally signed), not {v!r}")
         axes[key] = v
     height = data.get("height_m")
+    centres = data.get("joint_centres")
+    if centres not in (None, "plug_in_gait") or (centres and source != "markers"):
+        raise MappingError(path, f"joint_centres must be \"plug_in_gait\" (marker sources only), not {centres!r}")
+    diameter = data.get("marker_diameter_mm", 14.0)
+    if not isinstance(diameter, (int, float)) or not 0 <= diameter < 100:
+        raise MappingError(path, f"marker_diameter_mm must be a number of millimetres, not {diameter!r}")
     rotations = data.get("rotations", "source" if source == "bvh" else "positions")
     if rotations not in ("source", "positions") or (source == "markers" and rotations != "positions"):
         raise MappingError(path, f"rotations must be \"source\" or \"positions\" (BVH only), not {rotations!r}")
@@ -560,6 +566,8 @@ def map_markers(markers: Any, mapping: Mapping, *, skeleton: Skeleton | None = N
     if not m.meta.get("cleaned"):  # straight from a reader: bring the mapping's up axis to +Y
         m = m.replace(positions=m.positions @ up_to_y(mapping.up_axis).T)
     origin = m.source or "markers"
+    if mapping.raw.get("joint_centres") == "plug_in_gait":
+        m = _with_plug_in_gait(m, mapping, origin)
     idx = _marker_lookup(m, mapping, origin)
     T = m.n_frames
     if T == 0:
@@ -588,6 +596,16 @@ def map_markers(markers: Any, mapping: Mapping, *, skeleton: Skeleton | None = N
     out = _solve(direct, frames, mapping, skeleton, pts)
     out.info["frames_interpolated"] = filled
     return out
+
+
+def _with_plug_in_gait(m: Any, mapping: Mapping, origin: str) -> Any:
+    """The markers plus Plug-in Gait's joint centres (``LHJC``, ``LKJC``, ...) as virtual markers."""
+    from collector.mocap.plug_in_gait import with_joint_centres
+
+    try:
+        return with_joint_centres(m, float(mapping.raw.get("marker_diameter_mm", 14.0)))
+    except (ValueError, KeyError) as e:
+        raise MappingError(origin, f"cannot place the Plug-in Gait joint centres: {str(e).strip(chr(39))}") from None
 
 
 # --- BVH -----------------------------------------------------------------------------------

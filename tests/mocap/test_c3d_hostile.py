@@ -180,6 +180,18 @@ def test_unknown_processor_falls_back_to_the_libraries_and_fails_in_one_line(tmp
     assert "processor byte 90" in msg and "ezc3d" in msg and "c3d:" in msg
 
 
+def test_a_file_that_hangs_ezc3d_is_read_at_once_and_ezc3d_given_up(tmp_path):
+    """POINT:DATA_START's description length byte set to 219 (found by mutation): ezc3d 1.7 spins
+    on it for minutes. The record's offset is sound, so our reader does not need the
+    description and reads the file; ezc3d in its child is stopped at its time limit."""
+    f = _mutated(tmp_path, "DATA_START", 5, 219)  # type, dims, 2 bytes of value, description length
+    m = read_c3d(f)
+    assert m.n_frames == 60 and m.meta["reader"] == "touche"
+    with pytest.raises(C3DFormatError) as e:
+        read_isolated(f, "ezc3d", timeout=2.0)
+    assert e.value.problem == "ezc3d took more than 2 s"
+
+
 def test_a_slow_library_is_given_up_within_its_time_limit(tmp_path):
     f = tmp_path / "ok.c3d"
     C3D(_points(), ["A", "B", "C"]).write(f)

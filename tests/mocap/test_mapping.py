@@ -277,3 +277,37 @@ def test_clip_to_bvh_and_back(tmp_path):
     d = Rotation.from_quat(back.joint_rot.reshape(-1, 4)) * Rotation.from_quat(out.joint_rot.reshape(-1, 4)).inv()
     assert d.magnitude().max() < 1e-4
     assert back.info["rotations"] == "source"
+
+
+@pytest.mark.parametrize("trial", ["Full", "Hole", "One"])
+def test_plug_in_gait_joint_centres_match_the_models_own_outputs(shared_data, trial):
+    """Our Plug-in Gait centres against the segment points Plug-in Gait wrote into the same file
+    (LFEP = hip, LFEO = knee, LTIO = ankle, LCLO = shoulder, LHUO = elbow, LRAO = wrist)."""
+    import dataclasses
+
+    from collector.mocap.c3d import read_c3d
+    from collector.mocap.plug_in_gait import compare_with_bones, estimate_marker_diameter, joint_centres
+
+    raw = read_c3d(shared_data / "vicon-pig" / f"PiG_Calibration-FlatFoot-{trial}.c3d")
+    assert estimate_marker_diameter(raw) == 16.0  # these trials were modelled with 16 mm markers
+    exact = compare_with_bones(raw, joint_centres(raw, marker_diameter_mm=16.0))
+    assert len(exact) == 12 and max(v["max"] for v in exact.values()) < 0.01  # mm
+    default = compare_with_bones(raw)  # Vicon's default 14 mm markers: a millimetre off
+    assert all(0.9 < v["mean"] < 1.2 for v in default.values())
+    # the mapping places our joints there: the femur as long as Plug-in Gait's
+    mapping = load_mapping("vicon_plug_in_gait")
+    mapping = dataclasses.replace(mapping, raw={**mapping.raw, "marker_diameter_mm": 16.0})
+    out = map_markers(raw, mapping)
+    femur = np.linalg.norm(out.joint_pos[:, J["left_upleg"]] - out.joint_pos[:, J["left_leg"]], axis=-1)
+    pig = np.linalg.norm(raw.model_outputs["LFEP"] - raw.model_outputs["LFEO"], axis=-1) / 1000.0
+    ok = np.isfinite(pig) & ~np.isnan(raw.positions[:, raw.index("RASI"), 0])
+    np.testing.assert_allclose(femur[ok], pig[ok], atol=1e-5)
+
+
+def test_plug_in_gait_mapping_needs_the_subjects_measurements(shared_data):
+    from collector.mocap.c3d import read_c3d
+
+    raw = read_c3d(shared_data / "vicon-pig" / "PiG_Calibration-FlatFoot-Full.c3d")
+    bare = raw.replace(meta={k: v for k, v in raw.meta.items() if k != "processing"})
+    with pytest.raises(MappingError, match="needs the subject's LLEGLENGTH"):
+        map_markers(bare, load_mapping("vicon_plug_in_gait"))
