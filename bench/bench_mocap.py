@@ -1,10 +1,12 @@
-"""Benchmark: import + cleaning of the synthetic studio against its ground truth.
+"""Benchmark: mocap import and cleaning, on the synthetic studio (known truth) and on real files.
 
     .venv/bin/python bench/bench_mocap.py                      # a fresh 3-minute studio (seed 0)
     .venv/bin/python bench/bench_mocap.py --studio DIR         # a studio from touche synth-mocap
     .venv/bin/python bench/bench_mocap.py --minutes 15 --auto-clusters
+    .venv/bin/python bench/bench_mocap.py --real               # the real trials in ../shared/data
+    .venv/bin/python bench/bench_mocap.py --real DIR --rounds 64
 
-Prints, over every take:
+The studio run prints, over every take:
 - gap filling: RMSE of each method on the samples it filled, against plain linear
   interpolation of the same samples (the baseline), at the capture rate, before filtering;
 - the share of injected spikes and label swaps the cleaning report names (and false finds);
@@ -12,6 +14,14 @@ Prints, over every take:
   the same files, in this process;
 - the mapped skeleton of ``import_manifest`` against ``ground_truth.h5``: joint and blade
   errors, and the blade-contact share at the defence clips' contact frames.
+
+The real run (``--real``) prints, for every complete real trial it finds (a marker file with
+three or more trajectories recorded in every frame; copies of one trial counted once):
+- gap filling scored by ``collector.mocap.gap_eval``: gaps of 5-40 frames cut out of the complete
+  trajectories, the share of cut frames filled and their RMSE against linear interpolation;
+- for every real C3D file: read + clean (our reader, default cleaning to 30 fps) against
+  ezc3d's bare read of the same file, best of ``--repeat`` runs each, interleaved, in this
+  process; and what reading through ezc3d in a child process (the fallback) costs.
 Measurements only; nothing is asserted.
 """
 
@@ -28,15 +38,20 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from collector.mocap.c3d import read_c3d
+from collector.mocap.c3d import MocapReadError, read_c3d
+from collector.mocap.c3d_format import C3DFormatError
+from collector.mocap.c3d_isolated import read_isolated
 from collector.mocap.clean import clean
-from collector.mocap.importer import import_manifest
+from collector.mocap.gap_eval import complete_markers, evaluate, recorded
+from collector.mocap.importer import import_manifest, read_source
+from collector.mocap.markers import Markers
 from collector.synth.score import score_take, truth_in_room
 from collector.synth.studio import write_studio
 from touche.data import Dataset
 from touche.geometry import closest_points_segments
 
-METHODS = ("spline", "rigid", "pattern", "two_markers", "partners")
+METHODS = ("rigid", "pattern", "spline", "two_markers")
+SHARED = Path(__file__).resolve().parents[2] / "shared" / "data"
 
 
 def main() -> int:
@@ -47,7 +62,12 @@ def main() -> int:
     ap.add_argument(
         "--auto-clusters", action="store_true", help="let cleaning find the clusters (default: clean.json's)"
     )
+    ap.add_argument("--real", nargs="?", const=str(SHARED), help=f"real trials in this folder (default {SHARED})")
+    ap.add_argument("--rounds", type=int, default=32, help="--real: cut-and-fill rounds per trial (default 32)")
+    ap.add_argument("--repeat", type=int, default=5, help="--real: timing runs per file, best kept (default 5)")
     args = ap.parse_args()
+    if args.real:
+        return run_real(Path(args.real), args.rounds, args.repeat)
 
     tmp = None
     if args.studio:
@@ -107,8 +127,16 @@ def main() -> int:
         if not sq[k]:
             print(f"  {k:<11} {0:>8}")
             continue
-        r, rl = np.sqrt(np.mean(sq[k])) * 1e3, np.sqrt(np.mean(sq_lin[k])) * 1e3 if sq_lin[k] else float("nan")
+        r = np.sqrt(np.mean(sq[k])) * 1e3
+        rl = np.sqrt(np.mean(sq_lin[k])) * 1e3 if sq_lin[k] else float("nan")
         print(f"  {k:<11} {len(sq[k]):>8,} {r:>9.2f} {rl:>10.2f} {rl / r:>13.1f}x")
+    all_sq = [x for k in METHODS for x in sq[k]]
+    all_lin = [x for k in METHODS for x in sq_lin[k]]
+    if all_sq:
+        print(
+            f"  all filled samples: {len(all_sq):,}, RMSE {np.sqrt(np.mean(all_sq)) * 1e3:.2f} mm against linear "
+            f"{np.sqrt(np.mean(all_lin)) * 1e3:.2f} mm"
+        )
     print(
         f"  every cleaned sample against the truth: RMSE {np.sqrt(np.mean(marker_sq)) * 1e3:.2f} mm (noise {info['fault_config']['noise_m'] * 1e3:.1f} mm per axis)"
     )
@@ -170,6 +198,95 @@ def main() -> int:
     if tmp is not None:
         tmp.cleanup()
     return 0
+
+
+# --- real files ------------------------------------------------------------------------------
+def real_marker_files(folder: Path) -> list[Path]:
+    return sorted(p for p in folder.rglob("*") if p.is_file() and p.suffix.lower() in (".c3d", ".csv"))
+
+
+def real_trials(folder: Path) -> list[tuple[Path, Markers, list[Path]]]:
+    """(file, markers, copies) of every complete real trial: three or more trajectories
+    recorded in every frame of at least 30 frames; a trial stored twice (C3D and CSV, six
+    encodings) is counted once, with its copies listed."""
+    out: list[tuple[Path, Markers, list[Path]]] = []
+    seen: dict[tuple, int] = {}
+    for path in real_marker_files(folder):
+        try:
+            m = read_source(path)
+        except (MocapReadError, ValueError) as e:
+            print(f"  not read: {e}")
+            continue
+        if not isinstance(m, Markers) or m.n_frames < 30 or complete_markers(m) < 3:
+            continue
+        key = (m.n_frames, m.rate, m.labels)
+        if key in seen:
+            out[seen[key]][2].append(path)
+            continue
+        seen[key] = len(out)
+        out.append((path, m, []))
+    return out
+
+
+def run_real(folder: Path, rounds: int, repeat: int) -> int:
+    print(f"real trials in {folder}")
+    trials = real_trials(folder)
+    print(f"\ngap filling: gaps of 5-40 frames cut out of complete trajectories, {rounds} rounds per trial")
+    print(f"  {'trial':<36} {'Hz':>5} {'frames':>6} {'complete':>8} {'cut':>6} {'covered':>8} {'RMSE mm':>8} {'linear mm':>9} {'ratio':>6}")
+    for path, m, copies in trials:
+        raw = recorded(m)
+        v = np.linalg.norm(np.diff(raw.positions, axis=0), axis=-1) * m.rate
+        static = np.nanpercentile(v, 95) < 0.1  # m/s: a standing calibration, not motion
+        s = evaluate(m, rounds=rounds)
+        note = " (static)" if static else ""
+        print(
+            f"  {path.name[:36]:<36} {m.rate:>5g} {m.n_frames:>6} {complete_markers(m):>8} {s.cut_frames:>6} {s.covered:>8.1%} "
+            f"{s.rmse_m * 1e3:>8.2f} {s.linear_m * 1e3:>9.2f} {s.ratio:>5.3f}x{note}"
+        )
+        print(f"      filled by {', '.join(f'{k} {n:,}' for k, n in s.methods.items() if n)}" + (f"; same trial: {', '.join(p.name for p in copies)}" if copies else ""))
+    real_speed(folder, repeat)
+    return 0
+
+
+def _best(fn, repeat: int) -> float:
+    best = np.inf
+    for _ in range(repeat):
+        t = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t)
+    return best
+
+
+def real_speed(folder: Path, repeat: int) -> None:
+    import ezc3d
+
+    files = [p for p in real_marker_files(folder) if p.suffix.lower() == ".c3d"]
+    print(f"\nspeed: read + clean (default cleaning, to 30 fps) against ezc3d's bare read, best of {repeat}, same process")
+    print("  (our reader runs in this process; ezc3d in a child process is only the fallback, timed apart)")
+    print(f"  {'file':<36} {'ezc3d ms':>9} {'read ms':>8} {'clean ms':>9} {'read+clean':>10} {'ratio':>6} {'ezc3d child ms':>15}")
+    tot_bare = tot_ours = 0.0
+    for path in files:
+        try:
+            ezc3d.c3d(str(path))
+            m = read_c3d(path)
+        except (RuntimeError, OSError, ValueError, MocapReadError) as e:
+            print(f"  {path.name[:36]:<36} skipped: {str(e).splitlines()[0][:90]}")
+            continue
+        bare = _best(lambda p=path: ezc3d.c3d(str(p)), repeat)
+        read = _best(lambda p=path: read_c3d(p), repeat)
+        cl = _best(lambda m=m: clean(m), repeat)
+        try:
+            child = _best(lambda p=path: read_isolated(p, "ezc3d"), 1)
+        except C3DFormatError:
+            child = float("nan")
+        tot_bare += bare
+        tot_ours += read + cl
+        print(
+            f"  {path.name[:36]:<36} {bare * 1e3:>9.1f} {read * 1e3:>8.1f} {cl * 1e3:>9.1f} {(read + cl) * 1e3:>10.1f} "
+            f"{(read + cl) / bare:>5.2f}x {child * 1e3:>15.0f}"
+        )
+    if tot_bare:
+        print(f"  all files: ezc3d {tot_bare * 1e3:.1f} ms, read + clean {tot_ours * 1e3:.1f} ms: {tot_ours / tot_bare:.2f}x the bare read")
 
 
 if __name__ == "__main__":

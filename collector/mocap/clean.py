@@ -46,7 +46,7 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from collector.mocap.clean_faults import apply_swaps, find_clusters, find_spikes, find_swaps
 from collector.mocap.clean_fill import PREFERENCE, FillOptions, fill_gaps
-from collector.mocap.clean_gaps import find_gaps
+from collector.mocap.clean_gaps import runs_per_column
 from collector.mocap.markers import UNIT_SCALE_TO_M, Markers
 from touche import ToucheError
 
@@ -228,8 +228,8 @@ def valid_runs(P: np.ndarray) -> dict[tuple[int, int], list[int]]:
     """Runs of valid samples ``(start, stop)`` -> the markers that have that run (after filling,
     most markers share one: the whole take), so filters and splines go in one call per run."""
     runs: dict[tuple[int, int], list[int]] = {}
-    for m in range(P.shape[1]):
-        for run in find_gaps(~np.isnan(P[:, m, 0])):
+    for m, marker_runs in enumerate(runs_per_column(~np.isnan(P[..., 0]))):
+        for run in marker_runs:
             runs.setdefault(run, []).append(m)
     return runs
 
@@ -315,8 +315,9 @@ def clean(markers: Markers, config: CleanConfig | dict | None = None) -> tuple[M
     rate = markers.rate
     missing_before = np.isnan(P[..., 0])
     per: dict[str, dict[str, Any]] = {}
+    gaps_before = runs_per_column(missing_before)
     for m, lab in enumerate(labels):
-        gaps = find_gaps(missing_before[:, m])
+        gaps = gaps_before[m]
         per[lab] = {
             "gaps": len(gaps),
             "longest_gap": max((e - s for s, e in gaps), default=0),
@@ -378,8 +379,9 @@ def clean(markers: Markers, config: CleanConfig | dict | None = None) -> tuple[M
         steps.append("gaps")
     missing_after = np.isnan(P[..., 0])
     res[missing_after] = -1.0
+    gaps_after = runs_per_column(missing_after)
     for m, lab in enumerate(labels):
-        left = find_gaps(missing_after[:, m])
+        left = gaps_after[m]
         per[lab]["missing_after"] = int(missing_after[:, m].sum())
         per[lab]["gaps_left"] = [[s, e] for s, e in left]
         n_sp = len(per[lab]["spikes"])

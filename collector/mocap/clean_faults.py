@@ -124,14 +124,10 @@ def pair_spreads(
     step = -(-P.shape[0] // max_frames)  # at most max_frames frames, spread over the take
     D = pair_distances(P[::step])
     both = ~np.isnan(D)
-    n_both = both.sum(axis=0)
-    # robust per-pair statistics without nan-aware sorting: missing samples sort last
-    Ds = np.sort(np.where(both, D, np.inf), axis=0)
+    med, n_both = _median0(D)
     n_b = np.maximum(n_both, 1)
-    med = np.take_along_axis(Ds, ((n_b - 1) // 2)[None], axis=0)[0]
-    dev = np.sort(np.where(both, np.abs(D - med[None]), np.inf), axis=0)
+    dev = np.sort(np.where(both, np.abs(D - np.nan_to_num(med)[None]), np.inf), axis=0)
     spread = np.take_along_axis(dev, np.floor(share * (n_b - 1)).astype(int)[None], axis=0)[0]
-    med = np.where(n_both > 0, med, np.nan)
     ok = (n_both >= max(min_frames, 0.2 * D.shape[0])) & (np.nan_to_num(med, nan=np.inf) < max_size_m)
     S = np.where(ok, np.nan_to_num(spread, nan=1e3), 1e3)
     S = np.maximum(S, S.T)
@@ -169,11 +165,18 @@ def find_clusters(
 
 # --- label swaps -----------------------------------------------------------------------------
 def _reference(P: np.ndarray, cluster: list[int], max_frames: int = 3000) -> np.ndarray:
-    step = max(1, P.shape[0] // max_frames)
-    D = pair_distances(P[::step][:, cluster])
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        return np.nanmedian(D, axis=0)
+    step = -(-P.shape[0] // max_frames)
+    return _median0(pair_distances(P[::step][:, cluster]))[0]
+
+
+def _median0(D: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Median along axis 0 ignoring NaN (NaN where nothing is left) and the count of values,
+    without numpy's slow masked-array path: missing values sort last as inf."""
+    ok = ~np.isnan(D)
+    n = ok.sum(axis=0)
+    Ds = np.sort(np.where(ok, D, np.inf), axis=0)
+    med = np.take_along_axis(Ds, ((np.maximum(n, 1) - 1) // 2)[None], axis=0)[0]
+    return np.where(n > 0, med, np.nan), n
 
 
 def _covered_by(V: np.ndarray, members: list[int]) -> bool:

@@ -31,12 +31,12 @@ import numpy as np
 
 from collector.mocap.clean_gaps import (
     Segment,
-    find_gaps,
     interior,
     linear_predict,
     non_collinear,
     pattern_predict,
     rigid_predict,
+    runs_per_column,
     spline_context,
     spline_predict,
     spread_rank,
@@ -46,6 +46,7 @@ from collector.mocap.clean_gaps import (
 PREFERENCE = ("rigid", "pattern", "spline", "two_markers")
 MAX_TRIALS = 4
 MIN_TRIAL_FRAMES = 1
+TRIAL_SAMPLES = 48  # frames of the trial cuts a rigid fit is scored on
 TRUSTED_SPREAD_M = 0.01  # rigid donors whose distance to the marker varies less than this
 SURE_ERROR_M = 0.005  # a measured expected error this small fills in the first pass
 CLOSE_ENOUGH_M = 0.003  # a fill expected this close is kept even where a line would do as well
@@ -114,7 +115,7 @@ class _Candidate:
     method: str
     donors: list[int]
     predict: Callable[[np.ndarray, int, np.ndarray, Segment], np.ndarray | None]
-    many: Callable[[np.ndarray, int, list[Segment]], list[np.ndarray]] | None = None
+    many: Callable[..., list[np.ndarray]] | None = None  # (P, i, segments, every) -> predictions
     trusted: bool = False  # good enough to use without a measured expected error
     gap_pred: np.ndarray | None = None  # the gap's prediction, when made with the trials
 
@@ -129,24 +130,42 @@ def fill_gaps(P: np.ndarray, opts: FillOptions) -> list[GapFill]:
     error (a foot marker whose two partners were hidden too is better carried by the partners
     once they are filled than by a marker on another segment).
     """
-    recorded = ~np.isnan(P[..., 0])
-    doubt = np.zeros(recorded.shape)  # metres of expected error of each sample (0: recorded)
-    plans = [GapFill(m, s, e) for m in range(P.shape[1]) for s, e in find_gaps(~recorded[:, m])]
+    tk = _Take(P, opts)
+    plans = [GapFill(m, s, e) for m, runs in enumerate(runs_per_column(~tk.recorded)) for s, e in runs]
     waiting = []
     for g in plans:
-        choice = _plan(P, recorded, recorded, doubt, g, opts)
+        choice = _plan(tk, tk.recorded, g)
         if choice is not None and (choice.cand.trusted or (choice.err is not None and choice.err <= SURE_ERROR_M)):
-            _apply(P, doubt, g, choice)
+            _apply(tk, g, choice)
         elif choice is not None:
             waiting.append((np.inf if choice.err is None else choice.err, len(waiting), g))
     usable = ~np.isnan(P[..., 0])
     for _, _, g in sorted(waiting):  # the surest first: they may lend to the others
-        choice = _plan(P, recorded, usable, doubt, g, opts)
+        choice = _plan(tk, usable, g)
         if choice is not None:
-            _apply(P, doubt, g, choice)
-            g.donors_filled = bool(choice.cand.donors) and not recorded[g.start : g.stop, choice.cand.donors].all()
+            _apply(tk, g, choice)
+            g.donors_filled = bool(choice.cand.donors) and not tk.recorded[g.start : g.stop, choice.cand.donors].all()
         usable[g.start : g.stop, g.marker] = ~np.isnan(P[g.start : g.stop, g.marker, 0])
     return plans
+
+
+class _Take:
+    """What filling one take shares: the positions (filled in place), which samples were
+    recorded, each sample's expected error (``doubt``: 0 where recorded) and, per marker, how
+    much its distance to every other marker varied over the whole take (computed once)."""
+
+    def __init__(self, P: np.ndarray, opts: FillOptions) -> None:
+        self.P, self.opts = P, opts
+        self.recorded = ~np.isnan(P[..., 0])
+        self.doubt = np.zeros(self.recorded.shape)
+        T = P.shape[0]
+        self.whole = np.arange(0, T, -(-T // 400))
+        self._spread: dict[int, np.ndarray] = {}
+
+    def take_spread(self, m: int) -> np.ndarray:
+        if m not in self._spread:
+            self._spread[m] = spread_rank(self.whole, self.P, m, np.arange(self.P.shape[1]))
+        return self._spread[m]
 
 
 @dataclass
@@ -156,18 +175,16 @@ class _Choice:
     trials: list[Segment]
 
 
-def _plan(
-    P: np.ndarray, truth: np.ndarray, usable: np.ndarray, doubt: np.ndarray, gap: GapFill, opts: FillOptions
-) -> _Choice | None:
-    """The best way to fill one gap, or None (``gap.reason`` says why). ``truth``: recorded
-    samples (trial cuts are scored on them); ``usable``: samples a donor may lend; ``doubt``:
-    the expected error of each usable sample (0 where recorded)."""
+def _plan(tk: _Take, usable: np.ndarray, gap: GapFill) -> _Choice | None:
+    """The best way to fill one gap, or None (``gap.reason`` says why). Trial cuts are scored
+    on recorded samples; ``usable``: the samples a donor may lend."""
+    P, truth, opts = tk.P, tk.recorded, tk.opts
     m, seg = gap.marker, (gap.start, gap.stop)
     gap.candidates, gap.reason = {}, ""
     if not truth[:, m].any():
         gap.reason = "no recorded sample of this marker"
         return None
-    cands, guide = _candidates(P, usable, doubt, m, seg, opts)
+    cands, guide = _candidates(tk, usable, m, seg)
     if not cands:
         gap.reason = _why_open(seg, P.shape[0], opts)
         return None
@@ -188,8 +205,8 @@ def _plan(
     return _Choice(best, err, trials)
 
 
-def _apply(P: np.ndarray, doubt: np.ndarray, gap: GapFill, choice: _Choice) -> None:
-    seg = (gap.start, gap.stop)
+def _apply(tk: _Take, gap: GapFill, choice: _Choice) -> None:
+    P, seg = tk.P, (gap.start, gap.stop)
     pred = choice.cand.gap_pred
     if pred is None:
         pred = choice.cand.predict(P, gap.marker, ~np.isnan(P[:, gap.marker, 0]), seg)
@@ -197,7 +214,7 @@ def _apply(P: np.ndarray, doubt: np.ndarray, gap: GapFill, choice: _Choice) -> N
         gap.reason = f"{choice.cand.method} fill failed on the gap itself"
         return
     P[seg[0] : seg[1], gap.marker] = pred
-    doubt[seg[0] : seg[1], gap.marker] = UNKNOWN_ERROR_M if choice.err is None else choice.err
+    tk.doubt[seg[0] : seg[1], gap.marker] = UNKNOWN_ERROR_M if choice.err is None else choice.err
     gap.method, gap.donors, gap.expected_error_m, gap.reason = choice.cand.method, choice.cand.donors, choice.err, ""
 
 
@@ -227,11 +244,10 @@ def _context_frames(T: int, seg: Segment, rate: float) -> np.ndarray:
     return np.concatenate([np.arange(max(0, s - w), s), np.arange(e, min(T, e + w))])
 
 
-def _candidates(
-    P: np.ndarray, valid: np.ndarray, doubt: np.ndarray, m: int, seg: Segment, opts: FillOptions
-) -> tuple[list[_Candidate], int | None]:
+def _candidates(tk: _Take, valid: np.ndarray, m: int, seg: Segment) -> tuple[list[_Candidate], int | None]:
     """What could fill the gap, in order of preference, and the marker that moves most like
     this one around it (None when no marker covers the gap)."""
+    P, opts = tk.P, tk.opts
     T = P.shape[0]
     s, e = seg
     length = e - s
@@ -243,8 +259,12 @@ def _candidates(
     covers[m] = False
     pool = np.flatnonzero(covers)
     ctx = _context_frames(T, seg, opts.rate)
-    spread = spread_rank(ctx, P, m, pool) if len(pool) else np.zeros(0)
-    spread = np.hypot(spread, doubt[s:e, pool].max(axis=0, initial=0.0)) if len(pool) else spread
+    spread = np.zeros(0)
+    if len(pool):
+        # how much each distance varied around the gap and over the whole take: near the gap
+        # says what holds now, the take guards against a pair that only kept still there
+        spread = np.sqrt((spread_rank(ctx, P, m, pool) ** 2 + tk.take_spread(m)[pool] ** 2) / 2)
+        spread = np.hypot(spread, tk.doubt[s:e, pool].max(axis=0, initial=0.0))
     near = np.linalg.norm(P[ends_ok][:, pool] - P[ends_ok, m][:, None], axis=-1).mean(axis=0)  # valid there
     keep = np.isfinite(spread) & (near < opts.max_size_m)
     pool, spread = pool[keep], spread[keep]
@@ -289,8 +309,8 @@ def _rigid_candidate(P, m, ref, pool, spread, opts: FillOptions) -> _Candidate |
     donors = pool[:n].tolist()
     weights = 1.0 / (spread[:n] + 5e-4) ** 2
 
-    def many(P_, i, segs):
-        return rigid_predict(P_, i, donors, weights, segs)
+    def many(P_, i, segs, every=None):
+        return rigid_predict(P_, i, donors, weights, segs, every)
 
     trusted = bool(spread[k - 1] <= TRUSTED_SPREAD_M)
     return _Candidate("rigid", donors, lambda P_, i, valid_i, seg: many(P_, i, [seg])[0], many, trusted)
@@ -304,11 +324,13 @@ def _pattern_candidate(P, m, ctx, pool, opts: FillOptions) -> _Candidate | None:
     else:
         # the donor whose frame-to-frame motion matched the marker's best around the gap
         f = ctx[:-1][np.diff(ctx) == 1]
-        sub = P[:, np.append(pool, m)]
-        v = sub[f + 1] - sub[f]
-        diff = np.linalg.norm(v[:, :-1] - v[:, -1:], axis=-1)
-        n = (~np.isnan(diff)).sum(axis=0)
-        score = np.where(n >= 5, np.nanmean(np.where(np.isnan(diff), np.nan, diff ** 2), axis=0), np.inf)
+        idx = np.append(pool, m)
+        v = P[(f + 1)[:, None], idx] - P[f[:, None], idx]
+        dv = v[:, :-1] - v[:, -1:]
+        sq = np.einsum("fck,fck->fc", dv, dv)
+        ok = ~np.isnan(sq)
+        n = ok.sum(axis=0)
+        score = np.where(n >= 5, np.where(ok, sq, 0.0).sum(axis=0) / np.maximum(n, 1), np.inf)
         if not np.isfinite(score).any():
             return None
         d = int(pool[int(np.argmin(score))])
@@ -383,16 +405,19 @@ def _expected_error(
     P: np.ndarray, m: int, truth_i: np.ndarray, c: _Candidate, trials: list[Segment], seg: Segment
 ) -> float | None:
     """RMSE of the candidate on the trial cuts. A batched candidate predicts the gap itself in
-    the same call (kept in ``c.gap_pred`` for the fill)."""
+    the same call (kept in ``c.gap_pred`` for the fill), and is scored on at most about
+    TRIAL_SAMPLES frames of the trials (every k-th: the fit of each frame is independent)."""
     if c.many is not None:
-        preds = c.many(P, m, [*trials, seg])
+        k = max(1, -(-sum(e - s for s, e in trials) // TRIAL_SAMPLES))
+        preds = c.many(P, m, [*trials, seg], [k] * len(trials) + [1])
         c.gap_pred = preds.pop()
-    else:
-        preds = []
-        for t in trials:
-            v = truth_i.copy()
-            v[t[0] : t[1]] = False  # the cut, so a spline cannot seed itself from it
-            preds.append(c.predict(P, m, v, t))
+        truth = np.concatenate([P[s:e:k, m] for s, e in trials])
+        return float(np.sqrt(np.mean(np.sum((np.concatenate(preds) - truth) ** 2, axis=-1))))
+    preds = []
+    for t in trials:
+        v = truth_i.copy()
+        v[t[0] : t[1]] = False  # the cut, so a spline cannot seed itself from it
+        preds.append(c.predict(P, m, v, t))
     keep = [(t, p) for t, p in zip(trials, preds) if p is not None]
     if not keep:
         return None

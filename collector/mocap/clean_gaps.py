@@ -26,6 +26,20 @@ def find_gaps(missing: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(starts.tolist(), stops.tolist()))
 
 
+def runs_per_column(mask: np.ndarray) -> list[list[tuple[int, int]]]:
+    """``find_gaps`` of every column of a (T, M) bool array at once: M lists of runs."""
+    T, M = mask.shape
+    pad = np.zeros((T + 2, M), dtype=np.int8)
+    pad[1:-1] = mask
+    d = np.diff(pad, axis=0)
+    markers, starts = np.nonzero(d.T == 1)  # marker by marker, in time order
+    _, stops = np.nonzero(d.T == -1)
+    out: list[list[tuple[int, int]]] = [[] for _ in range(M)]
+    for m, a, b in zip(markers.tolist(), starts.tolist(), stops.tolist()):
+        out[m].append((a, b))
+    return out
+
+
 def interior(gap: Segment, n: int) -> bool:
     """A gap with valid frames on both sides (not touching the clip's start or end)."""
     return gap[0] > 0 and gap[1] < n
@@ -144,16 +158,26 @@ def kabsch(
     a, b = np.einsum("k,lki->li", w, A), np.einsum("k,lki->li", w, B)
     H = np.einsum("k,lki,lkj->lij", w, A - a[:, None], B - b[:, None])
     U, _, Vt = np.linalg.svd(H)
-    d = np.sign(np.linalg.det(U @ Vt))
+    d = np.sign(_det3(U @ Vt))
     Vt[:, 2] *= d[:, None]  # reflections flipped to the nearest rotation
     R = np.swapaxes(U @ Vt, -1, -2)
     return R, a, b
 
 
+def _det3(M: np.ndarray) -> np.ndarray:
+    """Determinants of (L, 3, 3) matrices (np.linalg.det's LU costs more for so small ones)."""
+    return (
+        M[:, 0, 0] * (M[:, 1, 1] * M[:, 2, 2] - M[:, 1, 2] * M[:, 2, 1])
+        - M[:, 0, 1] * (M[:, 1, 0] * M[:, 2, 2] - M[:, 1, 2] * M[:, 2, 0])
+        + M[:, 0, 2] * (M[:, 1, 0] * M[:, 2, 1] - M[:, 1, 1] * M[:, 2, 0])
+    )
+
+
 def rigid_predict(
-    P: np.ndarray, i: int, donors: list[int], weights: np.ndarray, segments: list[Segment]
+    P: np.ndarray, i: int, donors: list[int], weights: np.ndarray, segments: list[Segment], every: list[int] | None = None
 ) -> list[np.ndarray]:
-    """(L, 3) per segment: marker ``i`` carried as a rigid part of ``donors`` (valid over it).
+    """(L, 3) per segment: marker ``i`` carried as a rigid part of ``donors`` (valid over it);
+    with ``every`` (one step per segment), only the frames ``start::step`` of each.
 
     The target's place among the donors is taken at the frame just before each segment and at
     the one just after (where target and donors are valid; a segment at the clip's start or end
@@ -163,33 +187,44 @@ def rigid_predict(
     All segments go through one batched rotation fit.
     """
     T = P.shape[0]
-    frames, pre, post, blend = [], [], [], []
-    for s, e in segments:
+    frames, pre, blend, ends = [], [], [], []
+    for (s, e), step in zip(segments, every or [1] * len(segments)):
         refs = [r for r in (s - 1, e) if 0 <= r < T]
-        a, b = refs[0], refs[-1]
-        frames.append(np.arange(s, e))
-        pre.append(np.full(e - s, a))
-        post.append(np.full(e - s, b))
-        blend.append((np.arange(s, e) - (s - 1)) / (e - (s - 1)) if a != b else np.zeros(e - s))
-    f, r0, r1, w = (np.concatenate(x) for x in (frames, pre, post, blend))
+        t = np.arange(s, e, step)
+        frames.append(t)
+        pre.append(np.full(len(t), refs[0]))
+        blend.append((t - (s - 1)) / (e - (s - 1)) if len(refs) == 2 else np.zeros(len(t)))
+        ends.append(refs)
+    # one fit per frame, from the donors at the segment's first reference; one more per
+    # segment for its second reference: the target's place there, seen from the first, is
+    # R^T (p - b) (exact for rigid donors, half the fits of fitting from both ends)
+    f, r0, w = (np.concatenate(x) for x in (frames, pre, blend))
+    first = np.array([r[0] for r in ends])
+    second = np.array([r[-1] for r in ends])
+    R, a, b = kabsch(P[np.concatenate([r0, first])][:, donors], P[np.concatenate([f, second])][:, donors], weights)
     n = len(f)
-    B = P[f][:, donors]  # (N, K, 3)
-    refs = np.concatenate([r0, r1])  # both ends in one batched fit
-    R, a, b = kabsch(P[refs][:, donors], np.concatenate([B, B]), weights)
-    pred = np.einsum("lij,lj->li", R, P[refs, i] - a) + b
-    out = (1.0 - w)[:, None] * pred[:n] + w[:, None] * pred[n:]
-    cuts = np.cumsum([e - s for s, e in segments])[:-1]
-    return np.split(out, cuts)
+    local0 = P[first, i] - a[n:]  # the target at the first reference, about the donors' centre
+    local1 = np.einsum("lji,lj->li", R[n:], P[second, i] - b[n:])  # at the second, in the first's axes
+    seg_of = np.repeat(np.arange(len(segments)), [len(t) for t in frames])
+    local = (1.0 - w)[:, None] * local0[seg_of] + w[:, None] * local1[seg_of]
+    out = np.einsum("lij,lj->li", R[:n], local) + b[:n]
+    out_segs, k = [], 0
+    for t in frames:
+        out_segs.append(out[k : k + len(t)])
+        k += len(t)
+    return out_segs
 
 
 def spread_rank(rank_frames: np.ndarray, P: np.ndarray, i: int, candidates: np.ndarray) -> np.ndarray:
     """(C,) how much each candidate's distance to marker ``i`` varies over ``rank_frames``
     (standard deviation, metres; inf where they are seen together in fewer than 5 frames)."""
-    d = np.linalg.norm(P[rank_frames][:, candidates] - P[rank_frames, i][:, None], axis=-1)  # (F, C)
+    diff = P[rank_frames[:, None], candidates] - P[rank_frames, i][:, None]  # (F, C, 3)
+    d = np.sqrt(np.einsum("fck,fck->fc", diff, diff))
     ok = ~np.isnan(d)
     n = ok.sum(axis=0)
-    mean = np.where(ok, d, 0.0).sum(axis=0) / np.maximum(n, 1)
-    var = np.where(ok, (d - mean) ** 2, 0.0).sum(axis=0) / np.maximum(n - 1, 1)
+    d = np.where(ok, d, 0.0)
+    mean = d.sum(axis=0) / np.maximum(n, 1)
+    var = (np.where(ok, d - mean, 0.0) ** 2).sum(axis=0) / np.maximum(n - 1, 1)
     return np.where(n >= 5, np.sqrt(var), np.inf)
 
 
