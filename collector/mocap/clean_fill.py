@@ -3,8 +3,9 @@
 For each gap of each marker the planner finds what could fill it, in this order of preference:
 
 1. ``rigid``: the marker carried by three or more *donors*, the markers valid over the gap whose
-   distance to it stayed most constant around the gap (whatever their segment), by a weighted
-   Kabsch fit blended between the two ends of the gap (``clean_gaps.rigid_predict``);
+   distance to it stayed most constant (around the gap and over the take, whatever their
+   segment) and that stayed rigid with each other, by a weighted Kabsch fit blended between the
+   two ends of the gap (``clean_gaps.rigid_predict``);
 2. ``pattern``: the marker's line across the gap plus the deviation of one correlated donor (the
    one whose velocity matched the marker's best around the gap);
 3. ``spline``: a GCV smoothing spline, only for short gaps (``spline_max_gap``);
@@ -50,7 +51,8 @@ TRIAL_SAMPLES = 48  # frames of the trial cuts a rigid fit is scored on
 TRUSTED_SPREAD_M = 0.01  # rigid donors whose distance to the marker varies less than this
 SURE_ERROR_M = 0.005  # a measured expected error this small fills in the first pass
 CLOSE_ENOUGH_M = 0.003  # a fill expected this close is kept even where a line would do as well
-UNKNOWN_ERROR_M = 0.02  # what a fill without a measured error is assumed to be off by, as a donor
+UNKNOWN_ERROR_M = 0.02
+MUTUAL_FACTOR, MUTUAL_FLOOR_M = 1.5, 0.003  # rigid donors must be rigid with each other too  # what a fill without a measured error is assumed to be off by, as a donor
 
 
 @dataclass
@@ -274,7 +276,7 @@ def _candidates(tk: _Take, valid: np.ndarray, m: int, seg: Segment) -> tuple[lis
     has_both = interior(seg, T)
     for method in sorted(opts.methods, key=PREFERENCE.index):
         if method == "rigid" and (opts.rigid_max_gap is None or length <= opts.rigid_max_gap):
-            c = _rigid_candidate(P, m, ends_ok[0], pool, spread, opts)
+            c = _rigid_candidate(tk, m, ends_ok[0], pool, spread)
         elif method == "pattern" and has_both and length <= opts.pattern_max_gap and len(pool):
             c = _pattern_candidate(P, m, ctx, pool, opts)
         elif method == "spline" and has_both and length <= opts.spline_max_gap:
@@ -290,7 +292,23 @@ def _candidates(tk: _Take, valid: np.ndarray, m: int, seg: Segment) -> tuple[lis
     return out, (int(pool[0]) if len(pool) else None)
 
 
-def _rigid_candidate(P, m, ref, pool, spread, opts: FillOptions) -> _Candidate | None:
+def _mutually_rigid(tk: _Take, pool: np.ndarray, spread: np.ndarray, want: int) -> np.ndarray:
+    """Indices into ``pool`` (ordered by rigidity with the marker) of donors that are also rigid
+    with each other over the take (their distances vary no more than MUTUAL_FACTOR times the
+    candidate's own to the marker, or MUTUAL_FLOOR_M): carried together they act as one body,
+    not as pieces of two segments pulling the fit apart."""
+    chosen = [0]
+    for k in range(1, len(pool)):
+        lim = max(MUTUAL_FACTOR * spread[k], MUTUAL_FLOOR_M)
+        if all(tk.take_spread(int(pool[k]))[int(pool[c])] <= lim for c in chosen):
+            chosen.append(k)
+        if len(chosen) == want:
+            break
+    return np.array(chosen)
+
+
+def _rigid_candidate(tk: _Take, m: int, ref: int, pool: np.ndarray, spread: np.ndarray) -> _Candidate | None:
+    P, opts = tk.P, tk.opts
     given = opts.clusters.get(m)
     if given is not None:
         inside = np.isin(pool, given)
@@ -298,6 +316,9 @@ def _rigid_candidate(P, m, ref, pool, spread, opts: FillOptions) -> _Candidate |
             pool, spread = pool[inside], spread[inside]
     if len(pool) < opts.rigid_min_markers:
         return None
+    keep = _mutually_rigid(tk, pool, spread, opts.rigid_max_donors)
+    if len(keep) >= opts.rigid_min_markers:
+        pool, spread = pool[keep], spread[keep]
     # the most rigid few, and more of nearly the same rigidity (up to rigid_max_donors)
     k = opts.rigid_min_markers
     limit = 1.5 * spread[k - 1] + 1e-4

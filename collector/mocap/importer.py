@@ -21,6 +21,8 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from collector.mocap.bvh import BvhClip, read_bvh
 from collector.mocap.c3d import MocapReadError, read_c3d, write_c3d
+from collector.mocap.clean import CleanConfig, clean, up_to_y
+from collector.mocap.clean import format_report as clean_format_report
 from collector.mocap.mapping import Mapped, Mapping, MappingError, load_mapping, map_bvh, map_markers
 from collector.mocap.markers import UNIT_SCALE_TO_M, Markers
 from collector.mocap.nexus_csv import read_nexus_csv
@@ -113,25 +115,16 @@ def crop_markers(m: Markers, start: float | None, stop: float | None) -> Markers
     )
 
 
-# --- cleaning (the other half of issue 4: collector.mocap.clean) ---------------------------
-def _clean_module():
-    try:
-        from collector.mocap import clean as clean_mod
-    except ImportError as e:
-        raise MocapImportError(f"the cleaning pipeline (collector.mocap.clean) is not available: {e}") from None
-    return clean_mod
-
-
+# --- cleaning (collector.mocap.clean) -----------------------------------------------------
 def clean_options_from(spec: str | os.PathLike | dict[str, Any], base: Path | None = None) -> dict[str, Any]:
     """Cleaning options from a config file (JSON/TOML) or a dict, without the keys the import
     sets itself (``target_rate`` follows ``--fps``, ``up_axis`` the mapping, unset ``units``)."""
-    cfg_cls = _clean_module().CleanConfig
     if isinstance(spec, dict):
-        opts = cfg_cls.from_dict(spec).to_dict()
+        opts = CleanConfig.from_dict(spec).to_dict()
         given = set(spec)
     else:
         path = Path(spec) if base is None else base / spec
-        opts = cfg_cls.from_file(path).to_dict()
+        opts = CleanConfig.from_file(path).to_dict()
         given = set(opts)
     for key in ("target_rate", "up_axis"):
         if key not in given or not isinstance(spec, dict):
@@ -141,51 +134,35 @@ def clean_options_from(spec: str | os.PathLike | dict[str, Any], base: Path | No
     return opts
 
 
-def make_clean_config(fps: float | None, up_axis: str = "Z", units: str = "", overrides: dict[str, Any] | None = None) -> Any:
+def make_clean_config(
+    fps: float | None, up_axis: str = "Z", units: str = "", overrides: dict[str, Any] | None = None
+) -> CleanConfig:
     """A ``CleanConfig`` with the target rate (None: keep the source rate) and source axes."""
-    mod = _clean_module()
-    cfg_cls = getattr(mod, "CleanConfig", None)
-    if cfg_cls is None:
-        return None
-    names = {f.name for f in dataclasses.fields(cfg_cls)}
-    kw: dict[str, Any] = {}
-    for key in ("target_rate", "target_fps", "fps", "resample_rate", "resample_fps"):
-        if key in names:
-            kw[key] = fps
-            break
-    if "resample" in names:
-        kw["resample"] = fps is not None
-    for key in ("up_axis", "source_up", "up"):
-        if key in names:
-            kw[key] = up_axis
-            break
+    kw: dict[str, Any] = {"target_rate": fps, "up_axis": up_axis}
     if units:
-        for key in ("units", "source_units"):
-            if key in names:
-                kw[key] = units
-                break
+        kw["units"] = units
+    names = {f.name for f in dataclasses.fields(CleanConfig)}
     for k, v in (overrides or {}).items():
         if k not in names:
             raise MocapImportError(f"cleaning has no option {k!r} (options: {', '.join(sorted(names))})")
         kw[k] = v
     try:
-        return cfg_cls(**kw)
-    except (TypeError, ValueError) as e:
+        return CleanConfig(**kw)
+    except (TypeError, ValueError, ToucheError) as e:
         raise MocapImportError(f"bad cleaning options: {e}") from None
 
 
-def clean_markers(markers: Markers, config: Any) -> tuple[Markers, dict[str, Any]]:
-    mod = _clean_module()
+def clean_markers(markers: Markers, config: CleanConfig) -> tuple[Markers, dict[str, Any]]:
     if markers.n_markers == 0:
         m = markers.in_metres()
         return m, {"summary": {"markers": 0, "frames": m.n_frames, "note": "no markers to clean"}, "markers": {}}
-    cleaned, report = mod.clean(markers, config)
+    cleaned, report = clean(markers, config)
     return cleaned, jsonable(report)
 
 
 def to_source_frame(cleaned: Markers, up_axis: str, units: str) -> Markers:
     """Cleaned markers (metres, Y up) back to the source's axes and units, for ``--c3d-out``."""
-    A = _clean_module().up_to_y(up_axis)  # the rotation cleaning applied
+    A = up_to_y(up_axis)  # the rotation cleaning applied
     pos = cleaned.in_metres().positions @ A  # inverse of p @ A.T
     scale = UNIT_SCALE_TO_M[units]
     outputs = dict(cleaned.model_outputs)
@@ -478,10 +455,8 @@ def format_report(report: dict[str, Any], *, max_markers: int = 12) -> str:
     report, else summary lines and one row per marker with findings; then the mapping."""
     lines = []
     if "steps" in report and "markers" in report and "summary" in report:
-        from collector.mocap.clean import format_report as clean_format
-
         try:
-            lines = ["  " + ln for ln in clean_format(report, max_markers=max_markers).splitlines()]
+            lines = ["  " + ln for ln in clean_format_report(report, max_markers=max_markers).splitlines()]
             src = str(report.get("source") or "")
             if src and lines and lines[0].startswith(f"  {src}: "):
                 lines[0] = "  cleaned: " + lines[0][len(src) + 4:]
