@@ -65,9 +65,13 @@ def main() -> int:
     ap.add_argument("--real", nargs="?", const=str(SHARED), help=f"real trials in this folder (default {SHARED})")
     ap.add_argument("--rounds", type=int, default=32, help="--real: cut-and-fill rounds per trial (default 32)")
     ap.add_argument("--repeat", type=int, default=5, help="--real: timing runs per file, best kept (default 5)")
+    ap.add_argument("--mutations", type=int, default=0, help="--real: also N byte-mutated copies of a real C3D, ours vs ezc3d")
     args = ap.parse_args()
     if args.real:
-        return run_real(Path(args.real), args.rounds, args.repeat)
+        run_real(Path(args.real), args.rounds, args.repeat)
+        if args.mutations:
+            real_mutations(Path(args.real) / "c3d-encodings" / "pc_real.c3d", args.mutations)
+        return 0
 
     tmp = None
     if args.studio:
@@ -228,7 +232,7 @@ def real_trials(folder: Path) -> list[tuple[Path, Markers, list[Path]]]:
     return out
 
 
-def run_real(folder: Path, rounds: int, repeat: int) -> int:
+def run_real(folder: Path, rounds: int, repeat: int) -> None:
     print(f"real trials in {folder}")
     trials = real_trials(folder)
     print(f"\ngap filling: gaps of 5-40 frames cut out of complete trajectories, {rounds} rounds per trial")
@@ -245,7 +249,6 @@ def run_real(folder: Path, rounds: int, repeat: int) -> int:
         )
         print(f"      filled by {', '.join(f'{k} {n:,}' for k, n in s.methods.items() if n)}" + (f"; same trial: {', '.join(p.name for p in copies)}" if copies else ""))
     real_speed(folder, repeat)
-    return 0
 
 
 def _best(fn, repeat: int) -> float:
@@ -287,6 +290,43 @@ def real_speed(folder: Path, repeat: int) -> None:
         )
     if tot_bare:
         print(f"  all files: ezc3d {tot_bare * 1e3:.1f} ms, read + clean {tot_ours * 1e3:.1f} ms: {tot_ours / tot_bare:.2f}x the bare read")
+
+
+def real_mutations(base: Path, n: int, seed: int = 2) -> None:
+    """``n`` copies of ``base`` with one or two bytes of the header or parameter section
+    overwritten (seeded): our reader in this process, ezc3d in a child (10 s each)."""
+    import subprocess
+
+    raw = base.read_bytes()
+    end = (raw[0] - 1) * 512 + raw[(raw[0] - 1) * 512 + 2] * 512
+    rng = np.random.default_rng(seed)
+    ours = {"read": 0, "one-line error": 0, "traceback": 0}
+    ez = {"read": 0, "error": 0, "crash": 0, "hang": 0}
+    slowest = 0.0
+    with tempfile.TemporaryDirectory(prefix="bench_mocap_mut_") as d:
+        f = Path(d) / "m.c3d"
+        for _ in range(n):
+            b = bytearray(raw)
+            for at in rng.integers(0, end, size=rng.integers(1, 3)):
+                b[at] = rng.integers(0, 256)
+            f.write_bytes(bytes(b))
+            t = time.perf_counter()
+            try:
+                read_c3d(f, reader="touche")
+                ours["read"] += 1
+            except MocapReadError as e:
+                ours["one-line error" if "\n" not in str(e) else "traceback"] += 1
+            except Exception:  # anything else escaping is a bug: counted, never hidden
+                ours["traceback"] += 1
+            slowest = max(slowest, time.perf_counter() - t)
+            try:
+                r = subprocess.run([sys.executable, "-c", f"import ezc3d; ezc3d.c3d({str(f)!r})"], capture_output=True, timeout=10, check=False)
+                ez["crash" if r.returncode < 0 else "read" if r.returncode == 0 else "error"] += 1
+            except subprocess.TimeoutExpired:
+                ez["hang"] += 1
+    print(f"\n{n} byte-mutated copies of {base.name} (header and parameter section):")
+    print(f"  ours:  {ours}, slowest {slowest * 1e3:.1f} ms")
+    print(f"  ezc3d: {ez} (hang: more than 10 s)")
 
 
 if __name__ == "__main__":

@@ -140,10 +140,12 @@ def fill_gaps(P: np.ndarray, opts: FillOptions) -> list[GapFill]:
         if choice is not None and (choice.cand.trusted or (choice.err is not None and choice.err <= SURE_ERROR_M)):
             _apply(tk, g, choice)
         elif choice is not None:
-            waiting.append((np.inf if choice.err is None else choice.err, len(waiting), g))
+            waiting.append((np.inf if choice.err is None else choice.err, len(waiting), g, choice))
     usable = ~np.isnan(P[..., 0])
-    for _, _, g in sorted(waiting):  # the surest first: they may lend to the others
-        choice = _plan(tk, usable, g)
+    for _, _, g, first in sorted(waiting, key=lambda w: w[:2]):  # the surest first: they may lend to the others
+        lo, hi = max(g.start - 1, 0), g.stop + 1
+        # nothing around the gap was filled since: the first pass's plan stands
+        choice = _plan(tk, usable, g) if (usable[lo:hi] & ~tk.recorded[lo:hi]).any() else first
         if choice is not None:
             _apply(tk, g, choice)
             g.donors_filled = bool(choice.cand.donors) and not tk.recorded[g.start : g.stop, choice.cand.donors].all()
