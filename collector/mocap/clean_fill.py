@@ -52,6 +52,7 @@ TRUSTED_SPREAD_M = 0.01  # rigid donors whose distance to the marker varies less
 SURE_ERROR_M = 0.005  # a measured expected error this small fills in the first pass
 CLOSE_ENOUGH_M = 0.003  # a fill expected this close is kept even where a line would do as well
 UNKNOWN_ERROR_M = 0.02
+PATTERN_MARGIN = 0.7  # a pattern fill must expect under 0.7 x the best other error
 MUTUAL_FACTOR, MUTUAL_FLOOR_M = 1.5, 0.003  # rigid donors must be rigid with each other too  # what a fill without a measured error is assumed to be off by, as a donor
 
 
@@ -125,20 +126,24 @@ class _Candidate:
 def fill_gaps(P: np.ndarray, opts: FillOptions) -> list[GapFill]:
     """Fill the gaps of P (T, M, 3) in place; one :class:`GapFill` per gap, in marker order.
 
-    First pass: donors are recorded samples only, and a gap is filled now only when its fill is
-    trustworthy (rigid donors that stayed rigid with it, a short spline, or a measured expected
-    error under SURE_ERROR_M); the others wait. Second pass: the waiting gaps, with samples
-    filled in the first pass allowed as donors, counted as less rigid by their own expected
-    error (a foot marker whose two partners were hidden too is better carried by the partners
-    once they are filled than by a marker on another segment).
+    First pass, shortest gaps first: a gap is filled now only when its fill is trustworthy
+    (rigid donors that stayed rigid with it, a short spline, or a measured expected error under
+    SURE_ERROR_M); the others wait. What is filled lends to the longer gaps after it, counted as
+    less rigid by its own expected error (a forearm marker hidden for a second is best carried
+    by its segment's other markers, one of which flickered for two frames). Second pass: the
+    waiting gaps, surest first, with every filled sample allowed as a donor (a foot marker whose
+    two partners were hidden too is better carried by the partners once they are filled than
+    by a marker on another segment).
     """
     tk = _Take(P, opts)
     plans = [GapFill(m, s, e) for m, runs in enumerate(runs_per_column(~tk.recorded)) for s, e in runs]
+    usable = tk.recorded.copy()
     waiting = []
-    for g in plans:
-        choice = _plan(tk, tk.recorded, g)
+    for g in sorted(plans, key=lambda g: g.stop - g.start):  # short gaps first: they lend to long ones
+        choice = _plan(tk, usable, g)
         if choice is not None and (choice.cand.trusted or (choice.err is not None and choice.err <= SURE_ERROR_M)):
             _apply(tk, g, choice)
+            usable[g.start : g.stop, g.marker] = g.method is not None
         elif choice is not None:
             waiting.append((np.inf if choice.err is None else choice.err, len(waiting), g, choice))
     usable = ~np.isnan(P[..., 0])
@@ -223,10 +228,14 @@ def _apply(tk: _Take, gap: GapFill, choice: _Choice) -> None:
 
 
 def _choose(scored: list[tuple[float | None, _Candidate]]) -> tuple[float | None, _Candidate]:
-    """The candidate with the lowest expected error; without estimates, the first preferred."""
-    known = [(err, i, c) for i, (err, c) in enumerate(scored) if err is not None]
+    """The candidate with the lowest expected error, a pattern fill only when clearly below the
+    rigid one's (PATTERN_MARGIN: it models translation only, so its error grows faster than
+    the trial cuts show when the segment turns more in the gap); without estimates, the first
+    preferred."""
+    known = [(err * (1.0 / PATTERN_MARGIN if c.method == "pattern" else 1.0), i, err, c)
+             for i, (err, c) in enumerate(scored) if err is not None]
     if known:
-        err, _, c = min(known, key=lambda x: (x[0], x[1]))
+        _, _, err, c = min(known, key=lambda x: (x[0], x[1]))
         return err, c
     return None, scored[0][1]
 

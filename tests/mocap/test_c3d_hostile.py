@@ -189,7 +189,8 @@ def test_a_file_that_hangs_ezc3d_is_read_at_once_and_ezc3d_given_up(tmp_path):
     assert m.n_frames == 60 and m.meta["reader"] == "touche"
     with pytest.raises(C3DFormatError) as e:
         read_isolated(f, "ezc3d", timeout=2.0)
-    assert e.value.problem == "ezc3d took more than 2 s"
+    # stopped by its time limit, or sooner by its memory cap, whichever comes first on this machine
+    assert e.value.problem in ("ezc3d took more than 2 s", "ezc3d: RuntimeError: std::bad_alloc")
 
 
 def test_a_slow_library_is_given_up_within_its_time_limit(tmp_path):
