@@ -72,7 +72,10 @@ def main() -> int:
         if args.mutations:
             real_mutations(Path(args.real) / "c3d-encodings" / "pc_real.c3d", args.mutations)
         return 0
+    return run_studio(args)
 
+
+def run_studio(args: argparse.Namespace) -> int:
     tmp = None
     if args.studio:
         studio = Path(args.studio)
@@ -123,6 +126,26 @@ def main() -> int:
             totals[k] += s[k]
         marker_sq.append(s["marker_rmse_m"] ** 2)
 
+    print_fill_table(sq, sq_lin)
+    print(
+        f"  every cleaned sample against the truth: RMSE {np.sqrt(np.mean(marker_sq)) * 1e3:.2f} mm (noise {info['fault_config']['noise_m'] * 1e3:.1f} mm per axis)"
+    )
+    si, sf = totals["spikes_injected"], totals["spikes_found"]
+    wi, wf = totals["swaps_injected"], totals["swaps_found"]
+    print(f"\nspikes: {sf}/{si} injected samples found ({sf / max(si, 1):.0%}), {totals['spikes_false']} false finds")
+    print(
+        f"swaps:  {wf}/{wi} injected swaps found ({wf / max(wi, 1):.0%}), {totals['swaps_reported'] - wf} reported that were not injected"
+    )
+    print(
+        f"\ntime over {len(clips)} files: ezc3d bare read {t_bare:.2f} s; read + clean {t_import:.2f} s ({t_import / t_bare:.1f}x the bare read)"
+    )
+    studio_mapping(studio, clips, clean_opts)
+    if tmp is not None:
+        tmp.cleanup()
+    return 0
+
+
+def print_fill_table(sq: dict[str, list[float]], sq_lin: dict[str, list[float]]) -> None:
     print(
         "\ngap filling at the capture rate (RMSE over the filled samples, against linear interpolation of the same samples)"
     )
@@ -141,19 +164,10 @@ def main() -> int:
             f"  all filled samples: {len(all_sq):,}, RMSE {np.sqrt(np.mean(all_sq)) * 1e3:.2f} mm against linear "
             f"{np.sqrt(np.mean(all_lin)) * 1e3:.2f} mm"
         )
-    print(
-        f"  every cleaned sample against the truth: RMSE {np.sqrt(np.mean(marker_sq)) * 1e3:.2f} mm (noise {info['fault_config']['noise_m'] * 1e3:.1f} mm per axis)"
-    )
-    si, sf = totals["spikes_injected"], totals["spikes_found"]
-    wi, wf = totals["swaps_injected"], totals["swaps_found"]
-    print(f"\nspikes: {sf}/{si} injected samples found ({sf / max(si, 1):.0%}), {totals['spikes_false']} false finds")
-    print(
-        f"swaps:  {wf}/{wi} injected swaps found ({wf / max(wi, 1):.0%}), {totals['swaps_reported'] - wf} reported that were not injected"
-    )
-    print(
-        f"\ntime over {len(clips)} files: ezc3d bare read {t_bare:.2f} s; read + clean {t_import:.2f} s ({t_import / t_bare:.1f}x the bare read)"
-    )
 
+
+def studio_mapping(studio: Path, clips: list, clean_opts: dict) -> None:
+    """The mapped skeleton of ``import_manifest`` against ``ground_truth.h5``."""
     with tempfile.TemporaryDirectory(prefix="bench_mocap_import_") as d:
         t = time.perf_counter()
         results = import_manifest(studio / "manifest.json", Path(d) / "mocap.h5", clean_options=clean_opts)
@@ -199,9 +213,6 @@ def main() -> int:
             )
         for r in failed:
             print(f"  failed: {r.error}")
-    if tmp is not None:
-        tmp.cleanup()
-    return 0
 
 
 # --- real files ------------------------------------------------------------------------------

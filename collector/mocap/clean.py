@@ -294,100 +294,23 @@ def clean(markers: Markers, config: CleanConfig | dict | None = None) -> tuple[M
     cfg = config if isinstance(config, CleanConfig) else CleanConfig.from_dict(config or {})
     steps: list[str] = []
     report: dict[str, Any] = {"source": markers.source, "config": cfg.to_dict()}
-
-    # 1. units and axes
-    units = cfg.units or markers.units
-    P = np.array(markers.positions, dtype=np.float64) * UNIT_SCALE_TO_M[units]
-    R_up = up_to_y(cfg.up_axis)
-    P = P @ R_up.T
-    res = np.array(markers.residuals, dtype=np.float64)
-    P[res < 0] = np.nan  # a negative residual is a gap, whatever XYZ says
-    report["units"] = {"from": units, "to": "m", "up_axis": cfg.up_axis, "to_y_up": R_up.round(6).tolist()}
-    steps.append("units")
-
+    P, res = _to_metres_y_up(markers, cfg, report, steps)
     # 2. labels
     labels, keep, renamed, dropped = normalise_labels(markers.labels, cfg)
     P, res = P[:, keep], res[:, keep]
     subjects = tuple(markers.subjects[i] for i in keep)
     report["labels"] = {"renamed": renamed, "dropped": dropped}
     steps.append("labels")
-    T, M = P.shape[:2]
-    rate = markers.rate
-    missing_before = np.isnan(P[..., 0])
-    per: dict[str, dict[str, Any]] = {}
-    gaps_before = runs_per_column(missing_before)
-    for m, lab in enumerate(labels):
-        gaps = gaps_before[m]
-        per[lab] = {
-            "gaps": len(gaps),
-            "longest_gap": max((e - s for s, e in gaps), default=0),
-            "missing": int(missing_before[:, m].sum()),
-            "spikes": [],
-            "swaps": [],
-            "filled": {k: 0 for k in FILL_METHODS},
-            "fills": [],
-            "gap_fills": [],
-        }
-
-    # clusters (for swaps, rigid fill and pattern donors)
-    if cfg.clusters is not None:
-        clusters = []
-        for group in cfg.clusters:
-            idx = [_resolve(labels, name) for name in group]
-            clusters.append([i for i in idx if i is not None])
-        clusters = [c for c in clusters if len(c) >= 2]
-        report["clusters_from"] = "config"
-    else:
-        clusters = find_clusters(P, cfg.cluster_tolerance, cfg.cluster_max_size_m) if M >= 3 else []
-        report["clusters_from"] = "rigid distances"
-    report["clusters"] = [[labels[i] for i in c] for c in clusters]
-    cluster_of = {i: c for c in clusters for i in c}
-
-    # 3. swaps
-    swaps: list[dict] = []
-    if cfg.swaps and clusters:
-        swaps = find_swaps(P, clusters, cfg.rigid_tolerance)
-        apply_swaps(P, res, swaps)
-        for s in swaps:
-            a, b = labels[s["a"]], labels[s["b"]]
-            per[a]["swaps"].append([s["start"], s["stop"], b])
-            per[b]["swaps"].append([s["start"], s["stop"], a])
-        steps.append("swaps")
-    report["swaps"] = [
-        {"a": labels[s["a"]], "b": labels[s["b"]], "start": s["start"], "stop": s["stop"]} for s in swaps
-    ]
-
-    # 4. spikes
-    spike_mask = np.zeros((T, M), dtype=bool)
-    if cfg.spikes:
-        for m, frames in find_spikes(P, rate, cfg.max_speed, cfg.max_accel).items():
-            spike_mask[frames, m] = True
-            per[labels[m]]["spikes"] = frames
-        P[spike_mask] = np.nan
-        res[spike_mask] = -1.0
-        steps.append("spikes")
-
-    # 5. gaps
+    T, rate = P.shape[0], markers.rate
+    per = _marker_entries(labels, np.isnan(P[..., 0]))
+    clusters = _clusters(P, labels, cfg, report)
+    swaps = _swaps(P, res, labels, clusters, per, cfg, steps)
+    report["swaps"] = [{"a": labels[s["a"]], "b": labels[s["b"]], "start": s["start"], "stop": s["stop"]} for s in swaps]
+    spike_mask = _spikes(P, res, rate, labels, per, cfg, steps)
     if cfg.fill:
-        for g in fill_gaps(P, _fill_options(cfg, labels, rate, cluster_of)):
-            entry = per[labels[g.marker]]
-            entry["gap_fills"].append(g.to_report(labels))
-            if g.method is not None:
-                entry["filled"][g.method] += g.stop - g.start
-                entry["fills"].append([g.start, g.stop, g.method])
-                res[g.start : g.stop, g.marker] = 0.0  # C3D: residual 0 = interpolated
+        _gaps(P, res, labels, rate, {i: c for c in clusters for i in c}, per, cfg)
         steps.append("gaps")
-    missing_after = np.isnan(P[..., 0])
-    res[missing_after] = -1.0
-    gaps_after = runs_per_column(missing_after)
-    for m, lab in enumerate(labels):
-        left = gaps_after[m]
-        per[lab]["missing_after"] = int(missing_after[:, m].sum())
-        per[lab]["gaps_left"] = [[s, e] for s, e in left]
-        n_sp = len(per[lab]["spikes"])
-        per[lab]["spikes_fixed"] = int((spike_mask[:, m] & ~missing_after[:, m]).sum()) if n_sp else 0
-
-    # 6. filter
+    _after_filling(P, res, labels, spike_mask, per)
     if cfg.lowpass_hz:
         runs = lowpass(P, rate, cfg.lowpass_hz, cfg.filter_order)
         report["filter"] = {
@@ -399,26 +322,7 @@ def clean(markers: Markers, config: CleanConfig | dict | None = None) -> tuple[M
             "applied": runs > 0,
         }
         steps.append("filter")
-
-    # 7. resample
-    rate_out = rate
-    model_outputs = dict(markers.model_outputs)
-    if cfg.target_rate and abs(cfg.target_rate - rate) > 1e-9:
-        rate_out = float(cfg.target_rate)
-        P_out = resample_positions(P, rate, rate_out)
-        t_in = np.arange(T) / rate
-        t_out = np.arange(P_out.shape[0]) / rate_out
-        res_out = np.where(np.isnan(P_out[..., 0]), -1.0, 0.0)
-        for m in range(M):
-            # nearest source residual where the sample exists
-            near = np.clip(np.rint(t_out * rate).astype(int), 0, T - 1)
-            res_out[:, m] = np.where(np.isnan(P_out[:, m, 0]), -1.0, np.maximum(res[near, m], 0.0))
-        model_outputs = {
-            k: np.column_stack([np.interp(t_out, t_in, v[:, c]) for c in range(v.shape[1])]) if len(v) == T else v
-            for k, v in model_outputs.items()
-        }
-        P, res = P_out, res_out
-        steps.append("resample")
+    P, res, model_outputs, rate_out = _resample(P, res, markers, cfg, steps)
     report["resample"] = {
         "rate_in": rate,
         "rate_out": rate_out,
@@ -426,7 +330,6 @@ def clean(markers: Markers, config: CleanConfig | dict | None = None) -> tuple[M
         "frames_out": int(P.shape[0]),
         "upsampled": rate_out > rate,
     }
-
     report["steps"] = steps
     report["markers"] = per
     report["summary"] = _summary(per, labels, T, rate, rate_out, P.shape[0], swaps, dropped)
@@ -441,6 +344,118 @@ def clean(markers: Markers, config: CleanConfig | dict | None = None) -> tuple[M
         meta={**markers.meta, "cleaned": True, "up_axis_in": cfg.up_axis},
     )
     return cleaned, report
+
+
+def _to_metres_y_up(markers: Markers, cfg: CleanConfig, report: dict, steps: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    """1. units and axes: positions in metres, Y up; a negative residual is a gap."""
+    units = cfg.units or markers.units
+    R_up = up_to_y(cfg.up_axis)
+    P = (np.array(markers.positions, dtype=np.float64) * UNIT_SCALE_TO_M[units]) @ R_up.T
+    res = np.array(markers.residuals, dtype=np.float64)
+    P[res < 0] = np.nan  # a negative residual is a gap, whatever XYZ says
+    report["units"] = {"from": units, "to": "m", "up_axis": cfg.up_axis, "to_y_up": R_up.round(6).tolist()}
+    steps.append("units")
+    return P, res
+
+
+def _marker_entries(labels: list[str], missing: np.ndarray) -> dict[str, dict[str, Any]]:
+    per: dict[str, dict[str, Any]] = {}
+    for m, (lab, gaps) in enumerate(zip(labels, runs_per_column(missing))):
+        per[lab] = {
+            "gaps": len(gaps),
+            "longest_gap": max((e - s for s, e in gaps), default=0),
+            "missing": int(missing[:, m].sum()),
+            "spikes": [],
+            "swaps": [],
+            "filled": {k: 0 for k in FILL_METHODS},
+            "fills": [],
+            "gap_fills": [],
+        }
+    return per
+
+
+def _clusters(P: np.ndarray, labels: list[str], cfg: CleanConfig, report: dict) -> list[list[int]]:
+    """Rigid clusters (for swaps, and given ones for rigid donors): from the config or found."""
+    if cfg.clusters is not None:
+        clusters = []
+        for group in cfg.clusters:
+            idx = [_resolve(labels, name) for name in group]
+            clusters.append([i for i in idx if i is not None])
+        clusters = [c for c in clusters if len(c) >= 2]
+        report["clusters_from"] = "config"
+    else:
+        clusters = find_clusters(P, cfg.cluster_tolerance, cfg.cluster_max_size_m) if P.shape[1] >= 3 else []
+        report["clusters_from"] = "rigid distances"
+    report["clusters"] = [[labels[i] for i in c] for c in clusters]
+    return clusters
+
+
+def _swaps(P, res, labels, clusters, per, cfg: CleanConfig, steps: list[str]) -> list[dict]:
+    """3. label swaps found and swapped back (in place)."""
+    if not (cfg.swaps and clusters):
+        return []
+    swaps = find_swaps(P, clusters, cfg.rigid_tolerance)
+    apply_swaps(P, res, swaps)
+    for s in swaps:
+        a, b = labels[s["a"]], labels[s["b"]]
+        per[a]["swaps"].append([s["start"], s["stop"], b])
+        per[b]["swaps"].append([s["start"], s["stop"], a])
+    steps.append("swaps")
+    return swaps
+
+
+def _spikes(P, res, rate, labels, per, cfg: CleanConfig, steps: list[str]) -> np.ndarray:
+    """4. spikes removed (they become gaps); returns the (T, M) mask of removed samples."""
+    spike_mask = np.zeros(P.shape[:2], dtype=bool)
+    if cfg.spikes:
+        for m, frames in find_spikes(P, rate, cfg.max_speed, cfg.max_accel).items():
+            spike_mask[frames, m] = True
+            per[labels[m]]["spikes"] = frames
+        P[spike_mask] = np.nan
+        res[spike_mask] = -1.0
+        steps.append("spikes")
+    return spike_mask
+
+
+def _gaps(P, res, labels, rate, cluster_of, per, cfg: CleanConfig) -> None:
+    """5. every gap filled or reported (``clean_fill``)."""
+    for g in fill_gaps(P, _fill_options(cfg, labels, rate, cluster_of)):
+        entry = per[labels[g.marker]]
+        entry["gap_fills"].append(g.to_report(labels))
+        if g.method is not None:
+            entry["filled"][g.method] += g.stop - g.start
+            entry["fills"].append([g.start, g.stop, g.method])
+            res[g.start : g.stop, g.marker] = 0.0  # C3D: residual 0 = interpolated
+
+
+def _after_filling(P, res, labels, spike_mask, per) -> None:
+    missing = np.isnan(P[..., 0])
+    res[missing] = -1.0
+    for m, (lab, left) in enumerate(zip(labels, runs_per_column(missing))):
+        per[lab]["missing_after"] = int(missing[:, m].sum())
+        per[lab]["gaps_left"] = [[s, e] for s, e in left]
+        per[lab]["spikes_fixed"] = int((spike_mask[:, m] & ~missing[:, m]).sum()) if per[lab]["spikes"] else 0
+
+
+def _resample(P, res, markers: Markers, cfg: CleanConfig, steps: list[str]):
+    """7. to the target rate: positions by splines, residuals from the nearest source sample,
+    model outputs linearly. Returns (P, residuals, model outputs, rate)."""
+    rate, T = markers.rate, P.shape[0]
+    model_outputs = dict(markers.model_outputs)
+    if not (cfg.target_rate and abs(cfg.target_rate - rate) > 1e-9):
+        return P, res, model_outputs, rate
+    rate_out = float(cfg.target_rate)
+    P_out = resample_positions(P, rate, rate_out)
+    t_in = np.arange(T) / rate
+    t_out = np.arange(P_out.shape[0]) / rate_out
+    near = np.clip(np.rint(t_out * rate).astype(int), 0, T - 1)
+    res_out = np.where(np.isnan(P_out[..., 0]), -1.0, np.maximum(res[near], 0.0))
+    model_outputs = {
+        k: np.column_stack([np.interp(t_out, t_in, v[:, c]) for c in range(v.shape[1])]) if len(v) == T else v
+        for k, v in model_outputs.items()
+    }
+    steps.append("resample")
+    return P_out, res_out, model_outputs, rate_out
 
 
 def _fill_options(cfg: CleanConfig, labels: list[str], rate: float, cluster_of: dict[int, list[int]]) -> FillOptions:
