@@ -44,12 +44,13 @@ from scipy.interpolate import CubicSpline
 from scipy.signal import butter, sosfiltfilt
 from scipy.spatial.transform import Rotation, Slerp
 
-from collector.mocap.clean_faults import apply_swaps, find_clusters, find_spikes, find_swaps, pair_spreads
-from collector.mocap.clean_gaps import choose_donor, fill_pattern, fill_rigid, fill_spline, fill_two_donors, find_gaps
+from collector.mocap.clean_faults import apply_swaps, find_clusters, find_spikes, find_swaps
+from collector.mocap.clean_fill import PREFERENCE, FillOptions, fill_gaps
+from collector.mocap.clean_gaps import runs_per_column
 from collector.mocap.markers import UNIT_SCALE_TO_M, Markers
 from touche import ToucheError
 
-FILL_METHODS = ("spline", "rigid", "pattern", "two_markers")
+FILL_METHODS = PREFERENCE  # rigid, pattern, spline, two_markers
 
 
 class CleaningError(ToucheError):
@@ -84,7 +85,8 @@ class CleanConfig:
     spline_min_context: int = 5  # Nexus: at least 5 valid frames on each side
     spline_kind: str = "gcv"  # "gcv": cubic smoothing spline, GCV-chosen (Woltring's idea); "quintic": interpolating
     rigid_min_markers: int = 3
-    rigid_partners: bool = True  # last resort: Kabsch from any markers rigid with it in this take
+    rigid_max_donors: int = 6
+    rigid_partners: bool = True  # given clusters: donors from any marker when the cluster has too few
     rigid_max_gap: int | None = None
     pattern_max_gap: int = 50  # translation-only: good for short gaps, poor once the segment turns
     donors: dict[str, str] = field(default_factory=dict)  # marker -> donor for pattern fill
@@ -215,12 +217,21 @@ def lowpass(P: np.ndarray, rate: float, cutoff_hz: float, total_order: int) -> i
     sos = butter(n_pass, wn, output="sos")
     padlen = 3 * (2 * len(sos) + 1)
     done = 0
-    for m in range(P.shape[1]):
-        for s, e in find_gaps(~np.isnan(P[:, m, 0])):
-            if e - s > padlen:
-                P[s:e, m] = sosfiltfilt(sos, P[s:e, m], axis=0)
-                done += 1
+    for (s, e), ms in valid_runs(P).items():
+        if e - s > padlen:  # every marker with this run at once
+            P[s:e, ms] = sosfiltfilt(sos, P[s:e, ms], axis=0)
+            done += len(ms)
     return done
+
+
+def valid_runs(P: np.ndarray) -> dict[tuple[int, int], list[int]]:
+    """Runs of valid samples ``(start, stop)`` -> the markers that have that run (after filling,
+    most markers share one: the whole take), so filters and splines go in one call per run."""
+    runs: dict[tuple[int, int], list[int]] = {}
+    for m, marker_runs in enumerate(runs_per_column(~np.isnan(P[..., 0]))):
+        for run in marker_runs:
+            runs.setdefault(run, []).append(m)
+    return runs
 
 
 # --- 7. resampling -----------------------------------------------------------------------------
@@ -230,17 +241,18 @@ def resample_positions(P: np.ndarray, rate_in: float, rate_out: float) -> np.nda
     n_out = int(np.floor((T - 1) * rate_out / rate_in + 1e-9)) + 1 if T else 0
     t_out = np.arange(n_out) / rate_out
     out = np.full((n_out, P.shape[1], 3), np.nan)
-    for m in range(P.shape[1]):
-        for s, e in find_gaps(~np.isnan(P[:, m, 0])):
-            t0, t1 = s / rate_in, (e - 1) / rate_in
-            sel = (t_out >= t0 - 1e-9) & (t_out <= t1 + 1e-9)
-            if not sel.any():
-                continue
-            if e - s >= 4:
-                out[sel, m] = CubicSpline(np.arange(s, e) / rate_in, P[s:e, m], axis=0)(t_out[sel])
-            else:
+    for (s, e), ms in valid_runs(P).items():
+        t0, t1 = s / rate_in, (e - 1) / rate_in
+        sel = np.flatnonzero((t_out >= t0 - 1e-9) & (t_out <= t1 + 1e-9))
+        if not sel.size:
+            continue
+        t_src = np.arange(s, e) / rate_in
+        if e - s >= 4:
+            out[sel[:, None], ms] = CubicSpline(t_src, P[s:e, ms], axis=0)(t_out[sel])
+        else:
+            for m in ms:
                 for k in range(3):
-                    out[sel, m, k] = np.interp(t_out[sel], np.arange(s, e) / rate_in, P[s:e, m, k])
+                    out[sel, m, k] = np.interp(t_out[sel], t_src, P[s:e, m, k])
     return out
 
 
@@ -282,116 +294,23 @@ def clean(markers: Markers, config: CleanConfig | dict | None = None) -> tuple[M
     cfg = config if isinstance(config, CleanConfig) else CleanConfig.from_dict(config or {})
     steps: list[str] = []
     report: dict[str, Any] = {"source": markers.source, "config": cfg.to_dict()}
-
-    # 1. units and axes
-    units = cfg.units or markers.units
-    P = np.array(markers.positions, dtype=np.float64) * UNIT_SCALE_TO_M[units]
-    R_up = up_to_y(cfg.up_axis)
-    P = P @ R_up.T
-    res = np.array(markers.residuals, dtype=np.float64)
-    P[res < 0] = np.nan  # a negative residual is a gap, whatever XYZ says
-    report["units"] = {"from": units, "to": "m", "up_axis": cfg.up_axis, "to_y_up": R_up.round(6).tolist()}
-    steps.append("units")
-
+    P, res = _to_metres_y_up(markers, cfg, report, steps)
     # 2. labels
     labels, keep, renamed, dropped = normalise_labels(markers.labels, cfg)
     P, res = P[:, keep], res[:, keep]
     subjects = tuple(markers.subjects[i] for i in keep)
     report["labels"] = {"renamed": renamed, "dropped": dropped}
     steps.append("labels")
-    T, M = P.shape[:2]
-    rate = markers.rate
-    missing_before = np.isnan(P[..., 0])
-    per: dict[str, dict[str, Any]] = {}
-    for m, lab in enumerate(labels):
-        gaps = find_gaps(missing_before[:, m])
-        per[lab] = {
-            "gaps": len(gaps),
-            "longest_gap": max((e - s for s, e in gaps), default=0),
-            "missing": int(missing_before[:, m].sum()),
-            "spikes": [],
-            "swaps": [],
-            "filled": {k: 0 for k in (*FILL_METHODS, "partners")},
-            "fills": [],
-        }
-
-    # clusters (for swaps, rigid fill and pattern donors)
-    if cfg.clusters is not None:
-        clusters = []
-        for group in cfg.clusters:
-            idx = [_resolve(labels, name) for name in group]
-            clusters.append([i for i in idx if i is not None])
-        clusters = [c for c in clusters if len(c) >= 2]
-        report["clusters_from"] = "config"
-    else:
-        clusters = find_clusters(P, cfg.cluster_tolerance, cfg.cluster_max_size_m) if M >= 3 else []
-        report["clusters_from"] = "rigid distances"
-    report["clusters"] = [[labels[i] for i in c] for c in clusters]
-    cluster_of = {i: c for c in clusters for i in c}
-
-    # 3. swaps
-    swaps: list[dict] = []
-    if cfg.swaps and clusters:
-        swaps = find_swaps(P, clusters, cfg.rigid_tolerance)
-        apply_swaps(P, res, swaps)
-        for s in swaps:
-            a, b = labels[s["a"]], labels[s["b"]]
-            per[a]["swaps"].append([s["start"], s["stop"], b])
-            per[b]["swaps"].append([s["start"], s["stop"], a])
-        steps.append("swaps")
-    report["swaps"] = [
-        {"a": labels[s["a"]], "b": labels[s["b"]], "start": s["start"], "stop": s["stop"]} for s in swaps
-    ]
-
-    # 4. spikes
-    spike_mask = np.zeros((T, M), dtype=bool)
-    if cfg.spikes:
-        for m, frames in find_spikes(P, rate, cfg.max_speed, cfg.max_accel).items():
-            spike_mask[frames, m] = True
-            per[labels[m]]["spikes"] = frames
-        P[spike_mask] = np.nan
-        res[spike_mask] = -1.0
-        steps.append("spikes")
-
-    # 5. gaps
+    T, rate = P.shape[0], markers.rate
+    per = _marker_entries(labels, np.isnan(P[..., 0]))
+    clusters = _clusters(P, labels, cfg, report)
+    swaps = _swaps(P, res, labels, clusters, per, cfg, steps)
+    report["swaps"] = [{"a": labels[s["a"]], "b": labels[s["b"]], "start": s["start"], "stop": s["stop"]} for s in swaps]
+    spike_mask = _spikes(P, res, rate, labels, per, cfg, steps)
     if cfg.fill:
-        donors = {}
-        for k, v in cfg.donors.items():
-            i, j = _resolve(labels, k), _resolve(labels, v)
-            if i is not None and j is not None:
-                donors[i] = j
-        for method in cfg.fill:
-            for m in range(M):
-                for gap in find_gaps(np.isnan(P[:, m, 0])):
-                    if method == "spline":
-                        n = fill_spline(P, m, gap, cfg.spline_max_gap, cfg.spline_min_context, cfg.spline_kind)
-                    elif method == "rigid":
-                        c = cluster_of.get(m)
-                        n = fill_rigid(P, m, gap, c, cfg.rigid_min_markers, cfg.rigid_max_gap) if c else 0
-                    elif method == "two_markers":
-                        c = cluster_of.get(m)
-                        n = fill_two_donors(P, m, gap, c, cfg.two_markers_max_offset) if c else 0
-                    else:
-                        cand = [donors[m]] if m in donors else [j for j in cluster_of.get(m, []) if j != m]
-                        d = choose_donor(P, m, gap, cand) if cand else None
-                        n = fill_pattern(P, m, d, gap, cfg.pattern_max_gap) if d is not None else 0
-                    if n:
-                        per[labels[m]]["filled"][method] += n
-                        per[labels[m]]["fills"].append([gap[0], gap[1], method])
-                        res[gap[0] : gap[1], m] = 0.0  # C3D: residual 0 = interpolated
-        if "rigid" in cfg.fill and cfg.rigid_partners:
-            _fill_from_partners(P, res, per, labels, cfg)
+        _gaps(P, res, labels, rate, {i: c for c in clusters for i in c}, per, cfg)
         steps.append("gaps")
-    missing_after = np.isnan(P[..., 0])
-    res[missing_after] = -1.0
-    for m, lab in enumerate(labels):
-        left = find_gaps(missing_after[:, m])
-        per[lab]["missing_after"] = int(missing_after[:, m].sum())
-        per[lab]["gaps_left"] = [[s, e] for s, e in left]
-        n_sp = len(per[lab]["spikes"])
-        per[lab]["spikes_fixed"] = int((spike_mask[:, m] & ~missing_after[:, m]).sum()) if n_sp else 0
-
-    # 6. filter
+    _after_filling(P, res, labels, spike_mask, per)
     if cfg.lowpass_hz:
         runs = lowpass(P, rate, cfg.lowpass_hz, cfg.filter_order)
         report["filter"] = {
@@ -403,26 +322,7 @@ def clean(markers: Markers, config: CleanConfig | dict | None = None) -> tuple[M
             "applied": runs > 0,
         }
         steps.append("filter")
-
-    # 7. resample
-    rate_out = rate
-    model_outputs = dict(markers.model_outputs)
-    if cfg.target_rate and abs(cfg.target_rate - rate) > 1e-9:
-        rate_out = float(cfg.target_rate)
-        P_out = resample_positions(P, rate, rate_out)
-        t_in = np.arange(T) / rate
-        t_out = np.arange(P_out.shape[0]) / rate_out
-        res_out = np.where(np.isnan(P_out[..., 0]), -1.0, 0.0)
-        for m in range(M):
-            # nearest source residual where the sample exists
-            near = np.clip(np.rint(t_out * rate).astype(int), 0, T - 1)
-            res_out[:, m] = np.where(np.isnan(P_out[:, m, 0]), -1.0, np.maximum(res[near, m], 0.0))
-        model_outputs = {
-            k: np.column_stack([np.interp(t_out, t_in, v[:, c]) for c in range(v.shape[1])]) if len(v) == T else v
-            for k, v in model_outputs.items()
-        }
-        P, res = P_out, res_out
-        steps.append("resample")
+    P, res, model_outputs, rate_out = _resample(P, res, markers, cfg, steps)
     report["resample"] = {
         "rate_in": rate,
         "rate_out": rate_out,
@@ -430,7 +330,6 @@ def clean(markers: Markers, config: CleanConfig | dict | None = None) -> tuple[M
         "frames_out": int(P.shape[0]),
         "upsampled": rate_out > rate,
     }
-
     report["steps"] = steps
     report["markers"] = per
     report["summary"] = _summary(per, labels, T, rate, rate_out, P.shape[0], swaps, dropped)
@@ -447,30 +346,145 @@ def clean(markers: Markers, config: CleanConfig | dict | None = None) -> tuple[M
     return cleaned, report
 
 
-def _fill_from_partners(P: np.ndarray, res: np.ndarray, per: dict, labels: list[str], cfg: CleanConfig) -> None:
-    """Rigid-body fill of the gaps still open from markers of *any* cluster that kept a constant
-    distance to the marker over the take (a marker on a hinge axis is rigid with both
-    segments; two planted feet with each other). Reported as method ``partners``."""
-    open_gaps = [(m, g) for m in range(P.shape[1]) for g in find_gaps(np.isnan(P[:, m, 0]))]
-    if not open_gaps:
-        return
-    rows = sorted({m for m, _ in open_gaps})
-    S = pair_spreads(P, cfg.cluster_max_size_m, rows=rows)
-    for m, gap in open_gaps:
-        s = S[rows.index(m)]
-        partners = [int(j) for j in np.argsort(s) if j != m and s[j] <= cfg.cluster_tolerance]
-        if len(partners) < cfg.rigid_min_markers:
-            continue
-        n = fill_rigid(P, m, gap, [m, *partners], cfg.rigid_min_markers, cfg.rigid_max_gap)
-        if n:
-            per[labels[m]]["filled"]["partners"] += n
-            per[labels[m]]["fills"].append([gap[0], gap[1], "partners"])
-            res[gap[0] : gap[1], m] = 0.0
+def _to_metres_y_up(markers: Markers, cfg: CleanConfig, report: dict, steps: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    """1. units and axes: positions in metres, Y up; a negative residual is a gap."""
+    units = cfg.units or markers.units
+    R_up = up_to_y(cfg.up_axis)
+    P = (np.array(markers.positions, dtype=np.float64) * UNIT_SCALE_TO_M[units]) @ R_up.T
+    res = np.array(markers.residuals, dtype=np.float64)
+    P[res < 0] = np.nan  # a negative residual is a gap, whatever XYZ says
+    report["units"] = {"from": units, "to": "m", "up_axis": cfg.up_axis, "to_y_up": R_up.round(6).tolist()}
+    steps.append("units")
+    return P, res
+
+
+def _marker_entries(labels: list[str], missing: np.ndarray) -> dict[str, dict[str, Any]]:
+    per: dict[str, dict[str, Any]] = {}
+    for m, (lab, gaps) in enumerate(zip(labels, runs_per_column(missing))):
+        per[lab] = {
+            "gaps": len(gaps),
+            "longest_gap": max((e - s for s, e in gaps), default=0),
+            "missing": int(missing[:, m].sum()),
+            "spikes": [],
+            "swaps": [],
+            "filled": {k: 0 for k in FILL_METHODS},
+            "fills": [],
+            "gap_fills": [],
+        }
+    return per
+
+
+def _clusters(P: np.ndarray, labels: list[str], cfg: CleanConfig, report: dict) -> list[list[int]]:
+    """Rigid clusters (for swaps, and given ones for rigid donors): from the config or found."""
+    if cfg.clusters is not None:
+        clusters = []
+        for group in cfg.clusters:
+            idx = [_resolve(labels, name) for name in group]
+            clusters.append([i for i in idx if i is not None])
+        clusters = [c for c in clusters if len(c) >= 2]
+        report["clusters_from"] = "config"
+    else:
+        clusters = find_clusters(P, cfg.cluster_tolerance, cfg.cluster_max_size_m) if P.shape[1] >= 3 else []
+        report["clusters_from"] = "rigid distances"
+    report["clusters"] = [[labels[i] for i in c] for c in clusters]
+    return clusters
+
+
+def _swaps(P, res, labels, clusters, per, cfg: CleanConfig, steps: list[str]) -> list[dict]:
+    """3. label swaps found and swapped back (in place)."""
+    if not (cfg.swaps and clusters):
+        return []
+    swaps = find_swaps(P, clusters, cfg.rigid_tolerance)
+    apply_swaps(P, res, swaps)
+    for s in swaps:
+        a, b = labels[s["a"]], labels[s["b"]]
+        per[a]["swaps"].append([s["start"], s["stop"], b])
+        per[b]["swaps"].append([s["start"], s["stop"], a])
+    steps.append("swaps")
+    return swaps
+
+
+def _spikes(P, res, rate, labels, per, cfg: CleanConfig, steps: list[str]) -> np.ndarray:
+    """4. spikes removed (they become gaps); returns the (T, M) mask of removed samples."""
+    spike_mask = np.zeros(P.shape[:2], dtype=bool)
+    if cfg.spikes:
+        for m, frames in find_spikes(P, rate, cfg.max_speed, cfg.max_accel).items():
+            spike_mask[frames, m] = True
+            per[labels[m]]["spikes"] = frames
+        P[spike_mask] = np.nan
+        res[spike_mask] = -1.0
+        steps.append("spikes")
+    return spike_mask
+
+
+def _gaps(P, res, labels, rate, cluster_of, per, cfg: CleanConfig) -> None:
+    """5. every gap filled or reported (``clean_fill``)."""
+    for g in fill_gaps(P, _fill_options(cfg, labels, rate, cluster_of)):
+        entry = per[labels[g.marker]]
+        entry["gap_fills"].append(g.to_report(labels))
+        if g.method is not None:
+            entry["filled"][g.method] += g.stop - g.start
+            entry["fills"].append([g.start, g.stop, g.method])
+            res[g.start : g.stop, g.marker] = 0.0  # C3D: residual 0 = interpolated
+
+
+def _after_filling(P, res, labels, spike_mask, per) -> None:
+    missing = np.isnan(P[..., 0])
+    res[missing] = -1.0
+    for m, (lab, left) in enumerate(zip(labels, runs_per_column(missing))):
+        per[lab]["missing_after"] = int(missing[:, m].sum())
+        per[lab]["gaps_left"] = [[s, e] for s, e in left]
+        per[lab]["spikes_fixed"] = int((spike_mask[:, m] & ~missing[:, m]).sum()) if per[lab]["spikes"] else 0
+
+
+def _resample(P, res, markers: Markers, cfg: CleanConfig, steps: list[str]):
+    """7. to the target rate: positions by splines, residuals from the nearest source sample,
+    model outputs linearly. Returns (P, residuals, model outputs, rate)."""
+    rate, T = markers.rate, P.shape[0]
+    model_outputs = dict(markers.model_outputs)
+    if not (cfg.target_rate and abs(cfg.target_rate - rate) > 1e-9):
+        return P, res, model_outputs, rate
+    rate_out = float(cfg.target_rate)
+    P_out = resample_positions(P, rate, rate_out)
+    t_in = np.arange(T) / rate
+    t_out = np.arange(P_out.shape[0]) / rate_out
+    near = np.clip(np.rint(t_out * rate).astype(int), 0, T - 1)
+    res_out = np.where(np.isnan(P_out[..., 0]), -1.0, np.maximum(res[near], 0.0))
+    model_outputs = {
+        k: np.column_stack([np.interp(t_out, t_in, v[:, c]) for c in range(v.shape[1])]) if len(v) == T else v
+        for k, v in model_outputs.items()
+    }
+    steps.append("resample")
+    return P_out, res_out, model_outputs, rate_out
+
+
+def _fill_options(cfg: CleanConfig, labels: list[str], rate: float, cluster_of: dict[int, list[int]]) -> FillOptions:
+    donors = {}
+    for k, v in cfg.donors.items():
+        i, j = _resolve(labels, k), _resolve(labels, v)
+        if i is not None and j is not None:
+            donors[i] = j
+    return FillOptions(
+        methods=cfg.fill,
+        rate=rate,
+        spline_max_gap=cfg.spline_max_gap,
+        spline_min_context=cfg.spline_min_context,
+        spline_kind=cfg.spline_kind,
+        rigid_min_markers=cfg.rigid_min_markers,
+        rigid_max_donors=cfg.rigid_max_donors,
+        rigid_max_gap=cfg.rigid_max_gap,
+        pattern_max_gap=cfg.pattern_max_gap,
+        two_markers_max_offset=cfg.two_markers_max_offset,
+        max_size_m=cfg.cluster_max_size_m,
+        clusters=cluster_of if cfg.clusters is not None else {},
+        widen=cfg.rigid_partners,
+        pattern_donors=donors,
+    )
 
 
 def _summary(per, labels, T, rate_in, rate_out, T_out, swaps, dropped) -> dict[str, Any]:
     tot = lambda key: int(sum(v[key] for v in per.values()))  # noqa: E731
-    filled = {k: int(sum(v["filled"][k] for v in per.values())) for k in (*FILL_METHODS, "partners")}
+    filled = {k: int(sum(v["filled"][k] for v in per.values())) for k in FILL_METHODS}
     spikes = int(sum(len(v["spikes"]) for v in per.values()))
     return {
         "markers": len(labels),
@@ -486,7 +500,6 @@ def _summary(per, labels, T, rate_in, rate_out, T_out, swaps, dropped) -> dict[s
         "filled_rigid": filled["rigid"],
         "filled_pattern": filled["pattern"],
         "filled_two_markers": filled["two_markers"],
-        "filled_partners": filled["partners"],
         "spikes_found": spikes,
         "spikes_fixed": tot("spikes_fixed"),
         "swaps_found": len(swaps),
@@ -505,7 +518,7 @@ def format_report(report: dict[str, Any], max_markers: int = 12) -> str:
         f" -> {s['frames_out']:,} at {s['rate_out']:g} Hz",
         f"  gaps {s['gaps']} in {s['markers_with_gaps']} markers (longest {s['longest_gap']} fr, {s['missing_before']:,} samples missing)",
         f"  filled spline {s['filled_spline']:,}, rigid {s['filled_rigid']:,}, pattern {s['filled_pattern']:,}, "
-        f"two markers {s['filled_two_markers']:,}, partners {s['filled_partners']:,}; "
+        f"two markers {s['filled_two_markers']:,}; "
         f"spikes {s['spikes_found']} found, {s['spikes_fixed']} fixed; swaps {s['swaps_found']} found and fixed",
         f"  left missing {s['missing_after']:,} samples in {s['gaps_left']} gaps",
     ]
