@@ -1,8 +1,10 @@
 """The recorder: a fixed-rate sampler that drives the session and writes the stream.
 
 Each tick it reads the device, steps the :class:`~collector.session.Session`, and appends the
-frame to a sink: the crash-safe ``touche.data.LiveStreamWriter`` (for recordings, made by
-:func:`open_writer`) or :class:`MemorySink` (generation in memory). In real time the ticks are
+frame to a sink: the crash-safe writer (for recordings, made by :func:`open_writer`: in real
+time a :class:`collector.file_writer.BackgroundWriter`, which hands the frames to a writer
+process so that no file write or flush happens on the tick thread; otherwise a
+``touche.data.LiveStreamWriter``) or :class:`MemorySink` (generation in memory). In real time the ticks are
 scheduled on a monotonic clock at ``t0 + i / fps`` and reached with a sleep-then-spin wait;
 a tick woken more than half a period late is flagged LATE, ticks missed entirely are written
 as copies of the previous frame flagged DROPPED, and a device that disconnects flags its
@@ -315,19 +317,28 @@ class Recorder:
 
 
 def open_writer(device, session: Session, path: str | Path, *, name: str | None = None, source: str = "",
-                overwrite: bool = False, attrs: dict | None = None, flush_interval: float = 0.9) -> LiveStreamWriter:
-    """The crash-safe writer of one session's stream, with the subject's and session's metadata."""
+                overwrite: bool = False, attrs: dict | None = None, flush_interval: float = 0.9,
+                background: bool = False, **background_kw):
+    """The crash-safe writer of one session's stream, with the subject's and session's metadata.
+
+    ``background=True`` (real time): a :class:`collector.file_writer.BackgroundWriter`, which
+    writes and flushes the file in a process of its own, off the tick thread (it takes
+    ``recognizer``, ``live`` and ``on_event`` too); otherwise a ``LiveStreamWriter`` here.
+    """
     subj = session.subject
     meta = {"notes": subj.notes, "blade_m": session.config.blade_m, "session_seed": session.config.seed,
             "reps": session.config.reps}
     if subj.arm_length_m:
         meta["arm_length_m"] = float(subj.arm_length_m)
     meta.update(attrs or {})
-    return LiveStreamWriter(
-        path, name or f"{subj.name}_{time.strftime('%Y%m%d_%H%M%S')}", fps=session.config.fps,
-        subject=subj.name, source=source or getattr(device, "name", ""), height_m=subj.height_m,
-        handedness=subj.handedness, attrs=meta, overwrite=overwrite, flush_interval=flush_interval,
-    )
+    name = name or f"{subj.name}_{time.strftime('%Y%m%d_%H%M%S')}"
+    kw = {"fps": session.config.fps, "subject": subj.name, "source": source or getattr(device, "name", ""),
+          "height_m": subj.height_m, "handedness": subj.handedness, "attrs": meta, "overwrite": overwrite}
+    if background:
+        from collector.file_writer import FLUSH_INTERVAL, BackgroundWriter
+
+        return BackgroundWriter(path, name, flush_interval=min(flush_interval, FLUSH_INTERVAL), **kw, **background_kw)
+    return LiveStreamWriter(path, name, flush_interval=flush_interval, **kw)
 
 
 def run_recording(rec: Recorder, writer: LiveStreamWriter, *, video=None, stop: Callable[[], bool] | None = None,
@@ -361,17 +372,20 @@ def record_to_file(
     max_seconds: float | None = None,
     flush_interval: float = 0.9,
     video=None,
+    writer_kw: dict | None = None,
     **recorder_kw,
 ) -> tuple[Path, RecorderStats]:
     """Record one session into a new gestures file through the crash-safe writer.
 
-    ``video`` (optional, :class:`collector.video.VideoRecorder`) records the room camera beside
-    the file; its frame times are stored as the stream's ``video_t`` dataset.
+    In real time the file is written off the tick thread (``open_writer(background=True)``;
+    ``writer_kw`` goes to it: ``recognizer``, ``on_event``). ``video`` (optional,
+    :class:`collector.video.VideoRecorder`) records the room camera beside the file; its frame
+    times are stored as the stream's ``video_t`` dataset.
     """
     device.open()
     try:
         writer = open_writer(device, session, path, name=name, source=source, overwrite=overwrite, attrs=attrs,
-                             flush_interval=flush_interval)
+                             flush_interval=flush_interval, background=realtime, **(writer_kw or {}))
         rec = Recorder(device, session, writer, realtime=realtime, **recorder_kw)
         return run_recording(rec, writer, video=video, stop=stop, max_seconds=max_seconds)
     finally:

@@ -2,12 +2,17 @@
 
 A 90 Hz sampler thread inside the GUI process is at the mercy of the GUI's work and of the
 GIL (measured here: p99 12 ms off the tick); in its own process it keeps p99 near 1 ms. So the
-Record page runs :func:`record` as a job: the worker owns the device and the crash-safe writer,
-builds its :class:`~collector.recorder.Recorder`, shares the latest frames and its status with
-the GUI through a :class:`~touche.live.SharedRing` of :data:`RING` rows, and reports takes and
-errors as job events. The GUI's commands (redo, pause, resume, stop; cancel means stop) arrive
-as job commands and are applied at the next tick. When the GUI goes away (its end of the pipe
-closes), the session ends cleanly and the file is complete.
+Record page runs :func:`record` as a job: the worker owns the device, builds its
+:class:`~collector.recorder.Recorder`, shares the latest frames and its status with the GUI
+through a :class:`~touche.live.SharedRing` of :data:`RING` rows, and reports takes and errors as
+job events. The file is written by a writer process of its own
+(:class:`~collector.file_writer.BackgroundWriter`, started before this process asks for
+real-time priority), so no HDF5 write or flush happens here; with a recogniser run chosen, that
+process also judges each take, and its ``recognition`` events come back through here (a missed
+class may be asked again: ``SessionConfig.more_of_weak``). The GUI's commands (redo, pause,
+resume, stop; cancel means stop) arrive as job commands and are applied at the next tick. When
+the GUI goes away (its end of the pipe closes), the session ends cleanly and the file is
+complete.
 
 :class:`collector.record_model.RecordModel` is the model side.
 """
@@ -21,14 +26,14 @@ import time
 from pathlib import Path
 from typing import Any
 
+from collector.file_writer import FRAME_COLUMNS
 from collector.session import STATES, Session, SessionConfig, Subject
 from touche import ToucheError
 from touche.live import JobContext, RingLayout, SharedRing, job_target
 
 # what the GUI reads many times a second: the latest frames, and the sampler's status
 RING = RingLayout(
-    columns=(("t", 1), ("head", 7), ("left", 7), ("right", 7), ("tracked", 3), ("button", 1), ("label", 1),
-             ("frame_flags", 1)),
+    columns=FRAME_COLUMNS,
     status=("state", "prompted", "next", "takes_done", "takes_total", "flagged", "seconds_left", "dropped",
             "late", "lost", "deviation_ms", "max_deviation_ms", "stream_t", "ready"),
 )
@@ -100,6 +105,12 @@ class _Publisher:
             if name in SESSION_COMMANDS:
                 self.rec.commands.append(name)
 
+    def on_writer_event(self, ev: dict) -> None:
+        """From the file writer (called on the tick thread, between frames): a take judged."""
+        if ev["type"] == "recognition":
+            added = self.session.on_recognition(ev["index"], ev["recognised"])
+            self.ctx.emit("recognition", **{k: v for k, v in ev.items() if k != "type"}, asked_again=added)
+
     def on_event(self, ev) -> None:
         if ev.kind in ("take", "flags") and ev.take is not None:
             k = ev.take
@@ -113,12 +124,16 @@ class _Publisher:
 def record(ctx: JobContext, *, ring: str, rows: int, source: str, options: dict, subject: dict, config: dict,
            path: str, hid_button: str | None = None, speed: float = 1.0, realtime: bool = True,
            overwrite: bool = False, max_seconds: float | None = None, priority: str = "normal",
-           spin_s: float = 0.002, name: str | None = None, video: dict | None = None) -> dict:
-    """Record one session (the spec :meth:`RecordModel.spec` writes) into ``path``."""
+           spin_s: float = 0.002, name: str | None = None, video: dict | None = None,
+           recognizer: str | None = None, live: dict | None = None) -> dict:
+    """Record one session (the spec :meth:`RecordModel.spec` writes) into ``path``.
+
+    ``recognizer``: a gesture recogniser run folder judging each take (in the file writer's
+    process); ``live``: the ring ``{"path", "rows"}`` where it publishes its frames.
+    """
     from collector.recorder import Recorder, ScaledClock, open_writer, run_recording
 
     shared = SharedRing(ring, RING, rows)
-    obtained = raise_priority(priority)
     session = Session(config=SessionConfig(**{**config, "classes": tuple(config["classes"])}), subject=Subject(**subject))
     pub = _Publisher(ctx, shared, session)
     signal.signal(signal.SIGTERM, lambda *_: ctx.command({"cmd": "stop"}))  # terminate = finish the file
@@ -127,7 +142,9 @@ def record(ctx: JobContext, *, ring: str, rows: int, source: str, options: dict,
         device = build_device(source, options, hid_button)
         device.open()
         try:
-            writer = open_writer(device, session, path, name=name, overwrite=overwrite)
+            writer = open_writer(device, session, path, name=name, overwrite=overwrite, background=realtime,
+                                 recognizer=recognizer, live=live, on_event=pub.on_writer_event)
+            obtained = raise_priority(priority)  # after the writer has started: it keeps normal priority
             pub.rec = Recorder(device, session, writer, realtime=realtime, clock=clock, spin_s=spin_s,
                                on_block=pub.on_block, on_event=pub.on_event)
             camera = None

@@ -37,6 +37,11 @@ class SessionError(ToucheError):
     pass
 
 
+def flag_text(flags: int) -> str:
+    """Segment flags as words: ``"wrong direction, redo"`` ('' for none)."""
+    return ", ".join(f.name.lower().replace("_", " ") for f in SegmentFlag if int(flags) & f and f.name)
+
+
 @dataclass(frozen=True)
 class Subject:
     """Who records: an id, body height, handedness (the upper hand on the hilt), free notes."""
@@ -72,6 +77,7 @@ class SessionConfig:
     max_press_s: float = 3.0
     blade_m: float = DEFAULT_BLADE_M
     repeat_flagged: bool = True
+    more_of_weak: int = 0  # with a recogniser: up to this many extra takes per class it misses
 
     def __post_init__(self) -> None:
         if self.reps < 1:
@@ -82,6 +88,8 @@ class SessionConfig:
             raise SessionError(f"press bounds must satisfy 0 < min ({self.min_press_s}) < max ({self.max_press_s})")
         if self.blade_m <= 0:
             raise SessionError(f"blade length must be positive, not {self.blade_m}")
+        if self.more_of_weak < 0:
+            raise SessionError(f"more_of_weak must be 0 or more, not {self.more_of_weak}")
 
 
 def balanced_order(classes: tuple[int, ...], reps: int, seed: int) -> list[int]:
@@ -147,6 +155,7 @@ class Session:
         self.frame = 0
         self.t = 0.0
         self._pending: list[Event] = []
+        self.extra = np.zeros(len(CLASSES), dtype=int)  # takes added per class because the model missed them
 
     # --- what the views show ----------------------------------------------------------------
     @property
@@ -220,6 +229,21 @@ class Session:
                 events.append(self._prompt())
             return events
         return []
+
+    def on_recognition(self, index: int, recognised: bool) -> bool:
+        """The recogniser's judgement of take ``index``: a good take it missed asks one more take
+        of that class at the end (``more_of_weak`` per class at most). True when one was added."""
+        if recognised or not 0 <= index < len(self.takes) or self.state == "done":
+            return False
+        take = self.takes[index]
+        if not take.good or self.extra[take.label] >= self.config.more_of_weak:
+            return False
+        self.extra[take.label] += 1
+        at = len(self.plan)
+        if at - 1 > self.position and self.plan[-1] == take.label:
+            at -= 1  # never the same class twice in a row
+        self.plan.insert(at, take.label)
+        return True
 
     def pause(self) -> None:
         if self.state not in ("done", "paused", "ready"):

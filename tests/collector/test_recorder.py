@@ -143,39 +143,74 @@ def test_no_new_sample_repeats_the_pose_and_flags_dropped():
     assert s.tracked[4].all() and s.tracked[6].tolist() == [True, False, True]  # 4 dropped: as frame 3
 
 
-def test_kill_9_keeps_everything_but_the_last_second(tmp_path):
-    out = tmp_path / "killed.h5"
+def _record_then_kill(out: Path, *, group: bool, seconds: float = 3.5) -> float:
+    """``touche record`` in real time, killed with SIGKILL after ``seconds`` of recording (the
+    whole process group, writer included, or the recorder alone); returns the recording time
+    at the kill. Waits until every process of the group has gone."""
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     proc = subprocess.Popen(
         [sys.executable, "-m", "studio", "record", "--source", "simulated", "--speed", "realtime", "--reps", "20",
          "--countdown", "0.5", "--out", str(out)],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=ROOT,
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=ROOT, start_new_session=True,
     )
     try:
         line = proc.stdout.readline()
         assert line.startswith("recording to"), line + proc.stderr.read()
-        started = time.monotonic()
-        time.sleep(3.5)
-        proc.send_signal(signal.SIGKILL)
+        started = time.monotonic()  # the line is printed at frame 0
+        time.sleep(seconds)
+        if group:
+            os.killpg(proc.pid, signal.SIGKILL)
+        else:
+            proc.send_signal(signal.SIGKILL)
         killed_after = time.monotonic() - started
         proc.wait(timeout=10)
+        end = time.monotonic() + 30
+        while time.monotonic() < end:  # the orphaned writer finishes its last flush, then exits
+            try:
+                os.killpg(proc.pid, 0)
+            except ProcessLookupError:
+                break
+            time.sleep(0.05)
+        else:
+            os.killpg(proc.pid, signal.SIGKILL)
+            raise AssertionError("the writer kept running after the recorder was killed")
     finally:
         if proc.poll() is None:
             proc.kill()
         proc.stdout.close()
         proc.stderr.close()
+    return killed_after
+
+
+def _recovered(out: Path):
     with h5py.File(out, "r", swmr=True) as f:
         assert f.attrs["recording"] == "in progress"
     assert cli(["recover", str(out)]) == 0
     with Dataset.open(out) as ds:
         ds.check()
         (s,) = list(ds.streams())
+    follows_schema(s)
+    assert (out.parent / (out.stem + ".unrecovered.h5")).exists()
+    return s
+
+
+def test_kill_9_of_recorder_and_writer_keeps_everything_but_the_last_second(tmp_path):
+    out = tmp_path / "killed.h5"
+    killed_after = _record_then_kill(out, group=True)
+    s = _recovered(out)
     kept = s.n_frames / 90.0
-    assert kept >= killed_after - 1.0 - 0.35, (kept, killed_after)  # 0.35 s: the sampler's start-up
+    assert kept >= killed_after - 1.0 - 0.1, (kept, killed_after)  # 0.1 s: the kill's own delivery
     assert kept <= killed_after + 0.1
     assert len(s.segments) >= 1
-    follows_schema(s)
-    assert (tmp_path / "killed.unrecovered.h5").exists()
+
+
+def test_kill_9_of_the_recorder_alone_loses_nothing_it_handed_to_the_writer(tmp_path):
+    out = tmp_path / "orphan.h5"
+    killed_after = _record_then_kill(out, group=False)
+    s = _recovered(out)
+    kept = s.n_frames / 90.0
+    assert kept >= killed_after - 0.15, (kept, killed_after)  # the writer read the ring to its end
+    assert kept <= killed_after + 0.1
 
 
 def test_subject_metadata_reaches_the_file(tmp_path):
