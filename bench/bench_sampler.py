@@ -1,21 +1,24 @@
 """Sampler timing: deviation of each 90 Hz tick from its schedule (11.11 ms apart), and drops.
 
-    .venv/bin/python bench/bench_sampler.py                 # 10 minutes per mode (the issue's)
-    .venv/bin/python bench/bench_sampler.py --seconds 60    # shorter
-    .venv/bin/python bench/bench_sampler.py --seconds 60 --thread   # + a sampler thread in the GUI process
+    xvfb-run -a -s "-screen 0 1600x1000x24" .venv/bin/python bench/bench_sampler.py   # 10 min per mode
+    .venv/bin/python bench/bench_sampler.py --seconds 60                  # shorter
+    .venv/bin/python bench/bench_sampler.py --seconds 60 --modes floor,page --model runs/RUN
+    .venv/bin/python bench/bench_sampler.py --seconds 60 --modes floor,alone,page,page-normal,thread
 
-Modes (all but the floor record a simulated session in real time into a temporary file):
-  floor    (with --floor) the sampler's wait alone at SCHED_FIFO in its own process, no device
-           and no file: the machine's own wake-up stalls, which no sampler can beat;
-  alone    the sampler process at normal priority with no GUI at all (the baseline);
+Modes (all but the floor record a simulated session in real time into a temporary file; the
+file is written by the writer process, as in the app):
+  floor    the sampler's wait alone at SCHED_FIFO in its own process, no device and no file:
+           the machine's own wake-up stalls, which no sampler can beat (the target's reference);
+  alone    the sampler process at normal priority with no GUI at all;
   page     the Record page as the app runs it: 3D view and plots updating at 30 Hz, the sampler
-           in its own process asking for SCHED_FIFO (falling back to nice -10, then normal);
-           needs a display: run under xvfb-run (or without DISPLAY: offscreen, no 3D view);
-  page-normal  (with --normal) the same page with the sampler left at normal priority;
-  thread   (with --thread) the same recorder in a thread of the GUI process: what the separate
-          process avoids.
-It prints p50 / p99 / max of |wake time - scheduled tick| in ms, late and dropped frames, and
-the ratios against the baseline. It never asserts timings.
+           in its own process asking for SCHED_FIFO (falling back to nice -10, then normal), and
+           with --model the recogniser judging every take beside it; needs a display: run under
+           xvfb-run (or without DISPLAY: offscreen, no 3D view);
+  page-normal  the same page with the sampler left at normal priority;
+  thread   the same recorder in a thread of the GUI process: what the separate process avoids.
+It prints p50 / p99 / max of |wake time - scheduled tick| in ms, late and dropped frames, the
+load average around each mode, and, when both ran, the issue's verdict for the page against
+the floor of the same run (dropped <= floor's, p99 <= 0.3 ms). It never asserts timings.
 """
 
 from __future__ import annotations
@@ -96,7 +99,7 @@ def _app():
     return QtWidgets.QApplication.instance() or QtWidgets.QApplication(sys.argv[:1])
 
 
-def run_page(seconds: float, out: Path, scene: bool, priority: str = "normal") -> dict:
+def run_page(seconds: float, out: Path, scene: bool, priority: str = "normal", model_run: str | None = None) -> dict:
     from PySide6 import QtCore
 
     from collector.ui.record_page import RecordPage
@@ -104,6 +107,8 @@ def run_page(seconds: float, out: Path, scene: bool, priority: str = "normal") -
     app = _app()
     model = RecordModel(config=_config(seconds), subject=Subject("bench"), out_path=out / f"page-{priority}.h5",
                         max_seconds=seconds, priority=priority)
+    if model_run:
+        model.set_recognizer(model_run)
     page = RecordPage(model, scene=scene)
     page.resize(1400, 820)
     page.show()
@@ -124,7 +129,8 @@ def run_page(seconds: float, out: Path, scene: bool, priority: str = "normal") -
     page.close()
     if model.final_stats is None:
         raise SystemExit(f"sampler failed: {model.status.error}")
-    return dict(model.final_stats, priority=model.obtained_priority)
+    judged = sum(1 for k in model.takes if "recognised" in k)
+    return dict(model.final_stats, priority=model.obtained_priority, **({"judged": judged} if model_run else {}))
 
 
 def run_thread(seconds: float, out: Path) -> dict:
@@ -182,49 +188,64 @@ def run_thread(seconds: float, out: Path) -> dict:
     return result["stats"]
 
 
-def _line(name: str, s: dict, base: dict | None) -> str:
-    ratio = f"   p99 x{s['p99_ms'] / base['p99_ms']:.2f} of alone" if base and base["p99_ms"] > 0 else ""
+def _line(name: str, s: dict) -> str:
     return (f"{name:<12} frames {s['frames']:>6}  p50 {s['p50_ms']:6.3f} ms  p99 {s['p99_ms']:6.3f} ms  "
-            f"max {s['max_ms']:7.3f} ms  late {s['late']:>4}  dropped {s['dropped']:>4}{ratio}"
-            + (f"   [sampler priority {s['priority']}]" if s.get("priority") else ""))
+            f"max {s['max_ms']:7.3f} ms  late {s['late']:>4}  dropped {s['dropped']:>4}"
+            + (f"   [sampler priority {s['priority']}]" if s.get("priority") else "")
+            + (f"   [{s['judged']} takes judged by the recogniser]" if "judged" in s else "")
+            + f"   [load {s['load'][0]:.2f} -> {s['load'][1]:.2f}]")
+
+
+def verdict(page: dict, floor: dict, p99_target_ms: float = 0.3) -> str:
+    """The issue's target: dropped frames no more than the floor's, p99 within 0.3 ms."""
+    drops_ok = page["dropped"] <= floor["dropped"]
+    p99_ok = page["p99_ms"] <= p99_target_ms
+    return (f"page against the floor of this run: dropped {page['dropped']} vs {floor['dropped']} "
+            f"({'met' if drops_ok else 'NOT met'}: <= floor), p99 {page['p99_ms']:.3f} ms "
+            f"({'met' if p99_ok else 'NOT met'}: <= {p99_target_ms} ms)")
+
+
+MODES = ("floor", "alone", "page", "page-normal", "thread")
 
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--seconds", type=float, default=600.0, help="stream seconds per mode (default 600)")
-    p.add_argument("--thread", action="store_true", help="also measure a sampler thread inside the GUI process")
+    p.add_argument("--modes", default="floor,alone,page", help=f"comma list of {', '.join(MODES)} (default floor,alone,page)")
+    p.add_argument("--model", default=None, help="a gesture recogniser run folder: the page judges every take with it")
     p.add_argument("--no-scene", action="store_true", help="the Record page without its 3D view (no OpenGL)")
-    p.add_argument("--normal", action="store_true",
-                   help="also measure the page with the sampler at normal priority")
-    p.add_argument("--floor", action="store_true",
-                   help="also measure the floor: the same wait at SCHED_FIFO in its own process, no device, no file")
     p.add_argument("--floor-child", type=float, help=argparse.SUPPRESS)
     args = p.parse_args()
     if args.floor_child is not None:
         floor_child(args.floor_child)
         return
+    modes = [m.strip() for m in args.modes.split(",") if m.strip()]
+    if bad := [m for m in modes if m not in MODES]:
+        raise SystemExit(f"unknown mode(s) {', '.join(bad)}; modes are {', '.join(MODES)}")
     scene = not args.no_scene
     if not os.environ.get("DISPLAY") and os.environ.get("QT_QPA_PLATFORM") != "offscreen":
         os.environ["QT_QPA_PLATFORM"] = "offscreen"
         scene = False
         print("no DISPLAY: offscreen Qt, Record page without its 3D view (use xvfb-run for the full page)")
     print(f"sampler at 90 Hz (tick 11.111 ms), {args.seconds:.0f} s per mode, {os.cpu_count()} CPUs, "
-          f"load average {os.getloadavg()[0]:.2f}")
+          f"load average {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
+    runs = {
+        "floor": lambda out: run_floor(args.seconds),
+        "alone": lambda out: run_alone(args.seconds, out),
+        "page": lambda out: run_page(args.seconds, out, scene, priority="realtime", model_run=args.model),
+        "page-normal": lambda out: run_page(args.seconds, out, scene, priority="normal"),
+        "thread": lambda out: run_thread(args.seconds, out),
+    }
+    results = {}
     with tempfile.TemporaryDirectory() as d:
-        out = Path(d)
-        if args.floor:
-            print(_line("floor", run_floor(args.seconds), None), flush=True)
-        alone = run_alone(args.seconds, out)
-        print(_line("alone", alone, None), flush=True)
-        page = run_page(args.seconds, out, scene, priority="realtime")
-        print(_line("page", page, alone), flush=True)
-        if args.normal:
-            page_normal = run_page(args.seconds, out, scene, priority="normal")
-            print(_line("page-normal", page_normal, alone), flush=True)
-        if args.thread:
-            thread = run_thread(args.seconds, out)
-            print(_line("thread", thread, alone), flush=True)
-    print(f"load average after: {os.getloadavg()[0]:.2f}")
+        for mode in modes:
+            before = os.getloadavg()[0]
+            results[mode] = dict(runs[mode](Path(d)))
+            results[mode]["load"] = (before, os.getloadavg()[0])
+            print(_line(mode, results[mode]), flush=True)
+    if "page" in results and "floor" in results:
+        print(verdict(results["page"], results["floor"]))
+    print(f"load average after: {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
 
 
 if __name__ == "__main__":

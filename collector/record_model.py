@@ -1,8 +1,9 @@
 """``RecordModel``: the Qt-free model of a recording, which the Record page views.
 
-It holds the choices (device, subject, protocol, file), starts the sampler
-(:func:`collector.sampler.record`) as a background job, reads the job's shared ring and events
-on ``poll()`` (from the view's timer), keeps the counters, and tells subscribers what changed.
+It holds the choices (device, subject, protocol, file, and optionally a gesture recogniser run),
+starts the sampler (:func:`collector.sampler.record`) as a background job, reads the job's
+shared rings and events on ``poll()`` (from the view's timer), keeps the counters and the
+recogniser's judgement of each take, and tells subscribers what changed.
 """
 
 from __future__ import annotations
@@ -16,7 +17,9 @@ from typing import Any
 import numpy as np
 
 from collector.sampler import RING, SamplerError
-from collector.session import STATES, SessionConfig, Subject
+from collector.session import REPEAT_FLAGS, STATES, SessionConfig, Subject
+from collector.take_recognition import LIVE_RECOGNITION
+from touche.data import CLASSES, SegmentFlag
 from touche.live import Job, SharedRing, new_ring_path
 
 
@@ -38,13 +41,39 @@ class RecordStatus:
     max_deviation_ms: float = 0.0
     error: str = ""
     path: str = ""
+    model_label: int = 0  # the recogniser's class at the latest frame it saw (with a run loaded)
+    model_confidence: float = 0.0
+    model_progress: float = 0.0
+
+
+@dataclasses.dataclass
+class ClassScore:
+    """Per class, the good takes judged so far and how many the recogniser recognised."""
+
+    label: int
+    takes: int = 0
+    recognised: int = 0
+    begin_progress: float = float("nan")  # mean progress of the take at the begin event, of those recognised
+
+    @property
+    def name(self) -> str:
+        return CLASSES[self.label]
+
+    @property
+    def rate(self) -> float:
+        return self.recognised / self.takes if self.takes else float("nan")
 
 
 class RecordModel:
     """Qt-free model of a recording: device choice, subject, protocol, the sampler and its counters.
 
     Views call :meth:`subscribe` with a callback ``f(model, changed: set[str])``; ``changed``
-    names what moved: ``"status"``, ``"frames"``, ``"take"``, ``"prompt"``, ``"state"``.
+    names what moved: ``"status"``, ``"frames"``, ``"take"``, ``"recognition"``, ``"prompt"``,
+    ``"state"``, and the choices ``"source"``, ``"subject"``, ``"config"``, ``"recognizer"``.
+    Each take (``takes``) is the sampler's event (``index``, ``start``, ``stop``, ``prompted``,
+    ``label``, ``flags``) and, once the recogniser has judged it, its judgement
+    (``recognised``, ``class``, ``begin``, ``begin_progress``, ...; see
+    :mod:`collector.take_recognition`).
     """
 
     def __init__(self, *, source: str = "simulated", options: dict | None = None, subject: Subject | None = None,
@@ -66,6 +95,8 @@ class RecordModel:
         self.status = RecordStatus()
         self.final_stats: dict | None = None  # the sampler's summary when it finished
         self.takes: list[dict] = []
+        self.recognizer: str | None = None  # a gesture recogniser run folder judging each take
+        self._live: SharedRing | None = None
         self._subscribers: list[Callable[[RecordModel, set[str]], None]] = []
         self._job: Job | None = None
         self._ring: SharedRing | None = None
@@ -109,6 +140,16 @@ class RecordModel:
         self.config = config
         self._notify({"config"})
 
+    def set_recognizer(self, run_dir: str | os.PathLike | None) -> None:
+        """Judge every take with the gesture recogniser of ``run_dir`` (None: no feedback).
+        A folder that holds no usable recogniser raises its one-line ``BundleError`` here."""
+        if run_dir:
+            from touche.runtime.recognizer import GestureRecognizer
+
+            GestureRecognizer.load(run_dir)
+        self.recognizer = str(run_dir) if run_dir else None
+        self._notify({"recognizer"})
+
     @property
     def running(self) -> bool:
         """The sampler process is alive (it reports "finished" just before it exits)."""
@@ -133,6 +174,7 @@ class RecordModel:
             "subject": dataclasses.asdict(self.subject), "config": dataclasses.asdict(self.config),
             "path": str(self.out_path), "speed": self.speed, "realtime": True, "rows": self.rows,
             "overwrite": self.overwrite, "max_seconds": self.max_seconds, "priority": self.priority,
+            "recognizer": self.recognizer,
         }
 
     # --- running -------------------------------------------------------------------------------
@@ -146,7 +188,11 @@ class RecordModel:
         self.close_ring()
         ring_path = new_ring_path("record")
         self._ring = SharedRing(ring_path, RING, self.rows, create=True)
-        self._job = Job("collector.sampler:record", {**self.spec(), "ring": str(ring_path)}, name="sampler").start()
+        spec = {**self.spec(), "ring": str(ring_path)}
+        if self.recognizer:
+            self._live = SharedRing(new_ring_path("recognition"), LIVE_RECOGNITION, self.rows, create=True)
+            spec["live"] = {"path": str(self._live.path), "rows": self.rows}
+        self._job = Job("collector.sampler:record", spec, name="sampler").start()
         self.takes = []
         self.final_stats = None
         self._last_count = 0
@@ -188,6 +234,27 @@ class RecordModel:
     def latest(self, n: int = 1) -> dict[str, np.ndarray] | None:
         return self._ring.latest(n) if self._ring is not None else None
 
+    def latest_recognition(self, n: int = 1) -> dict[str, np.ndarray] | None:
+        """The recogniser's last ``n`` frames (``t``, ``label``, ``confidence``, ``progress``)."""
+        return self._live.latest(n) if self._live is not None else None
+
+    def class_scores(self) -> list[ClassScore]:
+        """Per class 1..8: the good takes judged so far, recognised how often and how early."""
+        scores = [ClassScore(c) for c in range(1, len(CLASSES))]
+        early: dict[int, list[float]] = {}
+        for k in self.takes:
+            if "recognised" not in k or k["flags"] & (REPEAT_FLAGS | SegmentFlag.REDO):
+                continue
+            sc = scores[k["label"] - 1]
+            sc.takes += 1
+            if k["recognised"]:
+                sc.recognised += 1
+                early.setdefault(k["label"], []).append(k["begin_progress"])
+        for sc in scores:
+            if sc.label in early:
+                sc.begin_progress = float(np.mean(early[sc.label]))
+        return scores
+
     def poll(self) -> set[str]:
         """Read the ring and the sampler's events; notify subscribers; returns what changed."""
         changed: set[str] = set()
@@ -213,6 +280,11 @@ class RecordModel:
                 if k["index"] == ev["index"]:
                     k["flags"] = ev["flags"]
             return {"take"}
+        if kind == "recognition":
+            for k in self.takes:
+                if k["index"] == ev["index"]:
+                    k.update({key: v for key, v in ev.items() if key not in ("type", "flags")})
+            return {"recognition", "take"}
         if kind == "prompt":
             return {"prompt"}
         if kind == "sampling":
@@ -253,12 +325,17 @@ class RecordModel:
                 span = recent["t"][-1] - recent["t"][0]
                 st.fps = (len(recent["t"]) - 1) / span if span > 0 else 0.0  # frames per stream second
             changed.add("frames")
+            if self._live is not None and self._live.count:
+                rec = self._live.latest(1)
+                st.model_label = int(rec["label"][-1])
+                st.model_confidence, st.model_progress = float(rec["confidence"][-1]), float(rec["progress"][-1])
         return changed
 
     def close_ring(self) -> None:
-        if self._ring is not None:
-            self._ring.unlink()
-            self._ring = None
+        for ring in (self._ring, self._live):
+            if ring is not None:
+                ring.unlink()
+        self._ring = self._live = None
 
     def close(self) -> None:
         """Stop the sampler if it runs and release the shared ring."""

@@ -163,6 +163,10 @@ class Recorder:
         self._next_reconnect = 0.0
         if session.truth is None and hasattr(device, "annotate"):
             session.truth = device.annotate
+        if session.script is None and session.state == "ready" and getattr(device, "prompt_script", None):
+            script = device.prompt_script()
+            if script:
+                session.follow(script)  # a replay: the prompts follow the replayed takes
         self.t_origin: float | None = None  # clock time of frame 0
         self.commands: list[str] = []  # "redo", "pause", "resume", "stop": applied at the next tick
 

@@ -156,6 +156,17 @@ class Session:
         self.t = 0.0
         self._pending: list[Event] = []
         self.extra = np.zeros(len(CLASSES), dtype=int)  # takes added per class because the model missed them
+        self.script: list[tuple[float, float, int]] | None = None  # prompts that follow a replay (follow())
+
+    def follow(self, script: list[tuple[float, float, int]]) -> None:
+        """Prompt from a script instead of the protocol: one ``(t_show, t_hide, class)`` per take,
+        in stream seconds, as a replayed recording gives them (the prompts follow the replayed
+        segments). Each prompt shows from ``t_show`` until its take is released or ``t_hide``
+        passes; nothing is asked again, redone or rested."""
+        if self.state != "ready":
+            raise SessionError("a session follows a script from its start only")
+        self.script = [(float(a), float(z), int(c)) for a, z, c in script]
+        self.plan = [c for _, _, c in self.script]
 
     # --- what the views show ----------------------------------------------------------------
     @property
@@ -187,6 +198,7 @@ class Session:
 
     def status(self) -> dict:
         left = max(0.0, self._until - self.t) if self.state in ("countdown", "gap", "rest") else 0.0
+        left = left if np.isfinite(left) else 0.0
         return {
             "state": self.state,
             "prompted": self.prompted,
@@ -204,11 +216,20 @@ class Session:
             raise SessionError("the session has already started")
         self.t = t
         self.state = "countdown"
-        self._until = t + self.config.countdown_s
+        self._until = t + self.config.countdown_s if self.script is None else self._next_prompt_time(t)
         return [Event("countdown", self.frame)]
+
+    def _next_prompt_time(self, t: float) -> float:
+        """When the next prompt shows: after the gap, or at the script's next ``t_show``."""
+        if self.script is None:
+            return t + self.config.gap_s
+        # after the script's last take: on until the replay ends (the recorder stops then)
+        return self.script[self.position][0] if self.position < len(self.script) else np.inf
 
     def redo(self) -> list[Event]:
         """Flag the last good take REDO and ask for its class again, next."""
+        if self.script is not None:
+            return []  # a replay's takes come as recorded
         for take in reversed(self.takes):
             if take.flags & SegmentFlag.REDO:
                 continue
@@ -233,7 +254,7 @@ class Session:
     def on_recognition(self, index: int, recognised: bool) -> bool:
         """The recogniser's judgement of take ``index``: a good take it missed asks one more take
         of that class at the end (``more_of_weak`` per class at most). True when one was added."""
-        if recognised or not 0 <= index < len(self.takes) or self.state == "done":
+        if recognised or not 0 <= index < len(self.takes) or self.state == "done" or self.script is not None:
             return False
         take = self.takes[index]
         if not take.good or self.extra[take.label] >= self.config.more_of_weak:
@@ -255,7 +276,7 @@ class Session:
     def resume(self) -> None:
         if self.state == "paused":
             self.state = self._resume_to
-            self._until = self.t + (self.config.gap_s if self.state == "gap" else self.config.rest_s)
+            self._until = self._next_prompt_time(self.t) if self.state == "gap" else self.t + self.config.rest_s
 
     def stop(self, frame: int | None = None) -> list[Event]:
         """End the session now; a held take is kept, flagged INCOMPLETE."""
@@ -290,7 +311,7 @@ class Session:
             return events
         if self.state == "lost":
             self.state = self._resume_to
-            self._until = t + (self.config.gap_s if self.state == "gap" else self.config.rest_s)
+            self._until = self._next_prompt_time(t) if self.state == "gap" else t + self.config.rest_s
         if self.state == "take" and not tracked and self._press is not None:
             self._press = (self._press[0], self._press[1], True)
         if self.state in ("countdown", "gap", "rest") and t >= self._until:
@@ -302,6 +323,10 @@ class Session:
         if self.state == "prompt" and rising and self._armed:
             self.state = "take"
             self._press = (frame, t, not tracked)
+        elif self.state == "prompt" and self.script is not None and t >= self.script[self.position][1]:
+            self.position += 1  # the replay passed this take without a press here
+            self.state = "gap"
+            self._until = self._next_prompt_time(t)
         elif self.state == "take" and not button:
             events += self._end_take(frame, 0)
         return events
@@ -336,21 +361,22 @@ class Session:
         take = Take(index=len(self.takes), start=start, stop=stop, prompted=prompted, label=label, flags=flags)
         self.takes.append(take)
         events = [Event("take", stop, label, take)]
-        repeat = c.repeat_flagged and bool(flags & REPEAT_FLAGS)
+        repeat = c.repeat_flagged and bool(flags & REPEAT_FLAGS) and self.script is None
         if not repeat:
             self.position += 1
         if take.good:
             self.good_takes += 1
             self._since_rest += 1
         if self.state == "take":
-            if c.rest_every and self._since_rest >= c.rest_every and self.position < len(self.plan):
+            if (c.rest_every and self._since_rest >= c.rest_every and self.position < len(self.plan)
+                    and self.script is None):
                 self._since_rest = 0
                 self.state = "rest"
                 self._until = self.t + c.rest_s
                 events.append(Event("rest", stop))
             else:
                 self.state = "gap"
-                self._until = self.t + c.gap_s
+                self._until = self._next_prompt_time(self.t)
         return events
 
 

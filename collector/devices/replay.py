@@ -3,8 +3,10 @@
 Each read returns the recorded frame at (or just before) the sampler's stream time; the
 recorder's clock sets the speed (``touche record --speed 4`` plays four times faster). The
 recorded segment table is the ground truth of each take (``annotate``), so a replayed press is
-labelled with the class that was struck when it was recorded. When the stream ends the device
-reports ``finished`` and the recorder stops.
+labelled with the class that was struck when it was recorded, and it gives the session its
+prompts (``prompt_script``): each recorded take is prompted with the class asked when it was
+recorded, from ``PROMPT_LEAD_S`` before its press until its release, so the prompts follow the
+replayed segments. When the stream ends the device reports ``finished`` and the recorder stops.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from collector.devices.base import DeviceUnavailable, Sample
 from touche.data import Dataset, DatasetError, GestureStream
 
 DESCRIPTION = "plays a recorded gestures file back as if live"
+PROMPT_LEAD_S = 0.5  # a replayed take's prompt shows this long before its press
 
 
 def get_backend() -> type[ReplayDevice]:
@@ -83,6 +86,22 @@ class ReplayDevice:
     def read(self, t: float) -> Sample:
         poses, tracked, button = self.read_many([t])
         return Sample(t=float(t), poses=poses[0], tracked=tracked[0], button=bool(button[0]))
+
+    def prompt_script(self) -> list[tuple[float, float, int]]:
+        """``(t_show, t_hide, class)`` per recorded take, in stream seconds (see the module doc);
+        none when looping (the times repeat)."""
+        d = self._data
+        if d is None or self.loop:
+            return []
+        out: list[tuple[float, float, int]] = []
+        last = -np.inf
+        end = float(d.t[-1]) + 1.0 / d.fps
+        for s in d.segments:
+            press = float(d.t[int(s["start"])])
+            release = float(d.t[int(s["stop"])]) if int(s["stop"]) < d.n_frames else end
+            out.append((max(last, press - PROMPT_LEAD_S), release + 0.5 / d.fps, int(s["prompted"] or s["label"])))
+            last = release
+        return out
 
     def annotate(self, t_start: float, t_stop: float) -> tuple[int, int] | None:
         """The recorded class of the segment that this press replays (flags are not carried over)."""

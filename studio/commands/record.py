@@ -94,7 +94,7 @@ def build_device(args):
 
 def run(args) -> int:
     from collector.recorder import ScaledClock, record_to_file
-    from collector.session import Session, SessionConfig, Subject
+    from collector.session import Session, SessionConfig, Subject, flag_text
 
     realtime, factor = _speed(args.speed)
     if (not realtime or factor != 1.0) and args.source not in ("simulated", "replay"):
@@ -133,7 +133,7 @@ def run(args) -> int:
                 print(f"recording to {args.out} from {args.source} (Ctrl+C stops)", flush=True)
             elif ev.kind == "take" and ev.take is not None:
                 k = ev.take
-                flag = f"  flags {k.flags}" if k.flags else ""
+                flag = f"  ({flag_text(k.flags)})" if k.flags else ""
                 print(f"  take {k.index + 1:3d}: class {k.label} (asked {k.prompted}) frames {k.start}-{k.stop}{flag}",
                       flush=True)
     try:

@@ -20,7 +20,11 @@ def test_record_from_a_replayed_file_at_full_speed(tmp_path, capsys):
         s, r = next(a.streams()), next(b.streams())
     assert r.source == "replay"
     assert s.n_frames <= r.n_frames <= s.n_frames + 9  # stops when the replay ends
-    assert len(r.segments) >= 8
+    # the prompts follow the replayed segments (not a protocol of --reps 2): every recorded take
+    # comes back at its frames, struck and prompted as it was recorded
+    for key in ("start", "stop", "label", "prompted"):
+        assert r.segments[key].tolist() == s.segments[key].tolist(), key
+    assert "flags" not in capsys.readouterr().out
 
 
 def test_record_errors_are_one_line(tmp_path, capsys):

@@ -180,3 +180,18 @@ def test_any_button_sequence_gives_a_valid_balanced_segment_table(presses, losse
     assert good.max() <= 2
     if s.good_takes == 6:
         assert good[[1, 4, 7]].tolist() == [2, 2, 2]
+
+
+def test_a_session_follows_a_replay_script():
+    # three recorded takes: the second is never pressed in this replay, the third is a tap
+    s = Session(config=SessionConfig(reps=3, classes=(1, 2)))
+    s.follow([(0.5, 1.5, 4), (2.0, 3.0, 6), (3.5, 4.5, 2)])
+    assert s.plan == [4, 6, 2] and s.total_takes == 3
+    events = _drive(s, [(90, 120), (340, 345)], 500)
+    prompts = [(e.frame, e.label) for e in events if e.kind == "prompt"]
+    assert prompts == [(45, 4), (180, 6), (315, 2)]  # at each t_show, not after countdown and gaps
+    assert [(k.start, k.stop, k.prompted) for k in s.takes] == [(90, 120, 4), (340, 345, 2)]
+    assert s.takes[1].flags & SegmentFlag.TOO_SHORT and s.position == 3  # kept, never asked again
+    assert s.redo() == [] and s.state == "gap"  # on until the replay ends
+    with pytest.raises(SessionError, match="from its start"):
+        s.follow([(0.0, 1.0, 1)])
