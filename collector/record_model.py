@@ -96,6 +96,7 @@ class RecordModel:
         self.final_stats: dict | None = None  # the sampler's summary when it finished
         self.takes: list[dict] = []
         self.recognizer: str | None = None  # a gesture recogniser run folder judging each take
+        self.video: str | None = None  # reference video: a camera index ("0"), "pattern" (generated) or None
         self._live: SharedRing | None = None
         self._subscribers: list[Callable[[RecordModel, set[str]], None]] = []
         self._job: Job | None = None
@@ -174,7 +175,7 @@ class RecordModel:
             "subject": dataclasses.asdict(self.subject), "config": dataclasses.asdict(self.config),
             "path": str(self.out_path), "speed": self.speed, "realtime": True, "rows": self.rows,
             "overwrite": self.overwrite, "max_seconds": self.max_seconds, "priority": self.priority,
-            "recognizer": self.recognizer,
+            "recognizer": self.recognizer, "video": {"camera": self.video} if self.video else None,
         }
 
     # --- running -------------------------------------------------------------------------------

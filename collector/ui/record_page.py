@@ -1,26 +1,27 @@
 """The Record page: a Qt view over :class:`collector.record_model.RecordModel`.
 
-Device picker (with the reason a backend is unavailable, and the VR hardware seen on USB),
-subject form, protocol, a large prompt with the strike direction, a live 3D view of head,
-hands and blade, scrolling plots of the tracked signals, counters (takes done / to do, fps,
-dropped frames) and keyboard shortcuts (Ctrl+Return start, P pause/resume, R redo the last
-take, Esc stop). The sampler runs in its own process; this page only reads its shared ring on
-a 30 Hz timer.
+The form (:mod:`collector.ui.record_form`: device, subject, protocol, recogniser, reference
+video), a large prompt with the strike direction, a live 3D view of head, hands and blade with
+its legend, scrolling plots of the tracked signals (and of the recogniser), counters (takes
+done / to do, fps, dropped frames), the list of takes with their flags by name and, with a
+recogniser run chosen, whether and how early the model recognised each one, and a per-class
+table. After a session: where it was saved, and Open in Label. Keys: Ctrl+Return start,
+P pause/resume, R redo the last take, Esc stop (the form is disabled while a session runs, so
+the keys never go into a field). The sampler runs in its own process; this page only reads its
+shared rings on a 30 Hz timer.
 """
 
 from __future__ import annotations
 
-import math
-import time
 from pathlib import Path
 
 import numpy as np
 from PySide6 import QtCore, QtGui, QtWidgets
 
 from collector.record_model import RecordModel
-from collector.session import SessionConfig, SessionError, Subject
+from collector.ui.record_form import RecordForm, default_out_path
+from collector.ui.record_widgets import ModelFeedback, PromptWidget, class_text, take_text
 from touche import ToucheError
-from touche.data.schema import CLASS_DIRECTIONS, CLASSES
 from touche.geometry import blade_from_controller
 from touche.ui.live_plots import LivePlots
 from touche.ui.page import Page
@@ -37,65 +38,14 @@ STATE_TEXT = {
     "paused": "Paused (P resumes)",
     "lost": "Device lost: reconnect it; the take will be asked again",
     "done": "Session complete",
-    "finished": "Session complete: saved",
     "error": "Error",
 }
 
 
-def default_out_path(subject: str) -> str:
-    """A fresh file name to suggest: ``~/touche-recordings/SUBJECT_YYYYmmdd_HHMMSS.h5``."""
-    return str(Path.home() / "touche-recordings" / f"{subject}_{time.strftime('%Y%m%d_%H%M%S')}.h5")
-
-
-class PromptWidget(QtWidgets.QWidget):
-    """A large arrow in the strike's direction (as the player sees it) and the class name."""
-
-    def __init__(self, parent: QtWidgets.QWidget | None = None) -> None:
-        super().__init__(parent)
-        self.label = 0
-        self.active = False
-        self.caption = ""
-        self.setMinimumSize(260, 220)
-
-    def set_prompt(self, label: int, caption: str = "", active: bool = True) -> None:
-        if (label, caption, active) != (self.label, self.caption, self.active):
-            self.label, self.caption, self.active = int(label), caption, bool(active)
-            self.update()
-
-    def paintEvent(self, event) -> None:
-        p = QtGui.QPainter(self)
-        p.setRenderHint(QtGui.QPainter.RenderHint.Antialiasing)
-        r = self.rect()
-        p.fillRect(r, QtGui.QColor(30, 33, 40) if not self.active else QtGui.QColor(38, 48, 40))
-        text_h = max(28, r.height() // 6)
-        arrow_rect = r.adjusted(10, 10, -10, -text_h - 10)
-        cx, cy = arrow_rect.center().x(), arrow_rect.center().y()
-        radius = 0.42 * min(arrow_rect.width(), arrow_rect.height())
-        if self.label in CLASS_DIRECTIONS:
-            dx, dy = CLASS_DIRECTIONS[self.label]
-            color = QtGui.QColor(120, 230, 140) if self.active else QtGui.QColor(150, 150, 160)
-            pen = QtGui.QPen(color, max(6.0, radius / 7), QtCore.Qt.PenStyle.SolidLine, QtCore.Qt.PenCapStyle.RoundCap)
-            p.setPen(pen)
-            x0, y0 = cx - dx * radius, cy + dy * radius  # screen y grows downwards
-            x1, y1 = cx + dx * radius * 0.75, cy - dy * radius * 0.75
-            p.drawLine(QtCore.QPointF(x0, y0), QtCore.QPointF(x1, y1))
-            ang = math.atan2(-dy, dx)
-            head = [QtCore.QPointF(cx + dx * radius, cy - dy * radius)]
-            for side in (-1, 1):
-                a = ang + math.pi - side * 0.45
-                head.append(QtCore.QPointF(cx + dx * radius + math.cos(a) * radius * 0.45,
-                                           cy - dy * radius + math.sin(a) * radius * 0.45))
-            p.setBrush(color)
-            p.setPen(QtCore.Qt.PenStyle.NoPen)
-            p.drawPolygon(QtGui.QPolygonF(head))
-        font = p.font()
-        font.setPointSizeF(max(12.0, text_h * 0.55))
-        font.setBold(True)
-        p.setFont(font)
-        p.setPen(QtGui.QColor(235, 235, 240))
-        p.drawText(QtCore.QRect(r.left(), r.bottom() - text_h - 6, r.width(), text_h),
-                   QtCore.Qt.AlignmentFlag.AlignCenter, self.caption)
-        p.end()
+def finished_text(done: int, total: int) -> str:
+    if done < total:
+        return f"Stopped early ({done}/{total} takes): saved"
+    return f"Session complete ({done}/{total} takes): saved"
 
 
 class RecordPage(Page):
@@ -106,122 +56,35 @@ class RecordPage(Page):
         super().__init__(parent)
         self.model = model
         self.setObjectName("RecordPage")
+        self.setFocusPolicy(QtCore.Qt.FocusPolicy.StrongFocus)  # the keys work with the form disabled
         root = QtWidgets.QHBoxLayout(self)
-        root.addWidget(self._build_form(), 0)
-        centre = QtWidgets.QVBoxLayout()
-        self.prompt = PromptWidget()
-        self.state_label = QtWidgets.QLabel()
-        self.state_label.setAlignment(QtCore.Qt.AlignmentFlag.AlignCenter)
-        self.state_label.setStyleSheet("font-size: 15pt;")
-        self.counters = QtWidgets.QLabel()
-        self.counters.setAlignment(QtCore.Qt.AlignmentFlag.AlignCenter)
-        self.counters.setStyleSheet("font-size: 11pt; font-family: monospace;")
-        self.takes_list = QtWidgets.QListWidget()
-        self.takes_list.setMaximumHeight(150)
-        centre.addWidget(self.prompt, 3)
-        centre.addWidget(self.state_label)
-        centre.addWidget(self.counters)
-        centre.addWidget(self.takes_list, 1)
-        root.addLayout(centre, 2)
-        right = QtWidgets.QVBoxLayout()
-        self.scene = None
-        if scene:
-            from touche.ui.scene import SceneView
-
-            self.scene = SceneView()
-            self.scene.setMinimumSize(320, 240)
-            self.scene.set_camera(distance=3.6, elevation=15.0, azimuth=-60.0, center=(0.0, 1.3, -0.4))
-            right.addWidget(self.scene, 3)
-        self.plots = LivePlots([("upper hand (m)", ["x", "y", "z"]), ("head (m)", ["x", "y", "z"]),
-                                ("button / label", ["button", "label / 8"])], window_s=8.0)
-        self.plots.setMinimumSize(320, 240)
-        right.addWidget(self.plots, 3)
-        root.addLayout(right, 3)
+        left = QtWidgets.QVBoxLayout()
+        self.form = RecordForm(model)
+        self.out_path = self.form.out_path  # the file field, which the shell's tests fill in
+        left.addWidget(self.form)
+        left.addLayout(self._build_buttons())
+        root.addLayout(left, 0)
+        root.addLayout(self._build_centre(), 2)
+        root.addLayout(self._build_right(scene), 3)
         self._shortcuts()
         self.timer = QtCore.QTimer(self)
         self.timer.setInterval(int(1000 / poll_hz))
         self.timer.timeout.connect(self.model.poll)
         model.subscribe(self._on_model)
-        self._refresh_form_from_model()
         self._show_status()
 
-    # --- the form ----------------------------------------------------------------------------------
-    def _build_form(self) -> QtWidgets.QWidget:
-        box = QtWidgets.QWidget()
-        box.setMaximumWidth(330)
-        v = QtWidgets.QVBoxLayout(box)
-        dev = QtWidgets.QGroupBox("Device")
-        f = QtWidgets.QFormLayout(dev)
-        self.source = QtWidgets.QComboBox()
-        self.source_reason = QtWidgets.QLabel()
-        self.source_reason.setWordWrap(True)
-        self.source_reason.setStyleSheet("color: #d08070;")
-        for info in self.model.backends():
-            self.source.addItem(info.name if info.available else f"{info.name} (unavailable)", info.name)
-            i = self.source.count() - 1
-            item = self.source.model().item(i)
-            item.setToolTip(info.reason or info.description)
-            if not info.available:
-                item.setEnabled(False)
-            item.setData(info.reason, QtCore.Qt.ItemDataRole.UserRole + 1)
-        self.source.currentIndexChanged.connect(self._source_changed)
-        self.source_option = QtWidgets.QLineEdit()
-        self.source_option.setPlaceholderText("replay: file.h5 · udp: port")
-        self.hid_button = QtWidgets.QLineEdit()
-        self.hid_button.setPlaceholderText("VID:PID[:BYTE.BIT] (optional)")
-        f.addRow("source", self.source)
-        f.addRow("", self.source_reason)
-        f.addRow("option", self.source_option)
-        f.addRow("HID button", self.hid_button)
-        self.usb = QtWidgets.QLabel()
-        self.usb.setWordWrap(True)
-        self.usb.setStyleSheet("color: #a0a8b8; font-size: 8pt;")
-        refresh = QtWidgets.QPushButton("Scan USB")
-        refresh.clicked.connect(self.refresh_usb)
-        f.addRow(refresh, self.usb)
-        v.addWidget(dev)
-        subj = QtWidgets.QGroupBox("Subject")
-        f = QtWidgets.QFormLayout(subj)
-        self.subject_name = QtWidgets.QLineEdit()
-        self.height = QtWidgets.QDoubleSpinBox()
-        self.height.setRange(1.0, 2.4)
-        self.height.setSingleStep(0.01)
-        self.height.setSuffix(" m")
-        self.handedness = QtWidgets.QComboBox()
-        self.handedness.addItems(["right", "left"])
-        self.notes = QtWidgets.QLineEdit()
-        f.addRow("id", self.subject_name)
-        f.addRow("height", self.height)
-        f.addRow("handedness", self.handedness)
-        f.addRow("notes", self.notes)
-        v.addWidget(subj)
-        ses = QtWidgets.QGroupBox("Session")
-        f = QtWidgets.QFormLayout(ses)
-        self.reps = QtWidgets.QSpinBox()
-        self.reps.setRange(1, 100)
-        self.seed = QtWidgets.QSpinBox()
-        self.seed.setRange(0, 1_000_000)
-        self.blade = QtWidgets.QDoubleSpinBox()
-        self.blade.setRange(0.3, 2.0)
-        self.blade.setSingleStep(0.05)
-        self.blade.setSuffix(" m")
-        self.out_path = QtWidgets.QLineEdit()
-        browse = QtWidgets.QToolButton()
-        browse.setText("…")
-        browse.clicked.connect(self.choose_file)
-        file_row = QtWidgets.QHBoxLayout()
-        file_row.addWidget(self.out_path)
-        file_row.addWidget(browse)
-        f.addRow("takes per class", self.reps)
-        f.addRow("seed", self.seed)
-        f.addRow("blade", self.blade)
-        f.addRow("file", file_row)
-        v.addWidget(ses)
+    # --- building ----------------------------------------------------------------------------------
+    def _build_buttons(self) -> QtWidgets.QGridLayout:
         buttons = QtWidgets.QGridLayout()
         self.start_button = QtWidgets.QPushButton("Start (Ctrl+Return)")
+        self.start_button.setToolTip("start the session: the sampler and the file writer start in their own processes")
         self.pause_button = QtWidgets.QPushButton("Pause (P)")
+        self.pause_button.setCheckable(True)
+        self.pause_button.setToolTip("pause the prompts (a take being held is kept, flagged incomplete); P again resumes")
         self.redo_button = QtWidgets.QPushButton("Redo last (R)")
+        self.redo_button.setToolTip("flag the last good take 'redo' and ask for its class again, next")
         self.stop_button = QtWidgets.QPushButton("Stop (Esc)")
+        self.stop_button.setToolTip("end the session now; the file is complete and everything recorded is kept")
         self.start_button.clicked.connect(self.start)
         self.pause_button.clicked.connect(self.toggle_pause)
         self.redo_button.clicked.connect(self.model.redo)
@@ -230,86 +93,82 @@ class RecordPage(Page):
         buttons.addWidget(self.pause_button, 1, 0)
         buttons.addWidget(self.redo_button, 1, 1)
         buttons.addWidget(self.stop_button, 2, 0, 1, 2)
-        v.addLayout(buttons)
         self.error = QtWidgets.QLabel()
         self.error.setWordWrap(True)
         self.error.setStyleSheet("color: #ff7060;")
-        v.addWidget(self.error)
-        v.addStretch(1)
-        return box
+        buttons.addWidget(self.error, 3, 0, 1, 2)
+        return buttons
+
+    def _build_centre(self) -> QtWidgets.QVBoxLayout:
+        centre = QtWidgets.QVBoxLayout()
+        self.prompt = PromptWidget()
+        self.state_label = QtWidgets.QLabel()
+        self.state_label.setAlignment(QtCore.Qt.AlignmentFlag.AlignCenter)
+        self.state_label.setStyleSheet("font-size: 15pt;")
+        self.counters = QtWidgets.QLabel()
+        self.counters.setAlignment(QtCore.Qt.AlignmentFlag.AlignCenter)
+        self.counters.setStyleSheet("font-size: 11pt; font-family: monospace;")
+        self.counters.setToolTip("good takes done / asked, flagged takes, the sampler's rate, and frames it "
+                                 "dropped (no sample for the tick), took late, or lost (device disconnected)")
+        self.saved = QtWidgets.QLabel()
+        self.saved.setTextInteractionFlags(QtCore.Qt.TextInteractionFlag.TextSelectableByMouse)
+        self.saved.setWordWrap(True)
+        self.open_label = QtWidgets.QPushButton("Open in Label")
+        self.open_label.setToolTip("open the recorded file on the Label page")
+        self.open_label.clicked.connect(self.open_in_label)
+        saved_row = QtWidgets.QHBoxLayout()
+        saved_row.addWidget(self.saved, 1)
+        saved_row.addWidget(self.open_label)
+        self.takes_list = QtWidgets.QListWidget()
+        self.takes_list.setToolTip("the takes, newest first: class, duration, flags and the model's judgement")
+        self.feedback = ModelFeedback()
+        lists = QtWidgets.QHBoxLayout()
+        lists.addWidget(self.takes_list, 3)
+        lists.addWidget(self.feedback, 2)
+        centre.addWidget(self.prompt, 2)
+        centre.addWidget(self.state_label)
+        centre.addWidget(self.counters)
+        centre.addLayout(saved_row)
+        centre.addLayout(lists, 3)
+        self._show_saved(None)
+        return centre
+
+    def _build_right(self, scene: bool) -> QtWidgets.QVBoxLayout:
+        right = QtWidgets.QVBoxLayout()
+        self.scene = None
+        if scene:
+            from touche.ui.scene import PLAYER_LEGEND, SceneView
+
+            self.scene = SceneView()
+            self.scene.setMinimumSize(320, 240)
+            self.scene.set_camera(distance=3.6, elevation=15.0, azimuth=-60.0, center=(0.0, 1.3, -0.4))
+            self.scene.set_legend(PLAYER_LEGEND)
+            right.addWidget(self.scene, 3)
+        self.plots = LivePlots([("upper hand (m)", ["x", "y", "z"]), ("head (m)", ["x", "y", "z"]),
+                                ("button / label", ["button", "label / 8"]),
+                                ("model", ["progress", "class / 8"])], window_s=8.0)
+        self.plots.setMinimumSize(320, 240)
+        self.plots.setToolTip("the last 8 s: the upper hand and the head, the button and the prompted label, "
+                              "and the recogniser's class and progress")
+        right.addWidget(self.plots, 3)
+        return right
 
     def _shortcuts(self) -> None:
-        for keys, slot in (("Ctrl+Return", self.start), ("P", self.toggle_pause), ("R", self.model.redo),
-                           ("Esc", self.stop)):
+        for keys, slot in (("Ctrl+Return", self.start), ("Ctrl+Enter", self.start), ("P", self.toggle_pause),
+                           ("R", self.model.redo), ("Esc", self.stop)):
             sc = QtGui.QShortcut(QtGui.QKeySequence(keys), self)
             sc.setContext(QtCore.Qt.ShortcutContext.WidgetWithChildrenShortcut)
             sc.activated.connect(slot)
 
     def _refresh_form_from_model(self) -> None:
-        m = self.model
-        i = self.source.findData(m.source)
-        if i >= 0:
-            self.source.setCurrentIndex(i)
-        self._source_changed()
-        s, c = m.subject, m.config
-        self.subject_name.setText(s.name)
-        self.height.setValue(s.height_m)
-        self.handedness.setCurrentText(s.handedness)
-        self.notes.setText(s.notes)
-        self.reps.setValue(c.reps)
-        self.seed.setValue(c.seed)
-        self.blade.setValue(c.blade_m)
-        self.out_path.setText(str(m.out_path) if m.out_path else default_out_path(s.name))
-        self.hid_button.setText(m.hid_button or "")
-
-    def _source_changed(self) -> None:
-        item = self.source.model().item(self.source.currentIndex())
-        reason = item.data(QtCore.Qt.ItemDataRole.UserRole + 1) if item is not None else ""
-        self.source_reason.setText(reason or "")
-        self.source_reason.setVisible(bool(reason))
-
-    def choose_file(self) -> None:
-        path, _ = QtWidgets.QFileDialog.getSaveFileName(self, "Record into", self.out_path.text(),
-                                                        "Gestures files (*.h5)")
-        if path:
-            self.out_path.setText(path if path.endswith(".h5") else path + ".h5")
-
-    def refresh_usb(self) -> None:
-        self.usb.setText(self.model.usb_report())
-
-    def apply_form(self) -> None:
-        """Push the form into the model; raises ``ToucheError`` with what is wrong."""
-        m = self.model
-        source = self.source.currentData()
-        option = self.source_option.text().strip()
-        options = dict(m.options) if source == m.source else {}
-        if source == "replay":
-            if not option and "path" not in options:
-                raise SessionError("replay needs a gestures file (option)")
-            if option:
-                options["path"] = option
-        elif source == "udp" and option:
-            if not option.isdigit():
-                raise SessionError(f"udp option must be a port number, not {option!r}")
-            options["port"] = int(option)
-        m.set_source(source, **options)
-        m.hid_button = self.hid_button.text().strip() or None
-        m.set_subject(Subject(name=self.subject_name.text().strip(), height_m=self.height.value(),
-                              handedness=self.handedness.currentText(), notes=self.notes.text()))
-        c = m.config
-        m.set_config(SessionConfig(**{**c.__dict__, "reps": self.reps.value(), "seed": self.seed.value(),
-                                      "blade_m": self.blade.value()}))
-        text = self.out_path.text().strip()
-        if not text:
-            raise SessionError("choose the file to record into")
-        m.out_path = Path(text)
+        self.form.refresh()
 
     # --- actions -----------------------------------------------------------------------------------
     def start(self) -> None:
         if self.model.running:
             return
         try:
-            self.apply_form()
+            self.form.apply()
             self.model.start()
         except ToucheError as e:
             self.error.setText(str(e))
@@ -317,9 +176,17 @@ class RecordPage(Page):
         self.error.setText("")
         self.takes_list.clear()
         self.plots.clear()
+        self._show_saved(None)
+        self.feedback.set_enabled_run(self.model.recognizer)
+        self.feedback.set_scores(self.model.class_scores())
+        self.form.set_running(True)
+        self.setFocus()  # the field that had the focus is disabled now
         self.timer.start()
 
     def toggle_pause(self) -> None:
+        if not self.model.running:
+            self.pause_button.setChecked(False)
+            return
         if self.model.status.state == "paused":
             self.model.resume()
         else:
@@ -329,6 +196,10 @@ class RecordPage(Page):
         self.model.stop()
         self.timer.stop()
         self.model.poll()
+
+    def open_in_label(self) -> None:
+        if self.model.status.path:
+            self.openRequested.emit("Label", self.model.status.path)
 
     # --- what the shell asks ----------------------------------------------------------------------
     def busy_reason(self) -> str:
@@ -350,21 +221,34 @@ class RecordPage(Page):
             self._show_status()
         if "take" in changed:
             self._show_takes()
+        if "recognition" in changed:
+            self.feedback.set_scores(model.class_scores())
         if "frames" in changed:
             self._show_frames()
         if model.status.state in ("finished", "error") and self.timer.isActive() and not model.running:
             self.timer.stop()  # polled until the sampler process has gone, so Start is enabled again
-            if model.status.state == "finished" and Path(self.out_path.text().strip()) == model.out_path:
-                self.out_path.setText(default_out_path(model.subject.name))  # ready for the next session
+            self.form.set_running(False)
+            self._show_status()
+            if model.status.state == "finished":
+                self._show_saved(model.status.path)
+                if Path(self.form.out_path.text().strip()) == model.out_path:
+                    self.form.out_path.setText(default_out_path(model.subject.name))  # ready for the next session
+
+    def _show_saved(self, path: str | None) -> None:
+        self.saved.setText(f"Saved to {path}" if path else "")
+        self.saved.setVisible(bool(path))
+        self.open_label.setVisible(bool(path))
 
     def _show_status(self) -> None:
         st = self.model.status
         label = st.prompted or (st.next if st.state in ("gap", "countdown", "rest") else 0)
-        name = CLASSES[label].replace("_", "-") if label else ""
-        self.prompt.set_prompt(label, name, active=st.state in ("prompt", "take"))
-        text = STATE_TEXT.get(st.state, st.state)
-        if st.state in ("countdown", "rest", "gap") and st.seconds_left > 0:
-            text += f"  {st.seconds_left:.0f} s" if st.state != "gap" else ""
+        self.prompt.set_prompt(label, class_text(label) if label else "", active=st.state in ("prompt", "take"))
+        if st.state == "finished":
+            text = finished_text(st.takes_done, st.takes_total)
+        else:
+            text = STATE_TEXT.get(st.state, st.state)
+        if st.state in ("countdown", "rest") and st.seconds_left > 0:
+            text += f"  {st.seconds_left:.0f} s"
         self.state_label.setText(text)
         if st.state == "error":
             self.error.setText(st.error)
@@ -376,26 +260,35 @@ class RecordPage(Page):
         self.start_button.setEnabled(not running)
         for w in (self.pause_button, self.redo_button, self.stop_button):
             w.setEnabled(running)
+        paused = running and st.state == "paused"
+        self.pause_button.setChecked(paused)
+        self.pause_button.setText("Resume (P)" if paused else "Pause (P)")
+        if self.model.recognizer and running:
+            self.feedback.show_now(st)
 
     def _show_takes(self) -> None:
         self.takes_list.clear()
+        fps = self.model.config.fps
         for k in self.model.takes[-50:][::-1]:
-            flags = f"  flags {k['flags']}" if k["flags"] else ""
-            self.takes_list.addItem(f"#{k['index'] + 1}  {CLASSES[k['label']]} (asked {CLASSES[k['prompted']]})"
-                                    f"  {(k['stop'] - k['start']) / 90:.2f} s{flags}")
+            self.takes_list.addItem(take_text(k, fps))
 
     def _show_frames(self) -> None:
-        data = self.model.latest(int(self.plots.window_s * 90) + 2)
+        m = self.model
+        data = m.latest(int(self.plots.window_s * m.config.fps) + 2)
         if data is None or len(data["t"]) == 0:
             return
-        upper_key = "right" if self.model.subject.handedness == "right" else "left"
+        upper_key = "right" if m.subject.handedness == "right" else "left"
         if self.scene is not None:
             head, left, right = data["head"][-1], data["left"][-1], data["right"][-1]
-            blade = blade_from_controller(data[upper_key][-1], self.model.config.blade_m)
+            blade = blade_from_controller(data[upper_key][-1], m.config.blade_m)
             tracked = tuple(bool(x) for x in data["tracked"][-1] > 0.5)
             self.scene.show_devices(head, left, right, blade=blade, tracked=tracked)
-        self.plots.set_data(data["t"], {
+        values = {
             "upper hand (m)": data[upper_key][:, :3],
             "head (m)": data["head"][:, :3],
             "button / label": np.column_stack([data["button"], data["label"] / 8.0]),
-        })
+        }
+        rec = m.latest_recognition(len(data["t"]))
+        if rec is not None and len(rec["t"]):
+            values["model"] = (rec["t"], np.column_stack([rec["progress"], rec["label"] / 8.0]))
+        self.plots.set_data(data["t"], values)

@@ -13,7 +13,7 @@ from touche.live import RingError, SharedRing
 def test_prompt_arrow_points_the_strike_direction(qtbot):
     from PySide6.QtGui import QImage
 
-    from collector.ui.record_page import PromptWidget
+    from collector.ui.record_widgets import PromptWidget
 
     w = PromptWidget()
     qtbot.addWidget(w)

@@ -53,22 +53,25 @@ class LivePlots(QtWidgets.QWidget):
                 plot.plot(pen=pg.mkPen(PALETTE[i % len(PALETTE)], width=1.5), name=name) for i, name in enumerate(names)
             ]
 
-    def set_data(self, t: np.ndarray, values: dict[str, np.ndarray]) -> None:
-        """Show the last ``window_s`` seconds of ``values`` (title -> (N, k)) over ``t`` (N,)."""
+    def set_data(self, t: np.ndarray, values: dict[str, np.ndarray | tuple[np.ndarray, np.ndarray]]) -> None:
+        """Show the last ``window_s`` seconds of ``values`` (title -> (N, k) over ``t`` (N,), or
+        title -> ``(t_g, (M, k))`` for a group sampled on its own times, such as a signal that
+        lags the others); the window ends at ``t[-1]``."""
         t = np.asarray(t, dtype=np.float64)
         if t.size == 0:
             return
-        keep = t >= t[-1] - self.window_s
-        t = t[keep]
+        end = t[-1]
         for title, curves in self.curves.items():
             if title not in values:
                 continue
-            v = np.asarray(values[title], dtype=np.float64)[keep]
-            v = v.reshape(len(t), -1)
+            tg, v = values[title] if isinstance(values[title], tuple) else (t, values[title])
+            tg = np.asarray(tg, dtype=np.float64)
+            keep = tg >= end - self.window_s
+            v = np.asarray(v, dtype=np.float64).reshape(len(tg), -1)[keep]
             for k, curve in enumerate(curves):
-                curve.setData(t, v[:, k])
+                curve.setData(tg[keep], v[:, k])
         first = next(iter(self.plots.values()))
-        first.setXRange(max(0.0, t[-1] - self.window_s), max(t[-1], self.window_s), padding=0)
+        first.setXRange(max(0.0, end - self.window_s), max(end, self.window_s), padding=0)
 
     def clear(self) -> None:
         for curves in self.curves.values():
