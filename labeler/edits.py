@@ -442,13 +442,58 @@ class EditSession:
         return self._splice("move_boundary", name, index, old, new,
                             {"index": index, "side": side, "frame": int(frame)})
 
-    def set_class(self, name: str, index: int, label: int | str) -> Edit:
-        old = self._row(name, index)
+    def _rows_edit(self, command: str, name: str, index: int | list[int], change: Callable[[np.ndarray], None],
+                   params: dict[str, Any], kind: str = "segments") -> Edit:
+        """One edit that changes segment ``index`` (or each of a list of them) in place:
+        ``change(rows)`` edits a copy of the rows; progress curves are kept."""
+        indices = sorted({int(i) for i in np.atleast_1d(index)})
+        if not indices:
+            raise EditError(f"{name}: select a segment first")
+        ops, before, after = [], [], []
+        for i in indices:
+            old = self._row(name, i)
+            new = old.copy()
+            change(new)
+            curves = self._curves_of(name, old)
+            ops.append(_Splice(name, i, old, new.astype(SEGMENT_DTYPE), curves, curves))
+            before += rows_to_list(old)
+            after += rows_to_list(new)
+        where = {"index": indices[0]} if len(indices) == 1 else {"indices": indices}
+        if len(indices) <= 8:  # the audit keeps the rows of small edits
+            params = {**params, "before": before, "after": after}
+        return self.do(Edit(command, name, {**where, **params}, ops, kind))
+
+    def set_class(self, name: str, index: int | list[int], label: int | str) -> Edit:
+        """Change the class of a segment (or of several, in one edit); ``prompted`` is kept."""
         cls = _class(label)
-        new = old.copy()
-        new["label"] = cls
-        return self._splice("set_class", name, index, old, new, {"index": index, "label": CLASSES[cls]},
-                            new_curves=self._curves_of(name, old))
+
+        def change(rows: np.ndarray) -> None:
+            rows["label"] = cls
+
+        return self._rows_edit("set_class", name, index, change, {"label": CLASSES[cls]})
+
+    def set_prompted(self, name: str, index: int | list[int], label: int | str) -> Edit:
+        """Change the class a segment was prompted with (0 or "none": not prompted), of one or several."""
+        cls = 0 if label in (0, "none") else _class(label)
+
+        def change(rows: np.ndarray) -> None:
+            rows["prompted"] = cls
+
+        return self._rows_edit("set_prompted", name, index, change, {"prompted": CLASSES[cls]})
+
+    def set_segment_flag(self, name: str, index: int | list[int], flag: int | str, on: bool = True) -> Edit:
+        """Set or clear one ``SegmentFlag`` (a bit or its name, e.g. "WRONG_DIRECTION") of one or several segments."""
+        try:
+            bit = int(SegmentFlag[flag.upper()]) if isinstance(flag, str) else int(SegmentFlag(int(flag)))
+        except (KeyError, ValueError):
+            raise EditError(f"not a segment flag: {flag!r}; flags are {', '.join(f.name for f in SegmentFlag)}") from None
+
+        def change(rows: np.ndarray) -> None:
+            rows["flags"] = (rows["flags"] | bit) if on else (rows["flags"] & ~np.uint32(bit))
+
+        command = "mark_segment_bad" if bit == SegmentFlag.BAD else "set_segment_flag"
+        params = {"bad": bool(on)} if bit == SegmentFlag.BAD else {"flag": SegmentFlag(bit).name, "on": bool(on)}
+        return self._rows_edit(command, name, index, change, params, kind="flags")
 
     def split(self, name: str, index: int, frame: int) -> Edit:
         """Split a segment at ``frame``: [start, frame) and [frame, stop)."""
@@ -473,9 +518,18 @@ class EditSession:
         new["flags"] = old["flags"][0] | old["flags"][1]
         return self._splice("merge", name, index, old, new, {"index": index})
 
-    def delete(self, name: str, index: int) -> Edit:
-        old = self._row(name, index)
-        return self._splice("delete", name, index, old, old[:0], {"index": index})
+    def delete(self, name: str, index: int | list[int]) -> Edit:
+        """Delete a segment (or several, in one edit); their frames become "none"."""
+        indices = sorted({int(i) for i in np.atleast_1d(index)}, reverse=True)  # from the end: indices hold
+        if not indices:
+            raise EditError(f"{name}: select a segment first")
+        rows = [self._row(name, i) for i in indices]
+        ops = [_Splice(name, i, old, old[:0], self._curves_of(name, old), {}) for i, old in zip(indices, rows, strict=True)]
+        params: dict[str, Any] = {"index": indices[0]} if len(indices) == 1 else {"indices": indices[::-1]}
+        if len(indices) <= 8:
+            params["before"] = [r for old in rows[::-1] for r in rows_to_list(old)]
+            params["after"] = []
+        return self.do(Edit("delete", name, params, ops))
 
     def add_segment(self, name: str, start: int, stop: int, label: int | str) -> Edit:
         self._need_segments()
@@ -488,13 +542,9 @@ class EditSession:
         return self._splice("add_segment", name, index, new[:0], new,
                             {"index": index, "start": start, "stop": stop, "label": CLASSES[cls]})
 
-    def mark_segment_bad(self, name: str, index: int, bad: bool = True) -> Edit:
-        old = self._row(name, index)
-        new = old.copy()
-        f = int(old["flags"][0])
-        new["flags"] = (f | SegmentFlag.BAD) if bad else (f & ~int(SegmentFlag.BAD))
-        return self._splice("mark_segment_bad", name, index, old, new, {"index": index, "bad": bool(bad)},
-                            new_curves=self._curves_of(name, old), kind="flags")
+    def mark_segment_bad(self, name: str, index: int | list[int], bad: bool = True) -> Edit:
+        """Set or clear the ``BAD`` bit of a segment (or of several, in one edit)."""
+        return self.set_segment_flag(name, index, SegmentFlag.BAD, bad)
 
     # --- progress ---------------------------------------------------------------------
     def set_progress(self, name: str, index: int, curve: np.ndarray) -> Edit:
@@ -680,6 +730,14 @@ def _trim_group(g: h5py.Group, offset: int, n: int, kind: str, progress: Callabl
         vt = g["video_t"][()] - t0
         del g["video_t"]
         g.create_dataset("video_t", data=vt)
+    if "take_recognition" in g:  # the recogniser's judgements follow the frames they name
+        rows = g["take_recognition"][()]
+        rows = rows[(rows["stop"] > offset) & (rows["start"] < offset + n)]
+        for key in ("start", "stop"):
+            rows[key] = np.clip(rows[key] - offset, 0, n)
+        rows["begin"] = np.where(rows["begin"] >= 0, rows["begin"] - offset, -1)
+        del g["take_recognition"]
+        g.create_dataset("take_recognition", data=rows)
     started = g.attrs.get("started")
     if isinstance(started, bytes):
         started = started.decode()

@@ -170,11 +170,14 @@ class TimelineModel:
         self._sources = [_SignalSource(session, stream, s) for s in signals]
         self.n_frames = session.n_frames(stream)
         self.playhead = 0
-        self.selected = -1
+        self.selected = -1  # the segment selected last (the anchor of a range)
+        self.selection: set[int] = set()  # every selected segment (the anchor among them)
         self.playing = False
         self.speed = 1.0
         self.loop = False
         self.loop_range: tuple[int, int] | None = None
+        self.ended = ""  # why playback stopped by itself: "segment" or "stream" ('' while playing)
+        self._pos = 0.0  # the playhead during playback, with the fraction of a frame
         self.x0, self.x1 = 0.0, min(window_s, self.duration) if self.duration > 0 else 1.0
         self._listeners: list[Listener] = []
         self._edits = 0
@@ -198,7 +201,9 @@ class TimelineModel:
         if what == "saved" or (what == "trim" and stream == self.stream):
             self.reload()
         elif stream == self.stream and what in ("segments", "progress", "flags"):
-            if self.selected >= len(self.session.segments(self.stream)):
+            n = len(self.session.segments(self.stream))
+            self.selection = {i for i in self.selection if i < n}
+            if self.selected >= n:
                 self.selected = -1
             self._edits += 1
             self._emit("data")
@@ -210,7 +215,9 @@ class TimelineModel:
         self._sources = [_SignalSource(self.session, self.stream, s) for s in self.signals]
         self.n_frames = self.session.n_frames(self.stream)
         self.playhead = min(self.playhead, max(0, self.n_frames - 1))
-        self.selected = -1
+        n = len(self.session.segments(self.stream)) if self.session.kind == "gestures" else 0
+        self.selection = {i for i in self.selection if i < n}  # a save keeps the rows (a trim may drop some)
+        self.selected = self.selected if self.selected < n else -1
         self._edits += 1
         self.set_view(self.x0, self.x1)
         self._emit("data")
@@ -251,6 +258,10 @@ class TimelineModel:
     # --- playhead, selection, playback -------------------------------------------------
     def set_playhead(self, frame: int, follow: bool = True) -> None:
         f = int(min(max(0, frame), max(0, self.n_frames - 1)))
+        self._pos = float(f)
+        self._move_playhead(f, follow)
+
+    def _move_playhead(self, f: int, follow: bool) -> None:
         if f != self.playhead:
             self.playhead = f
             self._emit("playhead")
@@ -263,9 +274,21 @@ class TimelineModel:
     def step(self, frames: int) -> None:
         self.set_playhead(self.playhead + int(frames))
 
-    def select(self, index: int, jump: bool = True) -> None:
+    def select(self, index: int, jump: bool = True, mode: str = "") -> None:
+        """Select segment ``index`` (-1: none). ``mode`` "toggle" adds or removes it (Ctrl+click),
+        "extend" selects the range from the last one selected (Shift+click); "" selects it alone."""
         seg = self.session.segments(self.stream)
         index = int(index) if 0 <= index < len(seg) else -1
+        if mode and index < 0:
+            return  # Ctrl/Shift+click on empty ground keeps the selection
+        if mode == "toggle":
+            self.selection ^= {index}
+            index = index if index in self.selection else (max(self.selection) if self.selection else -1)
+        elif mode == "extend" and self.selected >= 0:
+            lo, hi = sorted((self.selected, index))
+            self.selection = set(range(lo, hi + 1))
+        else:
+            self.selection = {index} if index >= 0 else set()
         self.selected = index
         if index >= 0 and jump:
             self.set_playhead(int(seg["start"][index]))
@@ -274,6 +297,17 @@ class TimelineModel:
                 span = max(self.x1 - self.x0, (z - a) * 1.5)
                 self.set_view((a + z) / 2 - span / 2, (a + z) / 2 + span / 2)
         self._emit("selection")
+
+    def select_in_view(self) -> None:
+        """Select every segment overlapping the view."""
+        i0, i1 = self.visible_segments()
+        self.selection = set(range(i0, i1))
+        self.selected = i1 - 1 if i1 > i0 else -1
+        self._emit("selection")
+
+    def selected_indices(self) -> list[int]:
+        """The selected segments, in order."""
+        return sorted(self.selection)
 
     def select_next(self, direction: int = 1) -> None:
         seg = self.session.segments(self.stream)
@@ -287,7 +321,15 @@ class TimelineModel:
         self.select(int(np.clip(i, 0, len(seg) - 1)))
 
     def set_playing(self, playing: bool) -> None:
+        """Start or stop playback. Started with a segment selected and the playhead outside it (or at its
+        end), playback starts at the segment's start; at the end of the stream, from the start."""
         self.playing = bool(playing)
+        if self.playing:
+            self.ended = ""
+            a, z = self._loop_span()
+            if not a <= self.playhead < z - 1:
+                self.set_playhead(a)
+            self._pos = float(self.playhead)
         self._emit("playback")
 
     def set_speed(self, speed: float) -> None:
@@ -299,10 +341,14 @@ class TimelineModel:
         self._emit("playback")
 
     def advance(self, seconds: float) -> None:
-        """Move the playhead by wall-clock ``seconds`` of playback (speed, loop applied)."""
+        """Move the playhead by wall-clock ``seconds`` of playback (speed, loop applied).
+
+        The position keeps its fraction of a frame between calls, so any speed at any frame
+        rate plays at its rate however often this is called. Without ``loop`` playback stops at
+        the end of the selected segment (or of the stream) and ``ended`` says which."""
         if not self.playing:
             return
-        f = self.playhead + seconds * self.speed * self.fps
+        f = self._pos + seconds * self.speed * self.fps
         a, z = self._loop_span()
         if f >= z:
             if self.loop:
@@ -310,8 +356,11 @@ class TimelineModel:
             else:
                 f = z - 1
                 self.playing = False
-                self._emit("playback")
-        self.set_playhead(int(f))
+                self.ended = "segment" if self.selected >= 0 else "stream"
+        self._pos = f
+        self._move_playhead(int(f), True)
+        if not self.playing:
+            self._emit("playback")
 
     def _loop_span(self) -> tuple[int, int]:
         if self.selected >= 0:

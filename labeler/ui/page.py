@@ -5,7 +5,10 @@ A view over Qt-free models: the :class:`~labeler.document.LabelDocument` the she
 (the list and its filters) and a ``TimelineModel`` (view, playhead, playback). The 3D view is
 the shared ``touche.ui.scene.SceneView``; the timeline rows are ``touche.ui.timeline`` widgets.
 The shell owns File (open, save), Edit > Undo/Redo and the window; this page adds its Label
-and Playback menus.
+and Playback menus. Playback follows the wall clock (the model keeps the fraction of a frame),
+so every speed plays at its rate on any frame rate; it stops at the end of the selected
+segment with a hint, or loops. The edits of segments are :class:`SegmentCommands`' (on the
+selection: Ctrl+click and Shift+click select several).
 """
 
 from __future__ import annotations
@@ -18,23 +21,27 @@ from PySide6 import QtCore, QtGui, QtWidgets
 
 from labeler.browser import BrowserModel
 from labeler.document import LabelDocument
-from labeler.edits import BAD
 from labeler.qa import run_qa_session
 from labeler.timeline import TimelineModel
 from labeler.ui.panels import BrowserView, HelpOverlay, QAPanel
+from labeler.ui.segment_commands import SegmentCommands
+from labeler.ui.transport import SPEEDS, Transport
 from labeler.ui.video import VideoPane
 from labeler.video import video_index
 from touche import ToucheError
-from touche.data import CLASSES, SegmentFlag
+from touche.data import CLASSES
 from touche.geometry import blade_from_controller
 from touche.ui.page import Page
 from touche.ui.timeline import TimelineView
 
-SPEEDS = (0.125, 0.25, 0.5, 1.0, 2.0, 4.0)
-NO_FILE = "Open a gestures or mocap file (File > Open, Ctrl+O); F1 lists the shortcuts"
+NO_FILE = ("<h3>No file open</h3><p>Open a gestures recording or a mocap file: File &gt; Open (Ctrl+O), "
+           "a recent file, or the button below. The Record page's Open in Label brings a new recording "
+           "here.</p><p>F1 lists the keys.</p>")
+ENDED = {"segment": "stopped at the end of the selected segment: L loops it, Esc clears the selection",
+         "stream": "end of the stream"}
 
 
-class LabelPage(Page):
+class LabelPage(SegmentCommands, Page):
     def __init__(self, document: LabelDocument, parent: QtWidgets.QWidget | None = None, *,
                  with_3d: bool = True) -> None:
         super().__init__(parent)
@@ -54,9 +61,9 @@ class LabelPage(Page):
         root.addWidget(self.sides)
         self.browser_holder = QtWidgets.QWidget()
         QtWidgets.QVBoxLayout(self.browser_holder).setContentsMargins(0, 0, 0, 0)
-        self.empty_hint = QtWidgets.QLabel(NO_FILE)
-        self.empty_hint.setWordWrap(True)
-        self.browser_holder.layout().addWidget(self.empty_hint)
+        self.no_streams = QtWidgets.QLabel("no file open")
+        self.no_streams.setAlignment(QtCore.Qt.AlignmentFlag.AlignTop | QtCore.Qt.AlignmentFlag.AlignHCenter)
+        self.browser_holder.layout().addWidget(self.no_streams)
         self.sides.addWidget(self.browser_holder)
         central = QtWidgets.QWidget()
         self._central_layout = QtWidgets.QVBoxLayout(central)
@@ -79,9 +86,13 @@ class LabelPage(Page):
         self.splitter.addWidget(top)
         self._timeline_holder = QtWidgets.QWidget()
         QtWidgets.QVBoxLayout(self._timeline_holder).setContentsMargins(0, 0, 0, 0)
+        self.empty_hint = self._build_empty_hint()
+        self._timeline_holder.layout().addWidget(self.empty_hint)
         self.splitter.addWidget(self._timeline_holder)
         self.splitter.setSizes([380, 520])
-        self._build_transport()
+        self.transport = Transport()
+        self._central_layout.addWidget(self.transport)
+        self._connect_transport()
         self.sides.addWidget(central)
         self.qa = QAPanel()
         self.qa.jump.connect(self.jump_to)
@@ -107,42 +118,56 @@ class LabelPage(Page):
         return self.document_model.session
 
     # --- building ------------------------------------------------------------------------
-    def _build_transport(self) -> None:
-        bar = QtWidgets.QHBoxLayout()
-        self.play_button = QtWidgets.QPushButton("Play")
-        self.play_button.clicked.connect(self.toggle_play)
-        back = QtWidgets.QPushButton("◀ frame")
-        back.clicked.connect(lambda: self._step(-1))
-        fwd = QtWidgets.QPushButton("frame ▶")
-        fwd.clicked.connect(lambda: self._step(1))
-        self.speed = QtWidgets.QComboBox()
-        self.speed.addItems([f"{s:g}×" for s in SPEEDS])
-        self.speed.setCurrentIndex(SPEEDS.index(1.0))
-        self.speed.currentIndexChanged.connect(lambda i: self.model and self.model.set_speed(SPEEDS[i]))
-        self.loop = QtWidgets.QCheckBox("loop")
-        self.loop.toggled.connect(lambda on: self.model and self.model.set_loop(on))
-        self.position = QtWidgets.QLabel("")
-        self.class_label = QtWidgets.QLabel("")
-        for w in (self.play_button, back, fwd, QtWidgets.QLabel("speed"), self.speed, self.loop):
-            bar.addWidget(w)
-        bar.addStretch(1)
-        bar.addWidget(self.class_label)
-        bar.addWidget(self.position)
-        self._central_layout.addLayout(bar)
+    def _build_empty_hint(self) -> QtWidgets.QWidget:
+        box = QtWidgets.QWidget()
+        v = QtWidgets.QVBoxLayout(box)
+        v.addStretch(1)
+        text = QtWidgets.QLabel(NO_FILE)
+        text.setWordWrap(True)
+        text.setAlignment(QtCore.Qt.AlignmentFlag.AlignCenter)
+        v.addWidget(text)
+        self.open_button = QtWidgets.QPushButton("Open a file…")
+        self.open_button.setToolTip("choose a gestures or mocap file to open here")
+        self.open_button.clicked.connect(self.ask_open)
+        v.addWidget(self.open_button, 0, QtCore.Qt.AlignmentFlag.AlignHCenter)
+        v.addStretch(2)
+        return box
+
+    def ask_open(self) -> None:
+        """Choose a file and ask the shell to open it here (it asks about unsaved edits first)."""
+        path, _ = QtWidgets.QFileDialog.getOpenFileName(self, "Open", "", "Touché datasets (*.h5);;All files (*)")
+        if path:
+            self.openRequested.emit("Label", path)
+
+    def _connect_transport(self) -> None:
+        t = self.transport
+        self.play_button, self.speed, self.loop = t.play_button, t.speed, t.loop
+        self.position, self.class_label = t.position, t.class_label
+        t.play_button.clicked.connect(self.toggle_play)
+        t.back.clicked.connect(lambda: self._step(-1))
+        t.forward.clicked.connect(lambda: self._step(1))
+        t.speed.currentIndexChanged.connect(lambda i: self.model and self.model.set_speed(SPEEDS[i]))
+        t.loop.toggled.connect(lambda on: self.model and self.model.set_loop(on))
 
     def _build_actions(self) -> None:
         act = self.add_action
         e = self.label_menu = QtWidgets.QMenu("&Label", self)
+        act(e, "Select segments in view", "Ctrl+A", lambda: self.model and self.model.select_in_view())
+        act(e, "Clear the selection", "Esc", lambda: self.model and self.model.select(-1, jump=False))
+        e.addSeparator()
         act(e, "Split at playhead", "S", self.split)
         act(e, "Merge with next", "M", self.merge)
-        act(e, "Delete segment", ["Delete", "Backspace"], self.delete)
-        act(e, "Mark segment bad", "B", self.toggle_segment_bad)
+        act(e, "Delete segments", ["Delete", "Backspace"], self.delete)
+        act(e, "Mark segments bad", "B", self.toggle_segment_bad)
         act(e, "Mark stream bad", "Shift+B", self.toggle_stream_bad)
         act(e, "Re-derive progress", "R", self.derive_progress)
         act(e, "Trim to visible range", "T", self.trim_to_view)
         e.addSeparator()
         for c in range(1, len(CLASSES)):
             act(e, f"Class {CLASSES[c]}", str(c), lambda _=False, c=c: self.set_class(c))
+        prompted = e.addMenu("Prompted class")
+        for c in range(len(CLASSES)):
+            act(prompted, CLASSES[c], None, lambda _=False, c=c: self.set_prompted(c))
         e.addSeparator()
         act(e, "Run quality checks", None, self.run_qa)
         act(e, "Next QA finding", "Q", lambda: self.qa.step(1))
@@ -160,7 +185,7 @@ class LabelPage(Page):
         act(v, "Next segment", ["Alt+Right", "Tab"], lambda: m() and m().select_next(1))
         act(v, "Slower", "[", lambda: self._speed_step(-1))
         act(v, "Faster", "]", lambda: self._speed_step(1))
-        act(v, "Loop", "L", self.loop.toggle)
+        act(v, "Loop", "L", self.transport.loop.toggle)
         act(v, "Zoom in", ["+", "="], lambda: m() and m().zoom(1.5, m().playhead / m().fps))
         act(v, "Zoom out", "-", lambda: m() and m().zoom(1 / 1.5, m().playhead / m().fps))
         act(v, "Show all", "0", lambda: m() and m().show_all())
@@ -194,21 +219,30 @@ class LabelPage(Page):
         return "Touché datasets (*.h5)" if self.session is not None else ""
 
     def _saving(self, fn) -> bool:
+        """Save with ``fn``; the curator keeps the stream, the view, the playhead and the selection."""
         if self.session is None:
             return True
-        playhead = self.model.playhead if self.model is not None else 0
-        view = (self.model.x0, self.model.x1) if self.model is not None else None
+        stream, m = self.stream, self.model
+        kept = (m.x0, m.x1, m.playhead, m.selected_indices(), m.selected) if m is not None else None
         try:
             fn()
         except ToucheError as e:
             self.errorRaised.emit(f"not saved: {e}")
             return False
         self.statusMessage.emit(f"saved {self.session.path}", 4000)
-        if self.stream in self.session.names():
-            self.open_stream(self.stream)
-            if view is not None:  # saving keeps what the curator was looking at
-                self.model.set_view(*view)
-                self.model.set_playhead(min(playhead, self.model.n_frames - 1), follow=False)
+        if stream in self.session.names() and kept is not None:
+            if stream != self.stream or self.model is None:  # Save As opened the file afresh
+                self.open_stream(stream)
+            x0, x1, playhead, selection, selected = kept
+            m = self.model
+            m.set_view(x0, x1)
+            m.set_playhead(min(playhead, m.n_frames - 1), follow=False)
+            n = len(self.session.segments(stream)) if self.session.kind == "gestures" else 0
+            m.selection = {i for i in selection if i < n}
+            m.selected = selected if selected < n else -1
+            m._emit("selection")
+            self.video.set_video(video_index(self.session, stream))  # a saved trim moved the frame times
+            self._show_frame()
         return True
 
     def can_undo(self) -> bool:
@@ -251,12 +285,14 @@ class LabelPage(Page):
         self._drop_timeline()
         self.stream = None
         self.browser = None
-        self._set_browser(self.empty_hint)
+        self._set_browser(self.no_streams)
         self.qa.set_report(None)
         self.video.set_video(None)
         if self.scene is not None:
             self.scene.clear()
-        self.position.setText("")
+        self.position.set_text("")
+        self.transport.hint.set_text("")
+        self.empty_hint.show()
 
     def _drop_timeline(self) -> None:
         """The old timeline goes now, not at the next deferred delete: its file may be closed."""
@@ -272,7 +308,7 @@ class LabelPage(Page):
         while layout.count():
             old = layout.takeAt(0).widget()
             if old is not None and old is not widget:
-                old.setParent(None) if old is self.empty_hint else old.deleteLater()
+                old.setParent(None) if old is self.no_streams else old.deleteLater()
         layout.addWidget(widget)
         widget.show()
         self.browser_view = widget if isinstance(widget, BrowserView) else None
@@ -280,11 +316,16 @@ class LabelPage(Page):
     def open_stream(self, name: str) -> None:
         assert self.session is not None
         self.stream = name
+        self.play_timer.stop()
         if self.model is not None:
             self.model.close()
         self.model = TimelineModel(self.session, name)
-        self.model.set_speed(SPEEDS[self.speed.currentIndex()])
+        self.model.set_speed(self.transport.speed_value)
         self.model.set_loop(self.loop.isChecked())
+        self.empty_hint.hide()
+        self.transport.hint.set_text("")
+        if self.browser_view is not None:
+            self.browser_view.set_current(name)
         self.model.subscribe(self._on_model)
         self._drop_timeline()
         layout = self._timeline_holder.layout()
@@ -295,7 +336,7 @@ class LabelPage(Page):
         lt.boundaryMoved.connect(lambda i, side, f: self._edit(self.session.move_boundary, name, i, side,
                                                                self.clamp_boundary(i, side, f)))
         lt.segmentDrawn.connect(lambda a, z: self._edit(self.session.add_segment, name, a, z, self.current_class))
-        lt.segmentClicked.connect(lambda i: self.model.select(i, jump=False))
+        lt.segmentClicked.connect(lambda i, mode: self.model.select(i, jump=False, mode=mode))
         lt.playheadMoved.connect(lambda f: self.model.set_playhead(f, follow=False))
         lt.menuRequested.connect(self._segment_menu)
         if self.timeline.progress is not None:
@@ -310,12 +351,17 @@ class LabelPage(Page):
         if what in ("playhead", "data", "selection"):
             self._show_frame()
         elif what == "playback" and self.model is not None:
-            self.play_button.setText("Pause" if self.model.playing else "Play")
-            if self.model.playing:
+            m = self.model
+            self.transport.set_playing(m.playing)
+            if m.playing and not self.play_timer.isActive():
                 self._last_tick = time.monotonic()
+                self.transport.hint.set_text("")
                 self.play_timer.start()
-            else:
+            elif not m.playing:
                 self.play_timer.stop()
+                if m.ended:
+                    self.transport.hint.set_text(ENDED[m.ended])
+                    self.statusMessage.emit(ENDED[m.ended], 5000)
         elif what == "view":
             self.fill_timer.start()
 
@@ -325,16 +371,16 @@ class LabelPage(Page):
             return
         f = m.playhead
         t = float(s.read(self.stream, "t", f, f + 1)[0])
-        seg = m.selected
+        chosen = m.selected_indices()
         cls = ""
         if s.kind == "gestures":
             i = s.segment_at(self.stream, f)
             cls = CLASSES[int(s.segments(self.stream)["label"][i])] if i >= 0 else "none"
             _, prog = s.labels(self.stream, f, f + 1)
             cls = f"{cls} {prog[0]:.2f}"
-        self.position.setText(f"frame {f} / {m.n_frames}   t {t:8.3f} s   {cls}   "
-                              f"{'selected ' + str(seg) if seg >= 0 else ''}")
-        self.class_label.setText(f"new segments: {CLASSES[self.current_class]}")
+        picked = "" if not chosen else (f"segment {chosen[0]}" if len(chosen) == 1 else f"{len(chosen)} segments")
+        self.position.set_text(f"frame {f} / {m.n_frames}  t {t:8.3f} s  {cls}  {picked}")
+        self.class_label.set_text(f"new segments: {CLASSES[self.current_class]}")
         if self.scene is not None:
             if s.kind == "gestures":
                 head, left, right = (s.read(self.stream, d, f, f + 1)[0] for d in ("head", "left", "right"))
@@ -376,53 +422,6 @@ class LabelPage(Page):
             return
         self.statusMessage.emit(f"{edit.text}", 3000)
 
-    def _selected(self) -> int:
-        if self.model is None:
-            return -1
-        if self.model.selected < 0:
-            self.statusMessage.emit("select a segment first (click it, or Tab)", 3000)
-        return self.model.selected
-
-    def clamp_boundary(self, index: int, side: str, frame: int) -> int:
-        """A dragged boundary stops at the neighbouring segment and keeps its segment one frame long."""
-        seg = self.session.segments(self.stream)
-        if side == "start":
-            lo = int(seg["stop"][index - 1]) if index > 0 else 0
-            hi = int(seg["stop"][index]) - 1
-        else:
-            lo = int(seg["start"][index]) + 1
-            hi = int(seg["start"][index + 1]) if index + 1 < len(seg) else self.model.n_frames
-        return int(np.clip(frame, lo, hi))
-
-    def segment_menu(self, index: int, frame: int) -> QtWidgets.QMenu:
-        """The label track's context menu for segment ``index`` (-1: empty ground) at ``frame``."""
-        menu = QtWidgets.QMenu(self)
-        s, name = self.session, self.stream
-        if index >= 0 and s.kind == "gestures":
-            self.model.select(index, jump=False)
-            classes = menu.addMenu("Class")
-            for c in range(1, len(CLASSES)):
-                a = classes.addAction(CLASSES[c], lambda c=c: self._edit(s.set_class, name, index, c))
-                a.setCheckable(True)
-                a.setChecked(int(s.segments(name)["label"][index]) == c)
-            menu.addAction("Split here", lambda: self._edit(s.split, name, index, frame))
-            menu.addAction("Merge with next", lambda: self._edit(s.merge, name, index))
-            menu.addAction("Delete", lambda: self._edit(s.delete, name, index))
-            bad = bool(int(s.segments(name)["flags"][index]) & SegmentFlag.BAD)
-            menu.addAction("Unmark bad" if bad else "Mark bad", lambda: self._edit(s.mark_segment_bad, name, index, not bad))
-            menu.addAction("Re-derive progress", lambda: self._edit(s.derive_progress, name, index))
-        elif s.kind == "gestures":
-            starts = s.segments(name)["start"]
-            after = starts[starts > frame]
-            z = int(min(frame + int(self.model.fps), self.model.n_frames, *(after[:1].tolist())))
-            menu.addAction(f"Add a {CLASSES[self.current_class]} segment here (up to 1 s)",
-                           lambda: self._edit(s.add_segment, name, frame, z, self.current_class))
-        menu.addSeparator()
-        bad_stream = BAD in s.state(name).flags
-        menu.addAction("Unmark stream bad" if bad_stream else "Mark stream bad",
-                       lambda: self._edit(s.mark_stream_bad, name, not bad_stream))
-        return menu
-
     def _segment_menu(self, index: int, frame: int, where: QtCore.QPoint) -> None:
         if self.session is not None and self.stream:
             self.segment_menu(index, frame).popup(where)
@@ -437,51 +436,10 @@ class LabelPage(Page):
             e = self.session.redo()
             self.statusMessage.emit(f"redone: {e.text}" if e else "nothing to redo", 3000)
 
-    def split(self) -> None:
-        i = self._selected()
-        if i >= 0:
-            self._edit(self.session.split, self.stream, i, self.model.playhead)
-
-    def merge(self) -> None:
-        i = self._selected()
-        if i >= 0:
-            self._edit(self.session.merge, self.stream, i)
-
-    def delete(self) -> None:
-        i = self._selected()
-        if i >= 0:
-            self._edit(self.session.delete, self.stream, i)
-            self.model.select(-1, jump=False)
-
-    def set_class(self, c: int) -> None:
-        self.current_class = c
-        if self.model is not None and self.model.selected >= 0:
-            self._edit(self.session.set_class, self.stream, self.model.selected, c)
-        self._show_frame()
-
-    def toggle_segment_bad(self) -> None:
-        i = self._selected()
-        if i >= 0:
-            bad = not (int(self.session.segments(self.stream)["flags"][i]) & SegmentFlag.BAD)
-            self._edit(self.session.mark_segment_bad, self.stream, i, bad)
-
-    def toggle_stream_bad(self) -> None:
-        if self.session is not None and self.stream:
-            bad = BAD not in self.session.state(self.stream).flags
-            self._edit(self.session.mark_stream_bad, self.stream, bad)
-
-    def derive_progress(self) -> None:
-        i = self._selected()
-        if i >= 0:
-            self._edit(self.session.derive_progress, self.stream, i)
-
-    def trim_to_view(self) -> None:
-        if self.model is not None:
-            a, z = self.model.view_frames()
-            self._edit(self.session.trim, self.stream, a, min(z, self.model.n_frames))
-
     def toggle_play(self) -> None:
         if self.model is not None:
+            if self.model.playing:
+                self._tick()  # pausing shows the frame of this moment
             self.model.set_playing(not self.model.playing)
 
     def _step(self, frames: int, seconds: float | None = None) -> None:

@@ -4,6 +4,7 @@ The widgets draw what a *timeline source* gives them and hold no data of their o
 is any object with (duck-typed; ``labeler.timeline.TimelineModel`` is one):
 
 - ``x0``, ``x1`` (the view, seconds), ``fps``, ``playhead`` (frame), ``selected`` (segment or -1),
+  optionally ``selection`` (the set of selected segments, ``selected`` among them),
   ``set_view(x0, x1)``, ``subscribe(listener)`` (``listener(what)``);
 - ``signals`` (objects with ``name`` and ``channel_names``) and ``envelope(row, n_bins)``
   returning ``x (B,), lo (B, C), hi (B, C)`` for the visible slice only;
@@ -19,8 +20,8 @@ QPainter (paths from ``pg.arrayToQPath``) and pull their data at paint time: a r
 envelope read and one path per channel, without a scene graph to update.
 Mouse: drag a plot to pan; the wheel scrolls and Ctrl + wheel zooms (``TimelineView``).
 Mouse on the label track: drag a boundary to move it, drag on empty ground to draw a new
-segment, click to select, right-click for a menu; the track emits signals and the page turns
-them into edits.
+segment, click to select (Ctrl+click adds or removes, Shift+click selects a range), right-click
+for a menu; the track emits signals and the page turns them into edits.
 """
 
 from __future__ import annotations
@@ -112,6 +113,8 @@ class SignalPlot(QtWidgets.QWidget, _TimeRow):
         self.signal = source.signals[row]
         self.time_axis = time_axis
         self.setMinimumHeight(50)
+        self.setToolTip(f"{self.signal.name} ({', '.join(self.signal.channel_names)}): drag to pan, wheel to "
+                        "scroll, Ctrl+wheel to zoom")
         self._y: tuple[float, float] | None = None
         self._pens = [QtGui.QPen(QtGui.QColor(*CHANNEL_COLORS[k % len(CHANNEL_COLORS)]), 0)
                       for k in range(len(self.signal.channel_names))]
@@ -218,7 +221,7 @@ class LabelTrack(QtWidgets.QWidget, _TimeRow):
 
     boundaryMoved = QtCore.Signal(int, str, int)  # segment, "start" or "stop", new frame
     segmentDrawn = QtCore.Signal(int, int)  # start, stop frames of a new segment
-    segmentClicked = QtCore.Signal(int)  # segment index, or -1 for empty ground
+    segmentClicked = QtCore.Signal(int, str)  # segment index (-1: empty ground), "" / "toggle" (Ctrl) / "extend" (Shift)
     playheadMoved = QtCore.Signal(int)
     menuRequested = QtCore.Signal(int, int, QtCore.QPoint)  # segment (-1: none), frame, global position
 
@@ -229,6 +232,8 @@ class LabelTrack(QtWidgets.QWidget, _TimeRow):
         self.setMinimumHeight(34)
         self.setMouseTracking(True)
         self.setFocusPolicy(QtCore.Qt.FocusPolicy.ClickFocus)
+        self.setToolTip("segments: click selects (Ctrl+click adds, Shift+click a range), drag a boundary to move "
+                        "it, drag on empty ground to add one, right-click for class, prompted class and flags")
         self._drag: tuple[str, int, str, int] | None = None  # (mode, segment, side, frame)
         self._press_frame = 0
         self._lut = np.array([(*c, 255) for c in CLASS_COLORS], np.uint8)
@@ -252,6 +257,7 @@ class LabelTrack(QtWidgets.QWidget, _TimeRow):
         p.drawImage(QtCore.QRectF(AXIS_W, 3, n_px, h - 6), img)
         i0, i1 = src.visible_segments()
         rows = src.segment_rows()
+        chosen = getattr(src, "selection", None) or {src.selected}
         if i1 - i0 <= 400:
             font = p.font()
             font.setPointSizeF(8)
@@ -261,9 +267,9 @@ class LabelTrack(QtWidgets.QWidget, _TimeRow):
                 xa = float(self._x_to_px(start / src.fps, w))
                 xz = float(self._x_to_px(stop / src.fps, w))
                 pen = QtGui.QPen(QtGui.QColor(255, 255, 255, 200))
-                pen.setWidth(2 if i == src.selected else 1)
+                pen.setWidth(3 if i == src.selected else 2 if i in chosen else 1)
                 p.setPen(pen)
-                if i == src.selected:
+                if i in chosen:
                     p.drawRect(QtCore.QRectF(xa, 2, xz - xa, h - 4))
                 p.drawLine(QtCore.QPointF(xa, 3), QtCore.QPointF(xa, h - 3))
                 p.drawLine(QtCore.QPointF(xz, 3), QtCore.QPointF(xz, h - 3))
@@ -350,7 +356,10 @@ class LabelTrack(QtWidgets.QWidget, _TimeRow):
             if z > a:
                 self.segmentDrawn.emit(a, z)
         else:
-            self.segmentClicked.emit(seg)
+            mods = ev.modifiers()
+            mode = ("toggle" if mods & QtCore.Qt.KeyboardModifier.ControlModifier
+                    else "extend" if mods & QtCore.Qt.KeyboardModifier.ShiftModifier else "")
+            self.segmentClicked.emit(seg, mode)
             self.playheadMoved.emit(frame)
         self.update()
 
@@ -364,6 +373,7 @@ class ProgressCurve(QtWidgets.QWidget, _TimeRow):
         super().__init__(parent)
         self.source = source
         self.setMinimumHeight(48)
+        self.setToolTip("progress (0 to 1) of each segment: press or draw a stroke to hand-edit it (kept monotonic)")
         self._drag: tuple[int, float] | None = None
         self._stroke: list[tuple[int, float]] = []
 
