@@ -10,6 +10,11 @@ file name relative to the ``.h5``). A curator's viewer shows video frame
 
 opencv is imported only here and only when a video is asked for; without it, or without a
 camera, :class:`VideoRecorder` raises ``DeviceUnavailable`` with the reason.
+
+:class:`PatternCamera` is a camera made of code (``--video pattern``, the Record page's
+"test pattern"): each frame shows its capture slot as bars that :func:`read_pattern` reads
+back, so a recording's video can be checked end to end without a camera, dropped frames
+included (``drop``).
 """
 
 from __future__ import annotations
@@ -65,6 +70,7 @@ class VideoRecorder:
         cv2 = _cv2()
         self._cap = self._open_capture()
         ok, frame = self._cap.read()
+        taken = clock()  # the frame's time, before the writer is set up
         if not ok or frame is None:
             self._cap.release()
             raise DeviceUnavailable(f"camera {self.source} gives no image")
@@ -73,7 +79,7 @@ class VideoRecorder:
         if not self._writer.isOpened():
             self._cap.release()
             raise DeviceUnavailable(f"{self.path}: cannot write {FOURCC} video")
-        self._first = (frame, clock())
+        self._first = (frame, taken)
         self._thread = threading.Thread(target=self._run, args=(clock,), name="webcam", daemon=True)
         self._thread.start()
 
@@ -102,14 +108,76 @@ class VideoRecorder:
         return np.array(self.times, dtype=np.float64)
 
 
+PATTERN_BITS = 12  # slots up to 4095 (over two minutes at 30 fps) before the numbers wrap
+
+
+class PatternCamera:
+    """Frames made in code, delivered at ``fps`` in real time like a camera: frame ``slot``
+    shows ``slot`` in binary as bars across the top (white is 1, lowest bit left) and as text.
+    Slots in ``drop`` are never delivered (the camera missed them); ``slots`` lists the ones
+    that were, in order."""
+
+    def __init__(self, fps: float = 30.0, size: tuple[int, int] = (320, 240), drop=()) -> None:
+        self.fps = float(fps)
+        self.size = size
+        self.drop = {int(k) for k in drop}
+        self.slots: list[int] = []
+        self._slot = 0
+        self._t0: float | None = None
+
+    def read(self) -> tuple[bool, np.ndarray]:
+        if self._t0 is None:
+            self._t0 = time.monotonic()
+        while self._slot in self.drop:
+            self._slot += 1
+        wait = self._t0 + self._slot / self.fps - time.monotonic()
+        if wait > 0:
+            time.sleep(wait)
+        frame = pattern_frame(self._slot % (1 << PATTERN_BITS), self.size)
+        self.slots.append(self._slot)
+        self._slot += 1
+        return True, frame
+
+    def release(self) -> None:
+        pass
+
+
+def pattern_frame(slot: int, size: tuple[int, int] = (320, 240)) -> np.ndarray:
+    """The test pattern of ``slot`` (BGR, (h, w, 3) uint8)."""
+    w, h = size
+    frame = np.full((h, w, 3), 40, np.uint8)
+    bar = w // PATTERN_BITS
+    for bit in range(PATTERN_BITS):
+        frame[: h // 2, bit * bar : (bit + 1) * bar] = 255 if slot >> bit & 1 else 0
+    cv2 = _cv2()
+    cv2.putText(frame, f"frame {slot}", (8, h - 24), cv2.FONT_HERSHEY_SIMPLEX, 0.9, (80, 230, 120), 2)
+    return frame
+
+
+def read_pattern(frame: np.ndarray) -> int:
+    """The slot a :func:`pattern_frame` shows (read from the middle of each bar, after compression)."""
+    h, w = frame.shape[:2]
+    bar = w // PATTERN_BITS
+    rows = frame[h // 8 : 3 * h // 8]
+    on = [rows[:, b * bar + bar // 4 : (b + 1) * bar - bar // 4].mean() > 128 for b in range(PATTERN_BITS)]
+    return sum(int(v) << b for b, v in enumerate(on))
+
+
 def video_path_for(h5_path: str | os.PathLike) -> Path:
     p = Path(h5_path)
     return p.with_name(p.stem + ".video.mp4")
 
 
 def start_video_for(h5_path: str | os.PathLike, camera) -> VideoRecorder:
-    """A recorder for ``NAME.video.mp4`` beside ``h5_path`` from camera index ``camera``."""
-    return VideoRecorder(video_path_for(h5_path), int(camera) if str(camera).isdigit() else camera)
+    """A recorder for ``NAME.video.mp4`` beside ``h5_path``. ``camera``: a camera index, "pattern"
+    (:class:`PatternCamera`), or a spec ``{"camera": ..., "fps": ..., "drop": [...]}``."""
+    spec = camera if isinstance(camera, dict) else {"camera": camera}
+    cam, fps = spec["camera"], float(spec.get("fps", 30.0))
+    if str(cam) == "pattern":
+        cam = PatternCamera(fps, drop=spec.get("drop", ()))
+    elif str(cam).isdigit():
+        cam = int(cam)
+    return VideoRecorder(video_path_for(h5_path), cam, fps=fps)
 
 
 def attach_video(h5_path: str | os.PathLike, stream: str, video_path: str | os.PathLike, video_t) -> None:

@@ -6,6 +6,7 @@ import os
 import signal
 import time
 
+import numpy as np
 import pytest
 
 from collector.record_model import RecordModel
@@ -131,3 +132,36 @@ def test_a_model_dropped_without_close_lets_the_sampler_finish_its_file(tmp_path
     assert not ring.exists()
     with Dataset.open(out) as ds:
         assert ds.attrs["recording"] == "complete"
+
+
+def test_the_sampler_records_the_reference_video_beside_the_file(tmp_path):
+    import cv2
+    import h5py
+
+    from collector.video import read_pattern
+
+    out = tmp_path / "cam.h5"
+    model = RecordModel(config=SessionConfig(reps=20, countdown_s=0.3), out_path=out, priority="normal",
+                        max_seconds=2.0)
+    model.video = "pattern"  # the test pattern camera, in the sampler's process
+    model.start()
+    try:
+        _wait(model, lambda: model.status.state == "finished")
+    finally:
+        model.close()
+    with Dataset.open(out) as ds:
+        ds.check()
+        name = ds.names()[0]
+    with h5py.File(out) as f:
+        video_t = f["streams"][name]["video_t"][()]
+        assert f["streams"][name].attrs["video"] == "cam.video.mp4"
+    assert 40 <= len(video_t) <= 75 and np.all(np.diff(video_t) > 0) and video_t[0] < 0.05
+    cap = cv2.VideoCapture(str(tmp_path / "cam.video.mp4"))
+    slots = []
+    while True:
+        ok, frame = cap.read()
+        if not ok:
+            break
+        slots.append(read_pattern(frame))
+    cap.release()
+    assert slots == list(range(len(video_t)))

@@ -82,3 +82,37 @@ def test_missing_camera_is_unavailable_with_the_reason(tmp_path):
 
     with pytest.raises(DeviceUnavailable, match="gives no image"):
         VideoRecorder(tmp_path / "x.mp4", Dead()).start()
+
+
+def test_the_frame_to_stream_map_holds_across_a_dropped_camera_frame(tmp_path):
+    from collector.video import PatternCamera, read_pattern
+    from labeler.edits import EditSession
+    from labeler.video import video_index
+
+    out = tmp_path / "d.h5"
+    cam = PatternCamera(30.0, drop=(10,))  # the camera misses its 11th frame
+    video = VideoRecorder(video_path_for(out), cam, fps=30.0)
+    session = Session(config=SessionConfig(reps=1, countdown_s=0.2))
+    record_to_file(SimulatedDevice(seed=0), session, out, name="d", max_seconds=1.5, video=video)
+    with EditSession(out) as s:
+        index = video_index(s, "d")
+    video_t = index.times
+    assert cam.slots[:12] == [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 11, 12] and len(video_t) == len(cam.slots)
+    dt = np.diff(video_t)
+    assert 1.6 / 30 < dt[9] < 2.6 / 30  # frames 9 and 10 of the file are two periods apart
+    assert np.median(dt) == pytest.approx(1 / 30, abs=0.004)
+    # in the gap the last frame taken is still shown; after it the map is not off by one
+    gap = (video_t[9] + video_t[10]) / 2
+    assert index.frame_at(gap) == 9 and index.frame_at(video_t[10] + 0.001) == 10
+    assert index.frame_at(video_t[10] - 0.001) == 9
+    constant_rate = round((video_t[10] + 0.001 - video_t[0]) * 30)
+    assert constant_rate != 10  # what a frame-count-times-rate map would show instead
+    cap = cv2.VideoCapture(str(index.path))
+    shown = []
+    while True:
+        ok, frame = cap.read()
+        if not ok:
+            break
+        shown.append(read_pattern(frame))
+    cap.release()
+    assert shown == cam.slots  # file frame k is the k-th frame the camera gave
