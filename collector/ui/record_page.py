@@ -120,6 +120,7 @@ class RecordPage(Page):
         saved_row.addWidget(self.saved, 1)
         saved_row.addWidget(self.open_label)
         self.takes_list = QtWidgets.QListWidget()
+        self.takes_list.setWordWrap(True)  # a long line (flags, the model's judgement) wraps, never scrolls
         self.takes_list.setToolTip("the takes, newest first: class, duration, flags and the model's judgement")
         self.feedback = ModelFeedback()
         lists = QtWidgets.QHBoxLayout()

@@ -330,6 +330,10 @@ class LabelPage(SegmentCommands, Page):
         self._drop_timeline()
         layout = self._timeline_holder.layout()
         classes = CLASSES if self.session.kind == "gestures" else ("clip",)
+        if self.scene is not None:
+            from touche.ui.scene import PLAYER_LEGEND
+
+            self.scene.set_legend(PLAYER_LEGEND if self.session.kind == "gestures" else None)
         self.timeline = TimelineView(self.model, classes, show_progress=self.session.kind == "gestures")
         layout.addWidget(self.timeline)
         lt = self.timeline.labels

@@ -45,12 +45,13 @@ def test_drag_a_boundary_then_undo_and_redo(qtbot, gfile: Path) -> None:
     stop0 = int(s.segments("a")["stop"][0])
     y = track.height() // 2
     x0 = px_of(track, stop0)
+    x1 = px_of(track, stop0 + 30)  # into the gap before the next segment, whatever the window's width
     qtbot.mousePress(track, QtCore.Qt.MouseButton.LeftButton, pos=QtCore.QPoint(x0, y))
-    qtbot.mouseMove(track, QtCore.QPoint(x0 + 30, y))
-    qtbot.mouseRelease(track, QtCore.Qt.MouseButton.LeftButton, pos=QtCore.QPoint(x0 + 30, y))
+    qtbot.mouseMove(track, QtCore.QPoint(x1, y))
+    qtbot.mouseRelease(track, QtCore.Qt.MouseButton.LeftButton, pos=QtCore.QPoint(x1, y))
     moved = int(s.segments("a")["stop"][0])
     assert moved > stop0 + 5 and s.history == ["move boundary (a)"]
-    assert moved == track.frame_at_px(x0 + 30)
+    assert moved == track.frame_at_px(x1)
     qtbot.keyClick(w, QtCore.Qt.Key.Key_Z, QtCore.Qt.KeyboardModifier.ControlModifier)
     assert int(s.segments("a")["stop"][0]) == stop0
     qtbot.keyClick(w, QtCore.Qt.Key.Key_Y, QtCore.Qt.KeyboardModifier.ControlModifier)
