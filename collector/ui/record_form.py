@@ -30,6 +30,17 @@ def _tip(widget: QtWidgets.QWidget, text: str) -> QtWidgets.QWidget:
     return widget
 
 
+def _with_chooser(field: QtWidgets.QLineEdit, tip: str, choose) -> QtWidgets.QHBoxLayout:
+    """A text field with a "…" button beside it that opens a chooser."""
+    button = _tip(QtWidgets.QToolButton(), tip)
+    button.setText("…")
+    button.clicked.connect(choose)
+    row = QtWidgets.QHBoxLayout()
+    row.addWidget(field)
+    row.addWidget(button)
+    return row
+
+
 class RecordForm(QtWidgets.QWidget):
     def __init__(self, model: RecordModel, parent: QtWidgets.QWidget | None = None) -> None:
         super().__init__(parent)
@@ -105,12 +116,7 @@ class RecordForm(QtWidgets.QWidget):
         for text, value in CAMERAS:
             self.camera.addItem(text, value)
         self.out_path = _tip(QtWidgets.QLineEdit(), "the new gestures file (never written over)")
-        browse = _tip(QtWidgets.QToolButton(), "choose the file")
-        browse.setText("…")
-        browse.clicked.connect(self.choose_file)
-        file_row = QtWidgets.QHBoxLayout()
-        file_row.addWidget(self.out_path)
-        file_row.addWidget(browse)
+        file_row = _with_chooser(self.out_path, "choose the file", self.choose_file)
         self.replay_hint = QtWidgets.QLabel("Replay: the prompts follow the replayed takes; takes per class and "
                                             "seed are not used")
         self.replay_hint.setWordWrap(True)
@@ -128,12 +134,7 @@ class RecordForm(QtWidgets.QWidget):
         self.run = _tip(QtWidgets.QLineEdit(), "a gesture recogniser run folder (touche train gesture --out RUN): "
                         "it judges every take while you record")
         self.run.setPlaceholderText("run folder, e.g. runs/gesture")
-        pick = _tip(QtWidgets.QToolButton(), "choose a run folder")
-        pick.setText("…")
-        pick.clicked.connect(self.choose_run)
-        row = QtWidgets.QHBoxLayout()
-        row.addWidget(self.run)
-        row.addWidget(pick)
+        row = _with_chooser(self.run, "choose a run folder", self.choose_run)
         self.weak = _tip(QtWidgets.QCheckBox("record more of the weak classes"),
                          "a good take the model does not recognise asks one more take of its class, at the end")
         self.weak_extra = _tip(QtWidgets.QSpinBox(), "at most this many extra takes per class")

@@ -35,3 +35,20 @@ def follows_schema(stream: GestureStream) -> None:
         progress[a:b] = np.linspace(0.0, 1.0, b - a) if b - a > 1 else 1.0
     np.testing.assert_array_equal(stream.label, label)
     np.testing.assert_allclose(stream.progress, progress, atol=1e-6)
+
+
+def video_slots(path) -> list[int]:
+    """The test pattern's slot shown by every frame of a video file, in order."""
+    import cv2
+
+    from collector.video import read_pattern
+
+    cap = cv2.VideoCapture(str(path))
+    slots = []
+    while True:
+        ok, frame = cap.read()
+        if not ok:
+            break
+        slots.append(read_pattern(frame))
+    cap.release()
+    return slots

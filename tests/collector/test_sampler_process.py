@@ -135,10 +135,9 @@ def test_a_model_dropped_without_close_lets_the_sampler_finish_its_file(tmp_path
 
 
 def test_the_sampler_records_the_reference_video_beside_the_file(tmp_path):
-    import cv2
     import h5py
 
-    from collector.video import read_pattern
+    from tests.collector.helpers import video_slots
 
     out = tmp_path / "cam.h5"
     model = RecordModel(config=SessionConfig(reps=20, countdown_s=0.3), out_path=out, priority="normal",
@@ -156,12 +155,4 @@ def test_the_sampler_records_the_reference_video_beside_the_file(tmp_path):
         video_t = f["streams"][name]["video_t"][()]
         assert f["streams"][name].attrs["video"] == "cam.video.mp4"
     assert 40 <= len(video_t) <= 75 and np.all(np.diff(video_t) > 0) and video_t[0] < 0.05
-    cap = cv2.VideoCapture(str(tmp_path / "cam.video.mp4"))
-    slots = []
-    while True:
-        ok, frame = cap.read()
-        if not ok:
-            break
-        slots.append(read_pattern(frame))
-    cap.release()
-    assert slots == list(range(len(video_t)))
+    assert video_slots(tmp_path / "cam.video.mp4") == list(range(len(video_t)))

@@ -13,6 +13,7 @@ from collector.devices.simulated import SimulatedDevice
 from collector.recorder import record_to_file
 from collector.session import Session, SessionConfig
 from collector.video import VideoRecorder, video_path_for
+from tests.collector.helpers import video_slots
 from touche.data import Dataset
 
 
@@ -85,7 +86,7 @@ def test_missing_camera_is_unavailable_with_the_reason(tmp_path):
 
 
 def test_the_frame_to_stream_map_holds_across_a_dropped_camera_frame(tmp_path):
-    from collector.video import PatternCamera, read_pattern
+    from collector.video import PatternCamera
     from labeler.edits import EditSession
     from labeler.video import video_index
 
@@ -107,12 +108,4 @@ def test_the_frame_to_stream_map_holds_across_a_dropped_camera_frame(tmp_path):
     assert index.frame_at(video_t[10] - 0.001) == 9
     constant_rate = round((video_t[10] + 0.001 - video_t[0]) * 30)
     assert constant_rate != 10  # what a frame-count-times-rate map would show instead
-    cap = cv2.VideoCapture(str(index.path))
-    shown = []
-    while True:
-        ok, frame = cap.read()
-        if not ok:
-            break
-        shown.append(read_pattern(frame))
-    cap.release()
-    assert shown == cam.slots  # file frame k is the k-th frame the camera gave
+    assert video_slots(index.path) == cam.slots  # file frame k is the k-th frame the camera gave

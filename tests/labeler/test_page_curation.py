@@ -5,14 +5,13 @@ the page with no file, multi-selection, the prompted class, tooltips."""
 from __future__ import annotations
 
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
 from PySide6 import QtCore, QtWidgets
 
 from labeler.ui.transport import SPEEDS
-from tests.labeler.synth import gesture_stream, mocap_file, planted_stream, write_gestures
+from tests.labeler.synth import gesture_stream, mocap_file, write_gestures
 from tests.labeler.test_window import open_window, px_of
 from tests.studio.helpers import studio_window
 from touche.data import Dataset, SegmentFlag
@@ -20,13 +19,6 @@ from touche.data import Dataset, SegmentFlag
 pytestmark = pytest.mark.qt_log_ignore("propagateSizeHints")  # the offscreen platform's limitation
 Qt = QtCore.Qt
 
-
-@pytest.fixture
-def gfile(tmp_path: Path) -> Path:
-    path = tmp_path / "g.h5"
-    planted, _ = planted_stream()
-    write_gestures(path, [gesture_stream("a"), planted])
-    return path
 
 
 @pytest.mark.parametrize("fps", [30, 90])

@@ -10,7 +10,7 @@ from PySide6 import QtCore, QtGui
 
 from labeler.ui.page import LabelPage
 from studio.app import StudioWindow
-from tests.labeler.synth import gesture_stream, mocap_file, planted_stream, write_gestures
+from tests.labeler.synth import gesture_stream, mocap_file, write_gestures
 from tests.studio.helpers import discard_all, studio_window
 from touche.data import Dataset
 from touche.ui.timeline import AXIS_W
@@ -18,13 +18,6 @@ from touche.ui.timeline import AXIS_W
 # the offscreen platform cannot resize docks to their size hints; harmless
 pytestmark = pytest.mark.qt_log_ignore("This plugin does not support propagateSizeHints")
 
-
-@pytest.fixture
-def gfile(tmp_path: Path) -> Path:
-    path = tmp_path / "g.h5"
-    planted, _ = planted_stream()
-    write_gestures(path, [gesture_stream("a"), planted])
-    return path
 
 
 def px_of(track, frame: int) -> int:
