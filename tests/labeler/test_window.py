@@ -10,7 +10,7 @@ from PySide6 import QtCore, QtGui
 
 from labeler.ui.page import LabelPage
 from studio.app import StudioWindow
-from tests.labeler.synth import gesture_stream, mocap_file, planted_stream, write_gestures
+from tests.labeler.synth import gesture_stream, mocap_file, write_gestures
 from tests.studio.helpers import discard_all, studio_window
 from touche.data import Dataset
 from touche.ui.timeline import AXIS_W
@@ -18,13 +18,6 @@ from touche.ui.timeline import AXIS_W
 # the offscreen platform cannot resize docks to their size hints; harmless
 pytestmark = pytest.mark.qt_log_ignore("This plugin does not support propagateSizeHints")
 
-
-@pytest.fixture
-def gfile(tmp_path: Path) -> Path:
-    path = tmp_path / "g.h5"
-    planted, _ = planted_stream()
-    write_gestures(path, [gesture_stream("a"), planted])
-    return path
 
 
 def px_of(track, frame: int) -> int:
@@ -45,12 +38,13 @@ def test_drag_a_boundary_then_undo_and_redo(qtbot, gfile: Path) -> None:
     stop0 = int(s.segments("a")["stop"][0])
     y = track.height() // 2
     x0 = px_of(track, stop0)
+    x1 = px_of(track, stop0 + 30)  # into the gap before the next segment, whatever the window's width
     qtbot.mousePress(track, QtCore.Qt.MouseButton.LeftButton, pos=QtCore.QPoint(x0, y))
-    qtbot.mouseMove(track, QtCore.QPoint(x0 + 30, y))
-    qtbot.mouseRelease(track, QtCore.Qt.MouseButton.LeftButton, pos=QtCore.QPoint(x0 + 30, y))
+    qtbot.mouseMove(track, QtCore.QPoint(x1, y))
+    qtbot.mouseRelease(track, QtCore.Qt.MouseButton.LeftButton, pos=QtCore.QPoint(x1, y))
     moved = int(s.segments("a")["stop"][0])
     assert moved > stop0 + 5 and s.history == ["move boundary (a)"]
-    assert moved == track.frame_at_px(x0 + 30)
+    assert moved == track.frame_at_px(x1)
     qtbot.keyClick(w, QtCore.Qt.Key.Key_Z, QtCore.Qt.KeyboardModifier.ControlModifier)
     assert int(s.segments("a")["stop"][0]) == stop0
     qtbot.keyClick(w, QtCore.Qt.Key.Key_Y, QtCore.Qt.KeyboardModifier.ControlModifier)
