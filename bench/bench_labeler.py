@@ -1,10 +1,10 @@
 """Labeler on a 10-hour gestures stream (3.24 M frames): time to first paint, redraw times.
 
 Run: ``.venv/bin/python bench/bench_labeler.py [--hours 10] [--3d]`` (offscreen Qt unless a
-display is set and --3d is given). It writes the stream to a temporary file, opens it in the
-Labeler window and measures
+display is set and --3d is given). It writes the stream to a temporary file, opens it on the
+Label page (alone in the shell, as ``touche label`` shows it) and measures
 
-- open: from ``LabelerWindow(path)`` to the end of the first synchronous paint;
+- open: from ``StudioWindow(path, pages=("Label",))`` to the end of the first synchronous paint;
 - redraw while scrolling (10 % of a 30 s view per step) and while zooming (x1.5 per step from
   30 s out to the whole stream and back), each step = model change + a synchronous repaint of
   the timeline; before and after the background overview is filled; and a playback tick;
@@ -94,7 +94,7 @@ def main() -> int:
     app = application([])
     import pyqtgraph as pg
 
-    from labeler.ui.window import LabelerWindow
+    from studio.app import StudioWindow
 
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(args.keep) if args.keep else Path(tmp) / "ten_hours.h5"
@@ -111,11 +111,12 @@ def main() -> int:
               f"written in {time.perf_counter() - t0:.1f} s")
 
         t0 = time.perf_counter()
-        w = LabelerWindow(path, with_3d=args.three_d, ask_on_close=False)
+        win = StudioWindow(path, with_3d=args.three_d, pages=("Label",))
+        w = win.pages["Label"]
         w.fill_timer.stop()  # measured separately below
-        w.resize(1400, 900)
-        w.show()
-        w.repaint()
+        win.resize(1400, 900)
+        win.show()
+        win.repaint()
         app.processEvents()
         open_ms = (time.perf_counter() - t0) * 1000
         print(f"open to first paint: {open_ms:.0f} ms  (target <= 2000 ms)")
@@ -181,7 +182,7 @@ def main() -> int:
             gc.collect()  # the naive reads leave hundreds of MB behind; do not bill them to the next paint
             ours = statistics.median([step(lambda: m.set_view(m.x0 + 1e-3, m.x1 + 1e-3)) for _ in range(3)])
             print(f"  view {span / 60:7.1f} min: baseline {base:8.1f} ms, labeler {ours:6.1f} ms, ratio {base / max(ours, 1e-3):6.1f}x")
-        w.close()
+        win.close()
     print(f"load average after: {' '.join(f'{v:.1f}' for v in os.getloadavg())}")
     return 0
 

@@ -149,14 +149,14 @@ class RecordPage(Page):
             from touche.ui.scene import PLAYER_LEGEND, SceneView
 
             self.scene = SceneView()
-            self.scene.setMinimumSize(320, 240)
+            self.scene.setMinimumSize(220, 180)
             self.scene.set_camera(distance=3.6, elevation=15.0, azimuth=-60.0, center=(0.0, 1.3, -0.4))
             self.scene.set_legend(PLAYER_LEGEND)
             right.addWidget(self.scene, 3)
         self.plots = LivePlots([("upper hand (m)", ["x", "y", "z"]), ("head (m)", ["x", "y", "z"]),
                                 ("button / label", ["button", "label / 8"]),
                                 ("model", ["progress", "class / 8"])], window_s=8.0)
-        self.plots.setMinimumSize(320, 240)
+        self.plots.setMinimumSize(220, 240)
         self.plots.setToolTip("the last 8 s: the upper hand and the head, the button and the prompted label, "
                               "and the recogniser's class and progress")
         right.addWidget(self.plots, 3)
