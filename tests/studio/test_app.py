@@ -147,8 +147,11 @@ def test_quit_during_a_recording_asks_first_and_cancel_keeps_it_going(qtbot, tmp
     with Dataset.open(tmp_path / "rec.h5") as ds:
         ds.check()
         (s,) = list(ds.streams())
-    # every tick of the whole session is in the file: the question stopped nothing
-    assert len(s.t) == stats["frames"] > 2 * 90 - 10 and (np.diff(s.t) < 1.5 / 90).all()
+    # every tick of the whole session is in the file, frame k at tick k (late by less than a
+    # tick at most): the question stopped nothing
+    k = np.arange(len(s.t))
+    assert len(s.t) == stats["frames"] > 2 * 90 - 10
+    assert (s.t >= k / 90 - 1e-4).all() and (s.t < (k + 1) / 90).all()
 
 
 def test_import_runs_in_the_background_with_progress_and_cancel(qtbot, tmp_path):
