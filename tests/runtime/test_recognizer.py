@@ -86,7 +86,7 @@ def test_the_window_is_16_causal_frames():
 def test_layers_that_do_not_chain_are_refused():
     t = _tensors()
     t["convs.1.weight"] = t["convs.1.weight"][:, :5]
-    with pytest.raises(ToucheError, match="layer 1"):
+    with pytest.raises(ToucheError, match="convs.1.weight"):
         ConvNet.from_tensors(t, _meta())
     t = _tensors()
     del t["class_head.bias"]
@@ -183,7 +183,7 @@ def test_an_incomplete_description_is_one_clear_error(tmp_path):
     meta = _meta()
     del meta["features"]
     save_model(tmp_path, "gesture", _tensors(), meta)
-    with pytest.raises(BundleError, match="not a complete gesture model description"):
+    with pytest.raises(BundleError, match="features must be a JSON object"):
         GestureRecognizer.load(tmp_path)
     t = _tensors()
     del t["convs.0.weight"]

@@ -13,9 +13,12 @@ from typing import Any
 
 import numpy as np
 
+from touche.data.names import name_problem
 from touche.data.schema import (
+    FPS_RANGE,
     GESTURE_FPS,
     HANDEDNESS,
+    HEIGHT_RANGE_M,
     N_CLASSES,
     QUAT_TOLERANCE,
     SEGMENT_DTYPE,
@@ -44,58 +47,74 @@ def labels_from_segments(n_frames: int, segments: np.ndarray) -> tuple[np.ndarra
     Inside a segment the label is the segment's class and progress rises linearly from 0 at
     ``start`` to 1 at ``stop - 1``; outside every segment both are 0.
     """
-    label = np.zeros(n_frames, dtype=np.int8)
-    progress = np.zeros(n_frames, dtype=np.float32)
-    for seg in segments:
-        start, stop = int(seg["start"]), int(seg["stop"])
-        length = stop - start
+    return labels_in_range(segments, 0, n_frames)
+
+
+def labels_in_range(segments: np.ndarray, start: int, stop: int) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`labels_from_segments` for the frames ``[start, stop)`` only (chunked checks)."""
+    label = np.zeros(stop - start, dtype=np.int8)
+    progress = np.zeros(stop - start, dtype=np.float32)
+    for seg in segments[(segments["stop"] > start) & (segments["start"] < stop)]:
+        a, z = int(seg["start"]), int(seg["stop"])
+        length = z - a
         if length <= 0:
             continue
-        label[start:stop] = seg["label"]
-        progress[start:stop] = (
-            np.arange(length, dtype=np.float64) / (length - 1) if length > 1 else 1.0
+        i0, i1 = max(a, start), min(z, stop)
+        label[i0 - start:i1 - start] = seg["label"]
+        progress[i0 - start:i1 - start] = (
+            (np.arange(i0, i1, dtype=np.float64) - a) / (length - 1) if length > 1 else 1.0
         )
     return label, progress
 
 
 PROGRESS_EDITED_ATTR = "progress_edited"  # stream attribute: progress was hand-edited (SCHEMA.md)
+_TOL = 1e-5
 
 
-def progress_problem(progress: np.ndarray, segments: np.ndarray, edited: bool = False) -> str | None:
+def progress_problem(progress: np.ndarray, segments: np.ndarray, edited: bool = False, offset: int = 0) -> str | None:
     """Why ``progress`` breaks schema v1 for ``segments``, or ``None``.
 
     By default progress must rise linearly over each segment (:func:`labels_from_segments`).
     A stream whose ``progress_edited`` attribute is true may hold a hand-edited curve instead:
     inside each segment non-decreasing from 0 at ``start`` to 1 at ``stop - 1``, 0 outside.
+    ``progress`` may be the frames ``[offset, offset + len)`` of a longer stream (every rule
+    is local, so a check in chunks overlapping by one frame sees every break).
     """
     progress = np.asarray(progress, dtype=np.float64).reshape(-1)
-    n = progress.shape[0]
-    _, linear = labels_from_segments(n, segments)
-    if np.allclose(progress, linear, atol=1e-5):
+    if not np.all(np.isfinite(progress)):
+        return "progress holds NaN or infinite values"
+    stop = offset + progress.shape[0]
+    _, linear = labels_in_range(segments, offset, stop)
+    if np.allclose(progress, linear, atol=_TOL):
         return None
     if not edited:
         return "progress does not rise linearly from 0 to 1 over each segment"
-    tol = 1e-5
+    return _edited_progress_problem(progress, segments, offset)
+
+
+def _edited_progress_problem(progress: np.ndarray, segments: np.ndarray, offset: int) -> str | None:
+    n = progress.shape[0]
+    seg = segments[(segments["stop"] > offset) & (segments["start"] < offset + n)]
+    start, stop = seg["start"].astype(np.int64) - offset, seg["stop"].astype(np.int64) - offset
     edges = np.zeros(n + 1, dtype=np.int64)
-    is_start = np.zeros(n, dtype=bool)
-    for seg in segments:
-        a, z = int(seg["start"]), int(seg["stop"])
-        edges[a] += 1
-        edges[z] -= 1
-        is_start[a] = True
+    np.add.at(edges, np.clip(start, 0, n), 1)
+    np.add.at(edges, np.clip(stop, 0, n), -1)
     inside = np.cumsum(edges[:-1]) > 0
-    if np.any(np.abs(progress[~inside]) > tol):
+    is_start = np.zeros(n, dtype=bool)
+    is_start[start[(start >= 0) & (start < n)]] = True
+    if np.any(np.abs(progress[~inside]) > _TOL):
         return "progress is not 0 outside the segments"
-    if np.any(progress < -tol) or np.any(progress > 1 + tol):
+    if np.any(progress < -_TOL) or np.any(progress > 1 + _TOL):
         return "progress leaves the range 0..1"
     rising = inside[1:] & ~is_start[1:]
-    if np.any(np.diff(progress)[rising] < -tol):
+    if np.any(np.diff(progress)[rising] < -_TOL):
         return "hand-edited progress decreases inside a segment"
-    start, stop = segments["start"].astype(np.int64), segments["stop"].astype(np.int64)
-    if np.any(np.abs(progress[stop - 1] - 1.0) > tol):
+    last = stop - 1
+    last = last[(last >= 0) & (last < n)]
+    if np.any(np.abs(progress[last] - 1.0) > _TOL):
         return "hand-edited progress does not reach 1 at the end of a segment"
-    longer = stop - start > 1
-    if np.any(np.abs(progress[start[longer]]) > tol):
+    first = start[(stop - start > 1) & (start >= 0) & (start < n)]
+    if np.any(np.abs(progress[first]) > _TOL):
         return "hand-edited progress does not start at 0"
     return None
 
@@ -125,6 +144,29 @@ def check_segments(segments: np.ndarray, n_frames: int) -> str | None:
     prompted = segments["prompted"].astype(int)
     if np.any((prompted < 0) | (prompted >= N_CLASSES)):
         return f"segment prompted classes must be in 0..{N_CLASSES - 1}"
+    return None
+
+
+def time_problem(t: np.ndarray, what: str = "t") -> str | None:
+    """Problem with a time axis (finite, strictly increasing), or ``None``."""
+    if not np.all(np.isfinite(t)):
+        return f"{what} holds NaN or infinite values"
+    if np.any(np.diff(t) <= 0):
+        return f"{what} is not strictly increasing"
+    return None
+
+
+def rate_problem(fps: float) -> str | None:
+    lo, hi = FPS_RANGE
+    if not (np.isfinite(fps) and lo <= fps <= hi):
+        return f"fps {fps!r} is outside {lo:g}..{hi:g} Hz"
+    return None
+
+
+def height_problem(height_m: float) -> str | None:
+    lo, hi = HEIGHT_RANGE_M
+    if not (np.isfinite(height_m) and lo <= height_m <= hi):
+        return f"height_m {height_m!r} is outside {lo:g}..{hi:g} m"
     return None
 
 
@@ -246,9 +288,8 @@ class GestureStream:
 
     def problems(self) -> list[str]:
         """What breaks schema v1 in this stream (empty when valid)."""
-        out: list[str] = []
-        if self.n_frames and np.any(np.diff(self.t) <= 0):
-            out.append("t is not strictly increasing")
+        out = [f"name {p}" for p in [name_problem(self.name)] if p]
+        out += [p for p in (time_problem(self.t), rate_problem(self.fps), height_problem(self.height_m)) if p]
         for key in ("head", "left", "right"):
             arr = getattr(self, key)
             if not np.all(np.isfinite(arr[:, :3])):

@@ -13,7 +13,8 @@ from typing import Any
 
 import numpy as np
 
-from touche.data.gestures import quat_problem
+from touche.data.gestures import quat_problem, rate_problem, time_problem
+from touche.data.names import name_problem
 from touche.data.schema import CLIP_KINDS, MOCAP_FPS, N_CLASSES
 
 
@@ -75,9 +76,8 @@ class MocapClip:
         return float(self.n_frames / self.fps) if self.n_frames else 0.0
 
     def problems(self) -> list[str]:
-        out: list[str] = []
-        if self.n_frames and np.any(np.diff(self.t) <= 0):
-            out.append("t is not strictly increasing")
+        out = [f"name {p}" for p in [name_problem(self.name)] if p]
+        out += [p for p in (time_problem(self.t), rate_problem(self.fps)) if p]
         for key in ("joint_pos", "sword", "opponent_sword"):
             if not np.all(np.isfinite(getattr(self, key))):
                 out.append(f"{key} holds NaN or infinite values")

@@ -75,8 +75,9 @@ SEGMENT_DTYPE = np.dtype(
 # Per-frame datasets of a mocap clip: name -> (dtype, trailing shape, J stands for joints).
 CLIP_FRAME_FIELDS = ("t", "joint_pos", "joint_rot", "sword", "opponent_sword")
 
-MAX_FRAMES = 100_000_000  # ~300 h at 90 fps: anything longer is taken as a corrupt header
-MAX_JOINTS = 1000
+# Plausible physical values (stream and clip attributes outside them are refused as damaged)
+FPS_RANGE = (1.0, 10_000.0)  # Hz
+HEIGHT_RANGE_M = (0.5, 3.0)  # a player's body height
 QUAT_TOLERANCE = 1e-3  # |norm - 1| allowed for stored quaternions (float32 storage)
 
 

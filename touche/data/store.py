@@ -2,13 +2,18 @@
 
 Every write goes to a temporary sibling first and replaces the file in one atomic step when
 the ``Dataset`` is closed without an error (see ``touche.data.atomic``), so a crash leaves the
-previous version intact. Opening validates the header and the shape of every group without
-reading the per-frame arrays; :meth:`Dataset.check` also reads the values, in chunks.
+previous version intact. Opening validates the header, the layout (no links out of the file,
+sizes the file can back: ``touche.data.h5checks``) and the shape and attributes of every group
+without reading the per-frame arrays (``touche.data.validation``); :meth:`Dataset.check` also
+reads the values, in chunks. A file this process did not write is first read in an isolated
+child process (``touche.data.probe``), so that damage which makes libhdf5 hang or crash
+costs one error line. Every read turns libhdf5's errors into one :class:`DatasetError` line.
 """
 
 from __future__ import annotations
 
 import datetime as _dt
+import functools
 import json
 import os
 from collections.abc import Iterable, Iterator
@@ -19,46 +24,30 @@ from typing import Any
 import h5py
 import numpy as np
 
-from touche import ToucheError, __version__
-from touche.data import atomic
-from touche.data.gestures import (
-    PROGRESS_EDITED_ATTR,
-    GestureStream,
-    check_segments,
-    labels_from_segments,
-    progress_problem,
-    quat_problem,
-)
+from touche import __version__
+from touche.data import atomic, probe, recording_lock
+from touche.data.attrs import decode_attr as _decode_attr
+from touche.data.attrs import encode_attr as _encode_attr
+from touche.data.attrs import read_attrs as _attrs
+from touche.data.gestures import GestureStream
+from touche.data.h5checks import DatasetError, hdf5_errors, layout_problem, no_plugins
 from touche.data.mocap import MocapClip
-from touche.data.schema import (
-    CLASSES,
-    CLIP_KINDS,
-    FORMAT,
-    KINDS,
-    MAX_FRAMES,
-    MAX_JOINTS,
-    SCHEMA_VERSION,
-    SEGMENT_DTYPE,
-    STREAM_FRAME_FIELDS,
-    STREAM_OPTIONAL_FRAME_FIELDS,
+from touche.data.names import printable
+from touche.data.schema import CLASSES, FORMAT, KINDS, SCHEMA_VERSION, SEGMENT_DTYPE, STREAM_FRAME_FIELDS
+from touche.data.validation import (
+    CLIP_ATTRS,
+    STREAM_ATTRS,
+    read_names,
+    read_skeleton,
+    structure_problem,
+    values_problem,
 )
 from touche.skeleton import Skeleton
 
+__all__ = ["Dataset", "DatasetError", "assign_fractions", "default_writer", "now_iso", "refuse_layout", "write_root_attrs"]
+
 CHUNK_ROWS = 4096
-CHECK_CHUNK_ROWS = 1 << 20
 STR_DTYPE = h5py.string_dtype("utf-8")
-
-_STREAM_ATTRS = ("fps", "subject", "source", "started", "height_m", "handedness")
-_CLIP_ATTRS = ("fps", "kind", "direction", "source", "cleaning")
-
-
-class DatasetError(ToucheError):
-    """A dataset file that cannot be used, with the file and the problem named."""
-
-    def __init__(self, path: str | os.PathLike, problem: str) -> None:
-        self.path = str(path)
-        self.problem = problem
-        super().__init__(f"{self.path}: {problem}")
 
 
 def now_iso() -> str:
@@ -67,32 +56,6 @@ def now_iso() -> str:
 
 def default_writer(tool: str = "touche") -> str:
     return f"{tool} (touche-studio {__version__})"
-
-
-# --- attribute coding -----------------------------------------------------------------------
-def _encode_attr(value: Any) -> Any:
-    if isinstance(value, (dict, list, tuple)):
-        return json.dumps(value)
-    if value is None:
-        return ""
-    return value
-
-
-def _decode_attr(value: Any) -> Any:
-    if isinstance(value, bytes):
-        value = value.decode("utf-8")
-    if isinstance(value, np.generic):
-        value = value.item()
-    if isinstance(value, str) and value[:1] in "{[":
-        try:
-            return json.loads(value)
-        except ValueError:
-            return value
-    return value
-
-
-def _attrs(obj: h5py.HLObject) -> dict[str, Any]:
-    return {k: _decode_attr(v) for k, v in obj.attrs.items()}
 
 
 def _frame_ds(group: h5py.Group, name: str, data: np.ndarray, compress: bool = True) -> None:
@@ -108,134 +71,15 @@ def _frame_ds(group: h5py.Group, name: str, data: np.ndarray, compress: bool = T
     )
 
 
-# --- validation ----------------------------------------------------------------------------
-def _check_frame_dataset(
-    group: h5py.Group, name: str, expected_tail: tuple[int, ...], kind: str
-) -> tuple[int | None, str | None]:
-    """Return (frames, problem) for one per-frame dataset, reading no data."""
-    if name not in group:
-        return None, f"{group.name} has no dataset {name!r}"
-    ds = group[name]
-    if not isinstance(ds, h5py.Dataset):
-        return None, f"{group.name}/{name} is not a dataset"
-    shape = ds.shape
-    if shape is None or len(shape) != 1 + len(expected_tail) or tuple(shape[1:]) != expected_tail:
-        tail = ", ".join(str(d) for d in expected_tail)
-        want = f"(N, {tail})" if tail else "(N,)"
-        return None, f"{group.name}/{name} has shape {shape}, expected {want}"
-    if shape[0] > MAX_FRAMES:
-        return None, f"{group.name}/{name} claims {shape[0]:,} frames (more than {MAX_FRAMES:,}): corrupt or absurd size"
-    if ds.dtype.kind != kind and not (kind == "f" and ds.dtype.kind in "iu") and not (kind == "b" and ds.dtype.kind in "iu"):
-        return None, f"{group.name}/{name} has dtype {ds.dtype}, expected {'float' if kind == 'f' else kind}"
-    return int(shape[0]), None
+def _reading(method):
+    """Run a reading method with libhdf5's errors turned into one DatasetError line."""
 
+    @functools.wraps(method)
+    def wrapper(self, *args, **kwargs):
+        with hdf5_errors(self.path):
+            return method(self, *args, **kwargs)
 
-def _dtype_kind(dtype: np.dtype) -> str:
-    return dtype.kind
-
-
-def _check_stream_group(g: h5py.Group) -> str | None:
-    frames: dict[str, int] = {}
-    fields = dict(STREAM_FRAME_FIELDS)
-    fields.update({k: v for k, v in STREAM_OPTIONAL_FRAME_FIELDS.items() if k in g})
-    for name, (dtype, tail) in fields.items():
-        n, problem = _check_frame_dataset(g, name, tail, _dtype_kind(dtype))
-        if problem:
-            return problem
-        frames[name] = n
-    if len(set(frames.values())) > 1:
-        detail = ", ".join(f"{k} {v}" for k, v in frames.items())
-        return f"{g.name} has datasets of mismatched lengths ({detail})"
-    if "segments" not in g:
-        return f"{g.name} has no dataset 'segments'"
-    seg = g["segments"]
-    if not isinstance(seg, h5py.Dataset) or seg.dtype.names is None or not set(SEGMENT_DTYPE.names) <= set(seg.dtype.names):
-        return f"{g.name}/segments must be a table of {', '.join(SEGMENT_DTYPE.names)}"
-    if seg.ndim != 1 or seg.shape[0] > MAX_FRAMES:
-        return f"{g.name}/segments has shape {seg.shape}"
-    for key in _STREAM_ATTRS:
-        if key not in g.attrs:
-            return f"{g.name} lacks attribute {key!r}"
-    fps = float(np.asarray(g.attrs["fps"]))
-    if not (0 < fps < 10_000):
-        return f"{g.name} has fps {fps}"
-    return None
-
-
-def _check_clip_group(g: h5py.Group, n_joints: int | None) -> str | None:
-    frames: dict[str, int] = {}
-    n, problem = _check_frame_dataset(g, "t", (), "f")
-    if problem:
-        return problem
-    frames["t"] = n
-    for name, tail in (("joint_pos", 3), ("joint_rot", 4)):
-        if name not in g or not isinstance(g[name], h5py.Dataset):
-            return f"{g.name} has no dataset {name!r}"
-        shape = g[name].shape
-        if len(shape) != 3 or shape[2] != tail:
-            return f"{g.name}/{name} has shape {shape}, expected (N, J, {tail})"
-        if shape[0] > MAX_FRAMES or shape[1] > MAX_JOINTS:
-            return f"{g.name}/{name} claims shape {shape}: corrupt or absurd size"
-        if n_joints is not None and shape[1] != n_joints:
-            return f"{g.name}/{name} has {shape[1]} joints but the skeleton has {n_joints}"
-        frames[name] = shape[0]
-    for name in ("sword", "opponent_sword"):
-        n, problem = _check_frame_dataset(g, name, (2, 3), "f")
-        if problem:
-            return problem
-        frames[name] = n
-    if len(set(frames.values())) > 1:
-        detail = ", ".join(f"{k} {v}" for k, v in frames.items())
-        return f"{g.name} has datasets of mismatched lengths ({detail})"
-    for key in _CLIP_ATTRS:
-        if key not in g.attrs:
-            return f"{g.name} lacks attribute {key!r}"
-    kind = _decode_attr(g.attrs["kind"])
-    if kind not in CLIP_KINDS:
-        return f"{g.name} has kind {kind!r}, expected one of {', '.join(CLIP_KINDS)}"
-    return None
-
-
-def _check_values(g: h5py.Group, kind: str) -> str | None:
-    """Read the values of a stream or clip in chunks and report the first problem."""
-    if kind == "gestures":
-        n = g["t"].shape[0]
-        for start in range(0, n, CHECK_CHUNK_ROWS):
-            stop = min(n, start + CHECK_CHUNK_ROWS)
-            for dev in ("head", "left", "right"):
-                block = g[dev][start:stop]
-                if not np.all(np.isfinite(block[:, :3])):
-                    return f"{g.name}/{dev} positions hold NaN or infinite values"
-                q = quat_problem(block[:, 3:], f"{g.name}/{dev} rotations")
-                if q:
-                    return q
-            t = g["t"][max(0, start - 1):stop]
-            if np.any(~np.isfinite(t)) or np.any(np.diff(t) <= 0):
-                return f"{g.name}/t is not strictly increasing"
-        seg = g["segments"][()]
-        problem = check_segments(seg, n)
-        if problem:
-            return f"{g.name}: {problem}"
-        if n <= 4 * CHECK_CHUNK_ROWS:
-            label, _ = labels_from_segments(n, seg)
-            if not np.array_equal(label, g["label"][()]):
-                return f"{g.name}/label does not follow the segment table"
-            edited = bool(_decode_attr(g.attrs.get(PROGRESS_EDITED_ATTR, False)))
-            problem = progress_problem(g["progress"][()], seg, edited)
-            if problem:
-                return f"{g.name}/{problem}"
-    else:
-        n = g["t"].shape[0]
-        step = max(1, CHECK_CHUNK_ROWS // max(1, g["joint_pos"].shape[1]))
-        for start in range(0, n, step):
-            stop = min(n, start + step)
-            for name in ("joint_pos", "sword", "opponent_sword"):
-                if not np.all(np.isfinite(g[name][start:stop])):
-                    return f"{g.name}/{name} holds NaN or infinite values"
-            q = quat_problem(g["joint_rot"][start:stop], f"{g.name}/joint_rot")
-            if q:
-                return q
-    return None
+    return wrapper
 
 
 # --- the Dataset ----------------------------------------------------------------------------
@@ -318,6 +162,7 @@ class Dataset:
             self._h5.close()
             atomic.commit(self._temp, self.path)
             self._temp = None
+            probe.trust(self.path)  # written here: no isolated first read needed
         else:
             self._h5.close()
 
@@ -349,101 +194,59 @@ class Dataset:
         return self._temp is not None
 
     @property
+    @_reading
     def kind(self) -> str:
         return str(_decode_attr(self._h5.attrs["kind"]))
 
     @property
+    @_reading
     def attrs(self) -> dict[str, Any]:
         return _attrs(self._h5)
 
     @property
+    @_reading
     def classes(self) -> list[str]:
         return list(_decode_attr(self._h5.attrs.get("classes", json.dumps(CLASSES))))
 
     def _group_root(self) -> h5py.Group:
         return self._h5["streams" if self.kind == "gestures" else "clips"]
 
+    @_reading
     def _validate_structure(self, expected_kind: str | None) -> None:
-        f, path = self._h5, self.path
-        fmt = _decode_attr(f.attrs.get("format", ""))
-        if fmt != FORMAT:
-            raise DatasetError(path, f"not a Touché dataset (root attribute format={fmt!r}, expected {FORMAT!r})")
-        try:
-            schema = int(np.asarray(f.attrs.get("schema", -1)))
-        except (TypeError, ValueError):
-            schema = -1
-        if schema != SCHEMA_VERSION:
-            raise DatasetError(path, f"schema version {schema} is not supported (this reader knows {SCHEMA_VERSION})")
-        kind = _decode_attr(f.attrs.get("kind", ""))
-        if kind not in KINDS:
-            raise DatasetError(path, f"kind {kind!r} is neither 'gestures' nor 'mocap'")
-        if expected_kind is not None and kind != expected_kind:
-            raise DatasetError(path, f"is a {kind} file, expected a {expected_kind} file")
-        for key in ("created", "writer"):
-            if key not in f.attrs:
-                raise DatasetError(path, f"lacks root attribute {key!r}")
-        if kind == "gestures":
-            classes = _decode_attr(f.attrs.get("classes", ""))
-            if not isinstance(classes, list) or classes != list(CLASSES):
-                raise DatasetError(path, f"root attribute classes must be the JSON list {json.dumps(list(CLASSES))}")
-            if "streams" not in f:
-                raise DatasetError(path, "has no /streams group")
-            for name, g in f["streams"].items():
-                problem = _check_stream_group(g) if isinstance(g, h5py.Group) else f"/streams/{name} is not a group"
-                if problem:
-                    raise DatasetError(path, problem)
-        else:
-            n_joints = None
-            if "skeleton" in f:
-                sk = f["skeleton"]
-                try:
-                    shapes = {k: sk[k].shape for k in ("joints", "parents", "offsets")}
-                except KeyError as e:
-                    raise DatasetError(path, f"/skeleton lacks dataset {e.args[0]}") from None
-                n_joints = shapes["joints"][0] if shapes["joints"] else 0
-                if shapes["parents"] != (n_joints,) or shapes["offsets"] != (n_joints, 3) or n_joints > MAX_JOINTS:
-                    raise DatasetError(path, f"/skeleton datasets disagree: {shapes}")
-            if "clips" not in f:
-                raise DatasetError(path, "has no /clips group")
-            if len(f["clips"]) and "skeleton" not in f:
-                raise DatasetError(path, "has clips but no /skeleton group")
-            for name, g in f["clips"].items():
-                problem = _check_clip_group(g, n_joints) if isinstance(g, h5py.Group) else f"/clips/{name} is not a group"
-                if problem:
-                    raise DatasetError(path, problem)
-        if "splits" in f:
-            names = set(self.names())
-            for split, ds in f["splits"].items():
-                missing = [n for n in _read_names(ds) if n not in names]
-                if missing:
-                    raise DatasetError(path, f"split {split!r} names {missing[0]!r}, which is not in the file")
+        refuse_layout(self._h5, self.path)
+        problem = structure_problem(self._h5, expected_kind)
+        if problem:
+            raise DatasetError(self.path, problem)
 
+    @_reading
     def check(self) -> None:
         """Read every value (in chunks) and raise :class:`DatasetError` at the first problem."""
+        if probe.values_checked(self.path):
+            return  # the isolated first read checked this very file
         root = self._group_root()
         for name in self.names():
-            problem = _check_values(root[name], self.kind)
+            problem = values_problem(root[name], self.kind)
             if problem:
-                raise DatasetError(self.path, problem)
-        if self.kind == "mocap" and "skeleton" in self._h5:
-            try:
-                _ = self.skeleton
-            except ValueError as e:
-                raise DatasetError(self.path, f"/skeleton: {e}") from None
+                raise DatasetError(self.path, printable(problem))
 
     # --- listing -------------------------------------------------------------------------
+    @_reading
     def names(self) -> list[str]:
         return list(self._group_root().keys())
 
+    @_reading
     def __contains__(self, name: str) -> bool:
         return name in self._group_root()
 
+    @_reading
     def __len__(self) -> int:
         return len(self._group_root())
 
+    @_reading
     def n_frames(self, name: str) -> int:
-        return int(self._group_root()[name]["t"].shape[0])
+        return int(self._group(name)["t"].shape[0])
 
+    @_reading
     def info(self, name: str) -> dict[str, Any]:
         """Attributes, frame count and segment table of a stream/clip, reading no frames."""
         g = self._group(name)
@@ -457,21 +260,24 @@ class Dataset:
         root = self._group_root()
         if name not in root:
             what = "stream" if self.kind == "gestures" else "clip"
-            raise DatasetError(self.path, f"has no {what} {name!r}")
+            raise DatasetError(self.path, f"has no {what} {printable(name)!r}")
         return root[name]
 
+    @_reading
     def read_frames(self, name: str, field: str, start: int = 0, stop: int | None = None) -> np.ndarray:
         """A slice of one per-frame dataset, without reading the rest."""
         return self._group(name)[field][start:stop]
 
     # --- gestures ------------------------------------------------------------------------
+    @_reading
     def read_stream(self, name: str) -> GestureStream:
+        """The whole stream ``name``, validated (values included) like :meth:`check`."""
         self._require("gestures")
         g = self._group(name)
         a = _attrs(g)
-        known = set(_STREAM_ATTRS) | {"augmented_from", "augment"}
+        known = set(STREAM_ATTRS) | {"augmented_from", "augment"}
         try:
-            return GestureStream(
+            stream = GestureStream(
                 name=name,
                 t=g["t"][()],
                 head=g["head"][()],
@@ -494,7 +300,15 @@ class Dataset:
                 attrs={k: v for k, v in a.items() if k not in known},
             )
         except ValueError as e:
-            raise DatasetError(self.path, str(e)) from None
+            raise DatasetError(self.path, printable(e)) from None
+        return self._valid(stream, "stream")
+
+    def _valid(self, item: GestureStream | MocapClip, what: str) -> GestureStream | MocapClip:
+        """``item`` read from this file, or the first schema-v1 problem of its values."""
+        problems = item.problems()
+        if problems:
+            raise DatasetError(self.path, f"{what} {printable(item.name)!r}: {printable(problems[0])}")
+        return item
 
     def streams(self) -> Iterator[GestureStream]:
         for name in self.names():
@@ -533,13 +347,12 @@ class Dataset:
 
     # --- mocap ---------------------------------------------------------------------------
     @property
+    @_reading
     def skeleton(self) -> Skeleton:
         self._require("mocap")
         if "skeleton" not in self._h5:
             raise DatasetError(self.path, "has no /skeleton group")
-        sk = self._h5["skeleton"]
-        joints = [j.decode() if isinstance(j, bytes) else str(j) for j in sk["joints"][()]]
-        return Skeleton(joints, sk["parents"][()].tolist(), sk["offsets"][()])
+        return read_skeleton(self._h5["skeleton"])
 
     def write_skeleton(self, skeleton: Skeleton) -> None:
         self._require("mocap", write=True)
@@ -550,12 +363,14 @@ class Dataset:
         sk.create_dataset("parents", data=np.array(skeleton.parents, dtype=np.int32))
         sk.create_dataset("offsets", data=skeleton.offsets.astype(np.float32))
 
+    @_reading
     def read_clip(self, name: str) -> MocapClip:
+        """The whole clip ``name``, validated (values included) like :meth:`check`."""
         self._require("mocap")
         g = self._group(name)
         a = _attrs(g)
         try:
-            return MocapClip(
+            clip = MocapClip(
                 name=name,
                 t=g["t"][()],
                 joint_pos=g["joint_pos"][()],
@@ -567,10 +382,11 @@ class Dataset:
                 direction=int(a["direction"]),
                 source=str(a["source"]),
                 cleaning=a["cleaning"] if isinstance(a["cleaning"], dict) else {},
-                attrs={k: v for k, v in a.items() if k not in _CLIP_ATTRS},
+                attrs={k: v for k, v in a.items() if k not in CLIP_ATTRS},
             )
         except ValueError as e:
-            raise DatasetError(self.path, str(e)) from None
+            raise DatasetError(self.path, printable(e)) from None
+        return self._valid(clip, "clip")
 
     def clips(self) -> Iterator[MocapClip]:
         for name in self.names():
@@ -613,10 +429,11 @@ class Dataset:
             if name in members:
                 self.set_split(split, [m for m in members if m != name])
 
+    @_reading
     def splits(self) -> dict[str, list[str]]:
         if "splits" not in self._h5:
             return {}
-        return {k: _read_names(v) for k, v in self._h5["splits"].items()}
+        return {k: read_names(v) for k, v in self._h5["splits"].items()}
 
     def set_split(self, split: str, names: Iterable[str]) -> None:
         self._require(None, write=True)
@@ -645,6 +462,7 @@ class Dataset:
             self.set_split(split, names)
         return result
 
+    @_reading
     def propose_splits(
         self,
         fractions: dict[str, float] | None = None,
@@ -666,6 +484,7 @@ class Dataset:
         return {split: sorted(n for k in ks for n in groups[k]) for split, ks in out.items()}
 
     # --- summary -------------------------------------------------------------------------
+    @_reading
     def summary(self) -> dict[str, Any]:
         f = self._h5
         out: dict[str, Any] = {
@@ -781,10 +600,6 @@ def assign_fractions(keys: list[str], fractions: dict[str, float]) -> dict[str, 
     return out
 
 
-def _read_names(ds: h5py.Dataset) -> list[str]:
-    return [n.decode() if isinstance(n, bytes) else str(n) for n in ds[()]]
-
-
 def write_root_attrs(h5: h5py.File, kind: str, *, writer: str | None = None, attrs: dict[str, Any] | None = None) -> None:
     h5.attrs["format"] = FORMAT
     h5.attrs["schema"] = np.int64(SCHEMA_VERSION)
@@ -805,10 +620,23 @@ def _open_h5(path: Path, mode: str) -> h5py.File:
     if not h5py.is_hdf5(path):
         size = path.stat().st_size
         raise DatasetError(path, f"is not an HDF5 file ({size} bytes, no HDF5 signature)")
+    writer = recording_lock.holder(path)
+    if writer is not None:
+        raise DatasetError(path, f"is being recorded right now (writer process {writer}); open it when the recording ends")
+    probe.ensure_readable(path)
+    no_plugins()
     try:
         return h5py.File(path, mode)
     except OSError as e:
         msg = str(e)
         if "already open for write" in msg or "file locking" in msg.lower():
             raise DatasetError(path, "was left open by a writer that did not finish; run `touche recover` on it") from None
-        raise DatasetError(path, f"cannot be read as HDF5 (truncated or damaged): {msg.splitlines()[0]}") from None
+        raise DatasetError(path, f"cannot be read as HDF5 (truncated or damaged): {printable(msg.splitlines()[0])}") from None
+
+
+def refuse_layout(f: h5py.File, path: Path) -> None:
+    """Raise :class:`DatasetError` when ``f`` holds links, external data or sizes it cannot back."""
+    with hdf5_errors(path):
+        problem = layout_problem(f, path.stat().st_size)
+    if problem:
+        raise DatasetError(path, problem)

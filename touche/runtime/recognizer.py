@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -27,6 +28,7 @@ import numpy as np
 
 from touche import ToucheError
 from touche.data import CLASSES, GestureStream
+from touche.data.limits import hint, limit
 from touche.features.gesture import (
     N_FEATURES,
     FeatureNormalizer,
@@ -34,7 +36,7 @@ from touche.features.gesture import (
     GestureFeatureStream,
     stream_features,
 )
-from touche.runtime.bundle import BundleError, load_model
+from touche.runtime.bundle import BundleError, load_model, meta_dict, meta_float, meta_int, meta_vector, tensor
 from touche.runtime.kernels import HAVE_NUMBA, dilated_layer, push_row
 
 MODEL_NAME = "gesture"
@@ -81,27 +83,25 @@ class ConvNet:
         return 1 + sum(layer.span - 1 for layer in self.layers)
 
     @classmethod
-    def from_tensors(cls, tensors: dict[str, np.ndarray], meta: dict[str, Any]) -> ConvNet:
-        try:
-            arch = meta["architecture"]
-            layers = [
-                ConvLayer(
-                    tensors[f"convs.{i}.weight"].astype(np.float64),
-                    tensors[f"convs.{i}.bias"].astype(np.float64),
-                    int(d),
-                )
-                for i, d in enumerate(arch["dilations"])
-            ]
-            return cls(
-                layers,
-                tensors["class_head.weight"].astype(np.float64),
-                tensors["class_head.bias"].astype(np.float64),
-                tensors["progress_head.weight"].astype(np.float64),
-                tensors["progress_head.bias"].astype(np.float64),
-                FeatureNormalizer.from_dict(meta["normalization"]),
-            )
-        except KeyError as e:
-            raise ToucheError(f"gesture model lacks {e.args[0]!r}") from None
+    def from_tensors(cls, tensors: dict[str, np.ndarray], meta: dict[str, Any], where: str = "gesture model") -> ConvNet:
+        """The network of a bundle, every number of its description checked against the tensors."""
+        channels, kernel, dilations = _architecture(tensors, meta, where)
+        layers, c_in = [], N_FEATURES
+        for i, d in enumerate(dilations):
+            weight = tensor(tensors, f"convs.{i}.weight", (channels, c_in, kernel), where)
+            bias = tensor(tensors, f"convs.{i}.bias", (channels,), where)
+            layers.append(ConvLayer(weight.astype(np.float64), bias.astype(np.float64), d))
+            c_in = channels
+        norm = meta_dict(meta, "normalization", where)
+        normalizer = FeatureNormalizer(meta_vector(norm, "mean", N_FEATURES, where), meta_vector(norm, "std", N_FEATURES, where, positive=True))
+        return cls(
+            layers,
+            tensor(tensors, "class_head.weight", (len(CLASSES), channels), where).astype(np.float64),
+            tensor(tensors, "class_head.bias", (len(CLASSES),), where).astype(np.float64),
+            tensor(tensors, "progress_head.weight", (1, channels), where).astype(np.float64),
+            tensor(tensors, "progress_head.bias", (1,), where).astype(np.float64),
+            normalizer,
+        )
 
     def forward(self, features: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Whole sequence: (T, F) raw features -> logits (T, L), progress (T,)."""
@@ -205,6 +205,51 @@ class StreamingConvNet:
             np.maximum(target, 0.0, out=target)
         out = np.dot(self._heads, self._hidden, out=self._out)
         return out[:-1].astype(np.float64), 1.0 / (1.0 + math.exp(-float(out[-1])))
+
+
+_CONV_KEY = re.compile(r"convs\.(\d+)\.")
+MAX_CHANNELS = 4096
+
+
+def _architecture(tensors: dict[str, np.ndarray], meta: dict[str, Any], where: str) -> tuple[int, int, list[int]]:
+    """(channels, kernel size, dilations) of a bundle, checked before anything is allocated."""
+    arch = meta_dict(meta, "architecture", where)
+    for key, n in (("in_features", N_FEATURES), ("n_classes", len(CLASSES))):
+        if key in arch:  # written by the trainer; the tensors' shapes are checked either way
+            meta_int(arch, key, n, n, where)
+    channels = meta_int(arch, "channels", 1, MAX_CHANNELS, where)
+    kernel = meta_int(arch, "kernel_size", 1, limit("max_kernel_size"), where)
+    raw = arch.get("dilations")
+    if not isinstance(raw, list) or not 1 <= len(raw) <= limit("max_layers"):
+        raise BundleError(where, f"dilations must be a list of 1..{limit('max_layers')} integers")
+    dilations = [meta_int({"dilation": d}, "dilation", 1, limit("max_dilation"), where) for d in raw]
+    layers = {int(m.group(1)) for k in tensors if (m := _CONV_KEY.match(k))}
+    if layers != set(range(len(dilations))):
+        raise BundleError(where, f"the weights hold {len(layers)} convolution layers but dilations lists {len(dilations)}")
+    # the streaming rings hold span x C_in x C_out weights per layer: bound them before building
+    cells = sum(((kernel - 1) * d + 1) * (N_FEATURES if i == 0 else channels) * channels for i, d in enumerate(dilations))
+    if cells > limit("max_streaming_weights"):
+        raise BundleError(where, f"the streaming network would hold {cells:,} weights ({hint('max_streaming_weights')})")
+    return channels, kernel, dilations
+
+
+def _events(meta: dict[str, Any], where: str) -> EventConfig:
+    d = meta.get("events") or {}
+    if not isinstance(d, dict):
+        raise BundleError(where, "events must be a JSON object")
+    default = EventConfig()
+    return EventConfig(
+        split=meta_float(d, "split", 0.0, 1.0, where, default=default.split),
+        min_confidence=meta_float(d, "min_confidence", 0.0, 1.0, where, default=default.min_confidence),
+        hold_frames=meta_int({"hold_frames": d.get("hold_frames", default.hold_frames)}, "hold_frames", 1, 10_000, where),
+    )
+
+
+def _feature_spec(meta: dict[str, Any], where: str) -> FeatureSpec:
+    d = meta_dict(meta, "features", where)
+    meta_float(d, "fps", 1.0, 10_000.0, where)
+    meta_float(d, "head_time_constant_s", 1e-3, 1e3, where)
+    return FeatureSpec.from_dict(d)
 
 
 def _sigmoid(x: np.ndarray) -> np.ndarray:
@@ -344,18 +389,19 @@ class GestureRecognizer:
     def load(cls, run_dir: str | os.PathLike, name: str = MODEL_NAME, events: EventConfig | None = None) -> GestureRecognizer:
         """From a run folder's bundle (no torch, nothing executed from the files)."""
         tensors, meta = load_model(run_dir, name)
+        where = os.path.join(str(run_dir), f"{name}.json")
         if meta.get("model") != "gesture-conv1d":
-            raise BundleError(f"{run_dir}/{name}.json", f"is a {meta.get('model')!r} model, not a gesture recogniser")
-        if list(meta.get("classes", [])) != list(CLASSES):
-            raise BundleError(f"{run_dir}/{name}.json", "its classes differ from the schema's nine")
+            raise BundleError(where, f"is a {meta.get('model')!r} model, not a gesture recogniser")
+        if meta.get("classes") != list(CLASSES):
+            raise BundleError(where, "its classes differ from the schema's nine")
         try:
-            net = ConvNet.from_tensors(tensors, meta)
-            spec = FeatureSpec.from_dict(meta["features"])
-            config = events or EventConfig.from_dict(meta.get("events"))
-        except (KeyError, TypeError, ValueError) as e:
-            raise BundleError(f"{run_dir}/{name}.json", f"is not a complete gesture model description ({e})") from None
+            net = ConvNet.from_tensors(tensors, meta, where)
+            spec = _feature_spec(meta, where)
+            config = events or _events(meta, where)
+        except BundleError:
+            raise
         except ToucheError as e:
-            raise BundleError(f"{run_dir}/{name}", str(e)) from None
+            raise BundleError(where, str(e)) from None
         return cls(net, spec, config, meta)
 
     def reset(self) -> None:

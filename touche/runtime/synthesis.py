@@ -31,8 +31,9 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from touche import ToucheError
+from touche.data.limits import hint, limit
 from touche.features import defence as F
-from touche.runtime.bundle import BundleError, load_model
+from touche.runtime.bundle import BundleError, load_model, meta_dict, meta_float, meta_int, meta_vector, tensor
 from touche.runtime.catmull_rom import grid_weights, grid_weights_one
 from touche.runtime.kernels import HAVE_NUMBA, blended_layer, blended_layer_numpy, decode_output
 from touche.skeleton import Skeleton
@@ -81,30 +82,9 @@ class DefenceNetwork:
     compiled: bool = HAVE_NUMBA  # predict_one's hidden layers and the step's decoding through compiled loops (numba)
 
     def __init__(self, tensors: dict[str, np.ndarray], meta: dict[str, Any], source: str = "bundle") -> None:
-        try:
-            self.meta = meta
-            self.n_joints = int(meta["n_joints"])
-            self.blade_length = float(meta["blade_length_m"])
-            self.residual = bool(meta.get("residual", False))
-            grid = meta["grid"]
-            self.grid_shape = tuple(int(n) for n in grid["shape"])
-            self.region_lo = np.asarray(grid["lo"], np.float64)
-            self.region_size = np.asarray(grid["size"], np.float64)
-            n_layers = int(meta["n_layers"])
-            self.x_norm = F.Normalisation.from_tensors(tensors, "x")
-            self.y_norm = F.Normalisation.from_tensors(tensors, "y")
-            n_out_meta = int(meta.get("n_outputs", F.n_outputs(self.n_joints)))
-            self._y_lo = np.asarray(tensors.get("y_lo", np.full(n_out_meta, -np.inf)), np.float64)
-            self._y_hi = np.asarray(tensors.get("y_hi", np.full(n_out_meta, np.inf)), np.float64)
-            layers = [(np.asarray(tensors[f"W{i}"], np.float32), np.asarray(tensors[f"b{i}"], np.float32)) for i in range(n_layers)]
-        except (KeyError, TypeError, ValueError) as e:
-            raise BundleError(source, f"not a defence model description ({e!r} missing or malformed)") from None
+        self.meta = meta
+        layers = self._checked(tensors, meta, source)
         k = int(np.prod(self.grid_shape))
-        n_in, n_out = F.n_inputs(self.n_joints), F.n_outputs(self.n_joints)
-        if layers[0][0].shape[:2] != (k, n_in) or layers[-1][0].shape[2] != n_out:
-            raise BundleError(
-                source, f"weights {layers[0][0].shape}..{layers[-1][0].shape} do not fit {k} grid points, {n_in} inputs, {n_out} outputs"
-            )
         self.n_grid = k
         # (in, K·out): one matrix product gives every grid point's layer output at once
         self._cat = [np.ascontiguousarray(W.transpose(1, 0, 2).reshape(W.shape[1], -1)) for W, _ in layers]
@@ -121,17 +101,61 @@ class DefenceNetwork:
         self._y_mean32, self._y_std32 = self._y_mean.astype(np.float32), self._y_std.astype(np.float32)
         self._y_lo32, self._y_hi32 = self._y_lo.astype(np.float32), self._y_hi.astype(np.float32)
 
+    def _checked(self, tensors: dict[str, np.ndarray], meta: dict[str, Any], where: str) -> list[tuple[np.ndarray, np.ndarray]]:
+        """The layers (W (K, in, out), b (K, out)), every number of ``meta`` checked against the
+        tensors before anything is built from them; sets the description's attributes."""
+        self.n_joints = meta_int(meta, "n_joints", 1, limit("max_joints"), where)
+        self.blade_length = meta_float(meta, "blade_length_m", 1e-3, 10.0, where)
+        residual = meta.get("residual", False)
+        if not isinstance(residual, (bool, np.bool_)):
+            raise BundleError(where, "residual must be true or false")
+        self.residual = bool(residual)
+        grid = meta_dict(meta, "grid", where)
+        shape = grid.get("shape")
+        if not (isinstance(shape, list) and len(shape) == 3):
+            raise BundleError(where, "grid shape must list 3 integers")
+        self.grid_shape = tuple(meta_int({"grid size": n}, "grid size", 1, limit("max_grid_points"), where) for n in shape)
+        k = int(np.prod(self.grid_shape))
+        if k > limit("max_grid_points"):
+            raise BundleError(where, f"a grid of {k:,} points ({hint('max_grid_points')})")
+        self.region_lo = meta_vector(grid, "lo", 3, where)
+        self.region_size = meta_vector(grid, "size", 3, where, positive=True)
+        n_layers = meta_int(meta, "n_layers", 1, limit("max_layers"), where)
+        n_in, n_out = F.n_inputs(self.n_joints), F.n_outputs(self.n_joints)
+        if meta.get("n_outputs", n_out) != n_out:
+            raise BundleError(where, f"n_outputs {meta.get('n_outputs')!r} is not {n_out} for {self.n_joints} joints")
+        layers, width, cells = [], n_in, 0
+        for i in range(n_layers):
+            W = tensors.get(f"W{i}")
+            if W is None or W.ndim != 3:
+                raise BundleError(where, f"tensor 'W{i}' must be (grid points, inputs, outputs)")
+            W = tensor(tensors, f"W{i}", (k, width, n_out if i == n_layers - 1 else W.shape[2]), where)
+            width = W.shape[2]
+            layers.append((np.asarray(W, np.float32), np.asarray(tensor(tensors, f"b{i}", (k, width), where), np.float32)))
+            cells += W.size
+        if f"W{n_layers}" in tensors:
+            raise BundleError(where, f"the weights hold more layers than n_layers = {n_layers}")
+        if cells > limit("max_network_weights"):
+            raise BundleError(where, f"{cells:,} weights ({hint('max_network_weights')})")
+        self.x_norm = _normalisation(tensors, "x", n_in, where)
+        self.y_norm = _normalisation(tensors, "y", n_out, where)
+        self._y_lo = np.asarray(tensor(tensors, "y_lo", (n_out,), where) if "y_lo" in tensors else np.full(n_out, -np.inf), np.float64)
+        self._y_hi = np.asarray(tensor(tensors, "y_hi", (n_out,), where) if "y_hi" in tensors else np.full(n_out, np.inf), np.float64)
+        if np.any(self._y_lo > self._y_hi):
+            raise BundleError(where, "the output envelope y_lo..y_hi is empty somewhere")
+        return layers
+
     @classmethod
     def load(cls, run_dir: str | os.PathLike) -> DefenceNetwork:
         tensors, meta = load_model(run_dir, MODEL_NAME)
+        where = os.path.join(str(run_dir), f"{MODEL_NAME}.json")
         if meta.get("model") != MODEL_KIND:
-            raise BundleError(os.path.join(str(run_dir), f"{MODEL_NAME}.json"), f"model is {meta.get('model')!r}, not {MODEL_KIND!r}")
-        if int(meta.get("features_version", -1)) != F.FEATURES_VERSION:
-            raise BundleError(
-                os.path.join(str(run_dir), f"{MODEL_NAME}.json"),
-                f"features version {meta.get('features_version')} is not {F.FEATURES_VERSION}: retrain the model",
-            )
-        return cls(tensors, meta, source=os.path.join(str(run_dir), f"{MODEL_NAME}.json"))
+            raise BundleError(where, f"model is {meta.get('model')!r}, not {MODEL_KIND!r}")
+        if meta.get("features_version") != F.FEATURES_VERSION:
+            raise BundleError(where, f"features version {meta.get('features_version')!r} is not {F.FEATURES_VERSION}: retrain the model")
+        net = cls(tensors, meta, source=where)
+        _check_skeleton(meta, net.n_joints, where)  # a bundle carries the skeleton it animates
+        return net
 
     @property
     def skeleton(self) -> Skeleton:
@@ -195,6 +219,24 @@ class DefenceNetwork:
         x = F.input_features_axes(p, axes, sword, sword_hist, opp, opp_hist)
         y = self.predict(x, np.asarray(opp)[:, 0, :])
         return F.decode_output_axes(y, self.n_joints, self.blade_length)
+
+
+def _normalisation(tensors: dict[str, np.ndarray], prefix: str, n: int, where: str) -> F.Normalisation:
+    mean = tensor(tensors, f"{prefix}_mean", (n,), where)
+    std = tensor(tensors, f"{prefix}_std", (n,), where)
+    if not np.all(std > 0):
+        raise BundleError(where, f"tensor '{prefix}_std' must be positive (it divides)")
+    return F.Normalisation(np.asarray(mean, np.float32), np.asarray(std, np.float32))
+
+
+def _check_skeleton(meta: dict[str, Any], n_joints: int, where: str) -> None:
+    s = meta.get("skeleton")
+    try:
+        sk = Skeleton(s["joints"], s["parents"], np.asarray(s["offsets"], np.float64))
+    except (KeyError, TypeError, ValueError) as e:
+        raise BundleError(where, f"skeleton is not a valid skeleton ({e})") from None
+    if sk.n_joints != n_joints or not np.all(np.isfinite(sk.offsets)):
+        raise BundleError(where, f"skeleton must hold {n_joints} joints with finite offsets")
 
 
 class DefenceSynthesizer:
