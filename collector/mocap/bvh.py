@@ -19,15 +19,19 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from touche import ToucheError
+from touche.data.limits import hint, limit
+from touche.data.names import printable
+from touche.data.schema import FPS_RANGE
 
 _CHANNELS = ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation")
-MAX_BVH_FRAMES = 10_000_000
+MAX_POSITION = 1e7  # file units (10 km in mm): offsets and position channels
+MAX_ANGLE_DEG = 1e6  # unwrapped angles may exceed 360, never by this much
 
 
 class BvhError(ToucheError):
     def __init__(self, path: str | os.PathLike, problem: str) -> None:
         self.path, self.problem = str(path), problem
-        super().__init__(f"{path}: {problem}")
+        super().__init__(f"{printable(path)}: {problem}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -102,130 +106,206 @@ def _tokens(text: str) -> list[str]:
     return re.findall(r"[{}]|[^\s{}]+", text)
 
 
+@dataclass
+class _Hierarchy:
+    joints: list[str] = field(default_factory=list)
+    parents: list[int] = field(default_factory=list)
+    offsets: list[list[float]] = field(default_factory=list)
+    channels: list[tuple[str, ...]] = field(default_factory=list)
+    end_sites: dict[int, np.ndarray] = field(default_factory=dict)
+
+
 def read_bvh(path: str | os.PathLike) -> BvhClip:
+    """A BVH file's skeleton and motion; :class:`BvhError` (one line) for anything else.
+
+    Every number must be finite and plausible (offsets and positions within ±1e7 file units,
+    angles within ±1e6 degrees, a rate of 1..10000 Hz), and every size is checked against the
+    values the file really holds and the limits of :mod:`touche.data.limits` before arrays
+    are made (``max_motion_file_bytes``, ``max_bvh_joint_frames``).
+    """
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8", errors="replace")
-    except IsADirectoryError:
-        raise BvhError(path, "is a directory, not a BVH file") from None
+    text = _read_text(path)
     head, sep, motion = text.partition("MOTION")
     if not sep or "HIERARCHY" not in head:
         raise BvhError(path, "not a BVH file (no HIERARCHY and MOTION sections)")
-    tok = _tokens(head.split("HIERARCHY", 1)[1])
-    joints: list[str] = []
-    parents: list[int] = []
-    offsets: list[list[float]] = []
-    channels: list[tuple[str, ...]] = []
-    end_sites: dict[int, np.ndarray] = {}
+    h = _parse_hierarchy(path, _tokens(head.split("HIERARCHY", 1)[1]))
+    frame_time, data = _parse_motion(path, motion, sum(len(c) for c in h.channels), len(h.joints))
+    local_pos, local_rot = _local_motion(path, h, data)
+    return BvhClip(
+        joints=tuple(h.joints),
+        parents=tuple(h.parents),
+        offsets=np.array(h.offsets, dtype=np.float64),
+        channels=tuple(h.channels),
+        local_pos=local_pos,
+        local_rot=local_rot,
+        frame_time=frame_time,
+        end_sites=h.end_sites,
+        source=str(path),
+    )
+
+
+def _read_text(path: Path) -> str:
+    if path.is_dir():
+        raise BvhError(path, "is a directory, not a BVH file")
+    size = path.stat().st_size
+    if size > limit("max_motion_file_bytes"):
+        raise BvhError(path, f"is {size:,} bytes ({hint('max_motion_file_bytes')})")
+    return path.read_text(encoding="utf-8", errors="replace")
+
+
+def _number(path: Path, word: str, bound: float, what: str) -> float:
+    try:
+        value = float(word)
+    except ValueError:
+        raise BvhError(path, f"{what} {printable(word)[:40]!r} is not a number") from None
+    if not (np.isfinite(value) and abs(value) <= bound):
+        raise BvhError(path, f"{what} {printable(word)[:40]!r} is not a finite number within ±{bound:g}")
+    return value
+
+
+def _parse_hierarchy(path: Path, tok: list[str]) -> _Hierarchy:
+    h = _Hierarchy()
     stack: list[int] = []
-    pending: int | None = None  # joint waiting for its "{"
+    pending: int | None = None  # joint waiting for its "{" (-2: an End Site)
     in_end: list[bool] = []
     i = 0
     try:
         while i < len(tok):
             t = tok[i]
-            if t in ("ROOT", "JOINT"):
+            if t in ("ROOT", "JOINT") or t == "End":
+                if pending is not None:
+                    raise BvhError(path, f"expected '{{' before {t!r} in the hierarchy")
+                if t == "End":
+                    if not stack or (in_end and in_end[-1]):
+                        raise BvhError(path, "an End Site outside a joint")
+                    pending, i = -2, i + 2  # "End Site"
+                    continue
+                if (t == "ROOT") != (not h.joints) or (t == "JOINT" and not stack):
+                    raise BvhError(path, "one ROOT first, every JOINT inside a joint (only one skeleton per file)")
                 name = tok[i + 1]
-                if t == "ROOT" and joints:
-                    raise BvhError(path, "has more than one ROOT (only one skeleton per file is supported)")
-                joints.append(name)
-                parents.append(stack[-1] if stack else -1)
-                offsets.append([0.0, 0.0, 0.0])
-                channels.append(())
-                pending = len(joints) - 1
-                i += 2
-            elif t == "End":
-                i += 2  # "End Site"
-                pending = -2
+                if name in h.joints:
+                    raise BvhError(path, f"names the joint {printable(name)!r} twice")
+                h.joints.append(name)
+                h.parents.append(stack[-1] if stack else -1)
+                h.offsets.append([0.0, 0.0, 0.0])
+                h.channels.append(())
+                pending, i = len(h.joints) - 1, i + 2
             elif t == "{":
-                in_end.append(pending == -2)
                 if pending is None:
                     raise BvhError(path, "unexpected '{' in the hierarchy")
+                in_end.append(pending == -2)
                 if pending >= 0:
                     stack.append(pending)
-                pending = None
-                i += 1
+                pending, i = None, i + 1
             elif t == "}":
-                if not in_end:
+                if not in_end or pending is not None:
                     raise BvhError(path, "unbalanced '}' in the hierarchy")
                 if not in_end.pop():
                     stack.pop()
                 i += 1
             elif t == "OFFSET":
-                off = [float(x) for x in tok[i + 1:i + 4]]
-                if in_end and in_end[-1]:
-                    end_sites[stack[-1]] = np.array(off)
+                off = [_number(path, x, MAX_POSITION, "offset") for x in tok[i + 1:i + 4]]
+                if len(off) != 3 or not stack or pending is not None:
+                    raise BvhError(path, f"an OFFSET out of place near word {i}")
+                if in_end[-1]:
+                    h.end_sites[stack[-1]] = np.array(off)
                 else:
-                    offsets[stack[-1]] = off
+                    h.offsets[stack[-1]] = off
                 i += 4
             elif t == "CHANNELS":
-                n = int(tok[i + 1])
-                ch = tuple(tok[i + 2:i + 2 + n])
-                bad = [c for c in ch if c not in _CHANNELS]
-                if bad or len(ch) != n:
-                    raise BvhError(path, f"joint {joints[stack[-1]]!r} has unknown channels {bad or ch}")
-                channels[stack[-1]] = ch
-                i += 2 + n
+                if not stack or pending is not None or in_end[-1]:
+                    raise BvhError(path, f"CHANNELS out of place near word {i}")
+                h.channels[stack[-1]] = _channels(path, tok, i, h.joints[stack[-1]])
+                i += 2 + len(h.channels[stack[-1]])
             else:
-                raise BvhError(path, f"unexpected word {t!r} in the hierarchy")
-    except (IndexError, ValueError) as e:
-        if isinstance(e, BvhError):
-            raise
-        raise BvhError(path, f"malformed hierarchy near word {i} ({e})") from None
-    if not joints:
+                raise BvhError(path, f"unexpected word {printable(t)[:40]!r} in the hierarchy")
+    except IndexError:
+        raise BvhError(path, f"the hierarchy ends in the middle of a statement (word {i})") from None
+    if not h.joints:
         raise BvhError(path, "has no joints")
-    if in_end:
+    if in_end or pending is not None:
         raise BvhError(path, "the hierarchy is not closed ('{' without '}')")
+    return h
 
-    m = re.search(r"Frames:\s*(\d+)\s+Frame\s+Time:\s*([0-9.eE+-]+)", motion)
+
+def _channels(path: Path, tok: list[str], i: int, joint: str) -> tuple[str, ...]:
+    """The channel names after ``CHANNELS n`` at word ``i``: 0..6 known names, none twice."""
+    count = tok[i + 1]
+    if not count.isdigit() or int(count) > len(_CHANNELS):
+        raise BvhError(path, f"joint {printable(joint)!r} declares {printable(count)[:20]!r} channels (0..6 expected)")
+    ch = tuple(tok[i + 2:i + 2 + int(count)])
+    if len(ch) != int(count) or any(c not in _CHANNELS for c in ch) or len(set(ch)) != len(ch):
+        raise BvhError(path, f"joint {printable(joint)!r} has unknown or repeated channels {printable(' '.join(ch))[:80]!r}")
+    return ch
+
+
+def _parse_motion(path: Path, motion: str, n_ch: int, n_joints: int) -> tuple[float, np.ndarray]:
+    """(frame time, (frames, channels) values) of the MOTION section, sizes checked first."""
+    m = re.search(r"Frames:\s*(\d{1,12})\s+Frame\s+Time:\s*(\S+)", motion)
     if not m:
         raise BvhError(path, "MOTION lacks 'Frames:' and 'Frame Time:'")
-    n_frames, frame_time = int(m.group(1)), float(m.group(2))
-    if not frame_time > 0:
-        raise BvhError(path, f"frame time {frame_time} is not positive")
-    if n_frames > MAX_BVH_FRAMES:
-        raise BvhError(path, f"claims {n_frames:,} frames: corrupt or absurd")
-    n_ch = sum(len(c) for c in channels)
-    try:
-        values = np.array(motion[m.end():].split(), dtype=np.float64)
-    except ValueError:
-        raise BvhError(path, "the motion data holds something other than numbers") from None
-    if n_ch == 0:
-        data = np.zeros((n_frames, 0))
-    else:
-        if values.size < n_frames * n_ch:
-            raise BvhError(path, f"declares {n_frames} frames of {n_ch} channels but holds {values.size / n_ch:.1f}")
-        data = values[: n_frames * n_ch].reshape(n_frames, n_ch)
+    n_frames = int(m.group(1))
+    frame_time = _number(path, m.group(2), 1.0 / FPS_RANGE[0], "frame time")
+    if not 1.0 / FPS_RANGE[1] <= frame_time <= 1.0 / FPS_RANGE[0]:
+        raise BvhError(path, f"frame time {frame_time:g} s is not a rate of {FPS_RANGE[0]:g}..{FPS_RANGE[1]:g} Hz")
+    if n_frames == 0 or n_ch == 0:
+        raise BvhError(path, f"holds no motion ({n_frames} frames of {n_ch} channels)")
+    body = motion[m.end():]
+    # every value takes two characters at least ("0 "): the frames the text can hold
+    if n_frames * n_ch > (len(body) + 1) // 2:
+        raise BvhError(path, f"declares {n_frames:,} frames of {n_ch} channels but holds far fewer values")
+    if n_frames * n_joints > limit("max_bvh_joint_frames"):
+        raise BvhError(path, f"{n_frames:,} frames of {n_joints} joints ({hint('max_bvh_joint_frames')})")
+    data = _values(path, body, n_frames * n_ch).reshape(n_frames, n_ch)
+    bad = ~np.isfinite(data)
+    if np.any(bad):
+        frame, col = (int(x[0]) for x in np.nonzero(bad))
+        raise BvhError(path, f"the motion data holds NaN or infinite values (frame {frame + 1}, channel {col + 1})")
+    return frame_time, data
 
-    J = len(joints)
-    off = np.array(offsets, dtype=np.float64)
-    local_pos = np.broadcast_to(off, (n_frames, J, 3)).copy()
+
+def _values(path: Path, body: str, count: int) -> np.ndarray:
+    """The first ``count`` numbers of ``body``, parsed in blocks (no list of every word)."""
+    out = np.empty(count, dtype=np.float64)
+    got, pos, block = 0, 0, 1 << 20
+    while got < count and pos < len(body):
+        end = min(len(body), pos + block)
+        while end < len(body) and not body[end].isspace():
+            end += 1  # never cut a number in two
+        words = body[pos:end].split()[: count - got]
+        try:
+            out[got:got + len(words)] = np.array(words, dtype=np.float64)
+        except ValueError:
+            raise BvhError(path, "the motion data holds something other than numbers") from None
+        got, pos = got + len(words), end
+    if got < count:
+        raise BvhError(path, f"declares {count:,} motion values but holds {got:,}")
+    return out
+
+
+def _local_motion(path: Path, h: _Hierarchy, data: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(local_pos (T, J, 3), local_rot (T, J, 4)) from the channel values."""
+    n_frames, J = data.shape[0], len(h.joints)
+    local_pos = np.broadcast_to(np.array(h.offsets, dtype=np.float64), (n_frames, J, 3)).copy()
     local_rot = np.zeros((n_frames, J, 4))
     local_rot[..., 3] = 1.0
     col = 0
-    for j, ch in enumerate(channels):
-        rot_axes = ""
-        rot_cols = []
+    for j, ch in enumerate(h.channels):
+        rot_axes, rot_cols = "", []
         for c in ch:
             if c.endswith("position"):
                 local_pos[:, j, "XYZ".index(c[0])] = data[:, col]
+                bound, what = MAX_POSITION, "position"
             else:
                 rot_axes += c[0]
                 rot_cols.append(col)
+                bound, what = MAX_ANGLE_DEG, "angle"
+            if np.any(np.abs(data[:, col]) > bound):
+                raise BvhError(path, f"joint {printable(h.joints[j])!r} has a {what} beyond ±{bound:g} (channel {c})")
             col += 1
         if rot_axes:
             local_rot[:, j] = Rotation.from_euler(rot_axes.upper(), data[:, rot_cols], degrees=True).as_quat()
-    return BvhClip(
-        joints=tuple(joints),
-        parents=tuple(parents),
-        offsets=off,
-        channels=tuple(channels),
-        local_pos=local_pos,
-        local_rot=local_rot,
-        frame_time=frame_time,
-        end_sites=end_sites,
-        source=str(path),
-    )
+    return local_pos, local_rot
 
 
 def write_bvh(
