@@ -26,6 +26,7 @@ import numpy as np
 from collector.devices.base import DeviceLost, DeviceUnavailable, Sample
 from collector.session import Event, Session
 from touche.data import GestureStream, LiveStreamWriter, make_segments
+from touche.data.names import check_name
 from touche.data.schema import FrameFlag
 
 IDENTITY = np.array([0, 0, 0, 0, 0, 0, 1.0])
@@ -342,6 +343,7 @@ def record_to_file(
     the file; its frame times are stored as the stream's ``video_t`` dataset.
     """
     subj = session.subject
+    name = check_name(name or f"{subj.name}_{time.strftime('%Y%m%d_%H%M%S')}", "stream name")  # before the device opens
     meta = {"notes": subj.notes, "blade_m": session.config.blade_m, "session_seed": session.config.seed,
             "reps": session.config.reps}
     if subj.arm_length_m:
@@ -350,7 +352,7 @@ def record_to_file(
     device.open()
     try:
         writer = SessionWriter(
-            path, name or f"{subj.name}_{time.strftime('%Y%m%d_%H%M%S')}", fps=session.config.fps,
+            path, name, fps=session.config.fps,
             subject=subj.name, source=source or getattr(device, "name", ""), height_m=subj.height_m,
             handedness=subj.handedness, attrs=meta, overwrite=overwrite, flush_interval=flush_interval,
         )

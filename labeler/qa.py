@@ -21,7 +21,7 @@ import numpy as np
 
 from touche.data import CLASSES, Dataset, FrameFlag, SegmentFlag
 from touche.data.gestures import PROGRESS_EDITED_ATTR
-from touche.data.schema import CLASS_DIRECTIONS
+from touche.data.schema import CLASS_DIRECTIONS, QUAT_TOLERANCE
 from touche.geometry import blade_from_controller, yaw_of, yaw_rotation
 
 REASONS: dict[str, str] = {
@@ -36,7 +36,8 @@ REASONS: dict[str, str] = {
     "flagged": "the segment carries flags (BAD, REDO, TOO_SHORT, ...) set by the recorder or a curator",
     "model_disagrees": "the recogniser (--model) predicts another class over the middle of the segment",
     "still_missing": "mocap: the cleaning report says data is still missing after cleaning",
-    "not_finite": "mocap: joint positions or blades hold NaN or infinite values",
+    "not_finite": "positions (head, hands; mocap joints and blades) or times hold NaN or infinite values",
+    "bad_rotation": "a rotation quaternion is zero, NaN or not of unit length",
 }
 
 
@@ -76,6 +77,31 @@ def blade_motion(head: np.ndarray, hand: np.ndarray, blade_m: float, k: int) -> 
     yaw = float(np.angle(np.mean(np.exp(1j * yaw_of(head.astype(np.float64))))))
     local = yaw_rotation(yaw).inv().apply(d[None])[0]  # facing -Z: right is +x, up is +y
     return np.array([local[0], local[1]])
+
+
+def bad_rotations(q: np.ndarray) -> np.ndarray:
+    """(N,) True where any quaternion of the (N, ..., 4) array is zero, NaN or not unit length."""
+    norm = np.linalg.norm(np.asarray(q, np.float64), axis=-1)
+    bad = ~(np.abs(norm - 1.0) <= QUAT_TOLERANCE)  # NaN norms count as bad
+    return bad.reshape(bad.shape[0], -1).any(axis=1)
+
+
+def bad_positions(*arrays: np.ndarray) -> np.ndarray:
+    """(N,) True where any value of the (N, ...) arrays is NaN or infinite."""
+    out = np.zeros(arrays[0].shape[0], dtype=bool)
+    for a in arrays:
+        out |= ~np.isfinite(np.asarray(a, np.float64)).reshape(a.shape[0], -1).all(axis=1)
+    return out
+
+
+def _value_spans(name: str, fps: float, masks: dict[str, np.ndarray]) -> list[dict[str, Any]]:
+    """Suspicious entries for the runs of frames with bad values (reason -> (N,) mask)."""
+    out = []
+    for reason, mask in masks.items():
+        for a, z in _runs(mask):
+            out.append({"stream": name, "start": a, "stop": z, "seconds": [round(a / fps, 3), round(z / fps, 3)],
+                        "label": "none", "reasons": [reason], "details": {"frames": z - a}})
+    return out
 
 
 def nearest_class(v: np.ndarray) -> int:
@@ -186,6 +212,12 @@ def qa_gestures(ds: Dataset | FileSource | SessionSource, config: QAConfig = QAC
         blade_m = float(info.get("blade_m", 1.0) or 1.0)
         head = ds.read_frames(name, "head")
         hand = ds.read_frames(name, "left" if handed == "left" else "right")
+        other = ds.read_frames(name, "right" if handed == "left" else "left")
+        poses = (head, hand, other)
+        bad_pos = bad_positions(ds.read_frames(name, "t"), *(p[:, :3] for p in poses))
+        bad_rot = bad_rotations(np.stack([p[:, 3:] for p in poses], axis=1))
+        suspicious += _value_spans(name, fps, {"not_finite": bad_pos, "bad_rotation": bad_rot})
+        unusable = bad_pos | bad_rot
         probs = None
         if recognizer is not None and len(seg):
             probs = _model_predictions(recognizer, ds.read_stream(name))
@@ -220,7 +252,7 @@ def qa_gestures(ds: Dataset | FileSource | SessionSource, config: QAConfig = QAC
             if int(s["flags"]):
                 reasons.append("flagged")
                 details["flags"] = _flag_names(int(s["flags"]))
-            if c in CLASS_DIRECTIONS and z - a >= 2:
+            if c in CLASS_DIRECTIONS and z - a >= 2 and not unusable[a:z].any():
                 v = blade_motion(head[a:z], hand[a:z], blade_m, cfg.end_frames)
                 dist = float(np.hypot(*v))
                 details["motion_m"] = round(dist, 4)
@@ -316,6 +348,16 @@ def still_missing(cleaning: Any) -> tuple[int, list[str]]:
     return count, names
 
 
+def _clip_values_ok(ds: FileSource | SessionSource, name: str, n: int, step: int = 1 << 14) -> tuple[bool, bool]:
+    """(every position finite, every rotation a unit quaternion) of a clip, read in blocks."""
+    finite = unit = True
+    for a in range(0, n, step):
+        blocks = {f: ds.read_frames(name, f, a, a + step) for f in ("t", "joint_pos", "sword", "opponent_sword", "joint_rot")}
+        finite &= not bad_positions(blocks["t"], blocks["joint_pos"], blocks["sword"], blocks["opponent_sword"]).any()
+        unit &= not bad_rotations(blocks["joint_rot"]).any()
+    return finite, unit
+
+
 def qa_mocap(ds: Dataset | FileSource | SessionSource) -> dict[str, Any]:
     ds = FileSource(ds) if isinstance(ds, Dataset) else ds
     clips, suspicious = [], []
@@ -341,15 +383,8 @@ def qa_mocap(ds: Dataset | FileSource | SessionSource) -> dict[str, Any]:
         if n_missing:
             reasons.append("still_missing")
             clips_missing += 1
-        finite = True
-        for field in ("joint_pos", "sword", "opponent_sword"):
-            step = 1 << 14
-            for a in range(0, n, step):
-                if not np.all(np.isfinite(ds.read_frames(name, field, a, a + step))):
-                    finite = False
-                    break
-        if not finite:
-            reasons.append("not_finite")
+        finite, unit = _clip_values_ok(ds, name, n)
+        reasons += [reason for reason, ok in (("not_finite", finite), ("bad_rotation", unit)) if not ok]
         clips.append({"name": name, "kind": kind, "direction": CLASSES[direction], "frames": n,
                       "seconds": round(n / fps, 3), "cleaning": summary, "flags": info.get("flags", []) or []})
         if reasons:

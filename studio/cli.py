@@ -6,7 +6,8 @@ arguments, returning an exit code). Heavy imports (torch, Qt) happen inside ``fu
 ``touche --help`` stays fast and works without the optional extras.
 
 Errors meant for the user (:class:`touche.ToucheError`, missing files) print one line on
-stderr and exit with status 2; never a traceback.
+stderr and exit with status 2; never a traceback. The line is escaped
+(:func:`touche.data.names.printable`): a name from a file cannot break it in two or spoof it.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import sys
 
 import studio.commands as _commands
 from touche import ToucheError, __version__
+from touche.data.names import printable
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -45,10 +47,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(args.func(args) or 0)
     except ToucheError as e:
-        print(f"touche {args.command}: error: {e}", file=sys.stderr)
+        print(f"touche {args.command}: error: {printable(e)}", file=sys.stderr)
         return 2
-    except (FileNotFoundError, IsADirectoryError, PermissionError) as e:
-        print(f"touche {args.command}: error: {e.filename or ''}: {e.strerror}", file=sys.stderr)
+    except (FileNotFoundError, IsADirectoryError, NotADirectoryError, PermissionError, FileExistsError) as e:
+        print(f"touche {args.command}: error: {printable(e.filename or '')}: {e.strerror}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"touche {args.command}: interrupted", file=sys.stderr)

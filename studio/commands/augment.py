@@ -28,7 +28,9 @@ def run(args) -> int:
 
     from augment import augment_file, load_config
     from touche.data import Dataset
+    from touche.data.paths import refuse_overwriting_inputs
 
+    refuse_overwriting_inputs([("--out", args.out)], [("IN.h5", args.input), ("--config", args.config)])
     cfg = load_config(args.config)  # a bad config fails before any work
     with Dataset.open(args.input, kind="gestures") as ds:
         total = sum(ds.n_frames(n) for n in ds.names()) * (max(args.factor, 0) + 1)

@@ -13,6 +13,9 @@ import sys
 from pathlib import Path
 
 from studio.commands._options import parse_key_values
+from touche.data.atomic import write_text
+from touche.data.names import check_name
+from touche.data.paths import refuse_overwriting_inputs
 
 
 def register(sub) -> None:
@@ -72,10 +75,13 @@ def run(args) -> int:
         raise MocapImportError("--out needs --mapping (without it, import-mocap only reads, cleans and reports)")
     if args.out and Path(args.out).exists() and not args.overwrite:
         raise MocapImportError(f"{args.out}: already exists (pass --overwrite to replace it)")
+    for t in takes:  # a clip name becomes an HDF5 group and a --c3d-out file name
+        check_name(t.name, f"{args.manifest or t.path}: clip name")
+    if args.c3d_out and len(takes) > 1 and Path(args.c3d_out).suffix.lower() == ".c3d":
+        raise MocapImportError(f"--c3d-out {args.c3d_out}: give a folder when importing several files")
+    refuse_overwriting_inputs(_outputs(args, takes), _inputs(args, opts, takes))
     if args.c3d_out:
         c3d_out = Path(args.c3d_out)
-        if len(takes) > 1 and c3d_out.suffix.lower() == ".c3d":
-            raise MocapImportError(f"--c3d-out {c3d_out}: give a folder when importing several files")
         if c3d_out.suffix.lower() != ".c3d":
             c3d_out.mkdir(parents=True, exist_ok=True)
         opts.c3d_out = c3d_out
@@ -100,8 +106,7 @@ def run(args) -> int:
         if r.c3d_out:
             print(f"  -> cleaned markers written to {r.c3d_out}")
     if args.report:
-        Path(args.report).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.report).write_text(json.dumps(report_document(results), indent=2) + "\n", encoding="utf-8")
+        write_text(args.report, json.dumps(report_document(results), indent=2) + "\n")
     n_ok = sum(r.ok for r in results)
     written = 0
     if args.out and any(r.clip is not None for r in results):
@@ -113,3 +118,26 @@ def run(args) -> int:
         tail += f", report in {args.report}"
     print(tail)
     return 0 if n_ok == len(results) else 2
+
+
+def _outputs(args, takes) -> list[tuple[str, Path | None]]:
+    """Every file the command will write (``--c3d-out`` as the importer names its files)."""
+    outs: list[tuple[str, Path | None]] = [("--out", args.out), ("--report", args.report)]
+    if args.c3d_out:
+        c3d = Path(args.c3d_out)
+        if c3d.suffix.lower() == ".c3d" and not c3d.is_dir():
+            outs.append(("--c3d-out", c3d))
+        else:
+            outs += [(f"--c3d-out file of {t.name}", c3d / f"{t.name}.c3d") for t in takes]
+    return outs
+
+
+def _inputs(args, opts, takes) -> list[tuple[str, Path | None]]:
+    """Every file the command reads: the takes, the manifest, mappings and cleaning options."""
+    mappings = [m for m in [opts.mapping, *(t.mapping for t in takes)] if m is not None]
+    return [
+        *(("input", t.path) for t in takes),
+        ("--manifest", args.manifest),
+        ("--clean-config", args.clean_config),
+        *(("mapping", Path(m.path)) for m in mappings if getattr(m, "path", None)),
+    ]

@@ -1,10 +1,16 @@
-"""``touche info FILE``: a dataset summary (kind, streams or clips, classes, splits, provenance)."""
+"""``touche info FILE``: a dataset summary (kind, streams or clips, classes, splits, provenance).
+
+Text from the file (names, subjects, sources, the writer) is printed escaped: a newline or a
+right-to-left override in a name shows as ``\n`` or ``\u202e``, never as itself.
+"""
 
 from __future__ import annotations
 
 import json
+from typing import Any
 
 from touche.data import Dataset
+from touche.data.names import printable
 
 
 def register(sub) -> None:
@@ -21,10 +27,21 @@ def run(args) -> int:
             ds.check()
         summary = ds.summary()
     if args.json:
-        print(json.dumps(summary, indent=2))
+        print(json.dumps(summary, indent=2))  # ASCII only: every other character is escaped
     else:
-        print(format_summary(summary))
+        print(format_summary(_escaped(summary)))
     return 0
+
+
+def _escaped(value: Any) -> Any:
+    """``value`` with every string (keys included) made :func:`printable`."""
+    if isinstance(value, str):
+        return printable(value)
+    if isinstance(value, dict):
+        return {printable(k): _escaped(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_escaped(v) for v in value]
+    return value
 
 
 def _describe_augment(params: dict) -> str:

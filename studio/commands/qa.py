@@ -10,6 +10,9 @@ import json
 import sys
 from pathlib import Path
 
+from touche.data.atomic import write_text
+from touche.data.paths import refuse_overwriting_inputs
+
 
 def register(sub) -> None:
     p = sub.add_parser("qa", help="quality-check a gestures or mocap dataset", description=__doc__)
@@ -22,12 +25,12 @@ def register(sub) -> None:
 def run(args) -> int:
     from labeler.qa import run_qa
 
+    model_files = [("--model", Path(args.model) / f) for f in ("gesture.json", "gesture.safetensors")] if args.model else []
+    refuse_overwriting_inputs([("--out", args.out)], [("FILE", args.file), *model_files])
     report = run_qa(args.file, model=args.model)
     text = json.dumps(report, indent=2)
     if args.out:
-        out = Path(args.out)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(text + "\n")
+        write_text(args.out, text + "\n")
     else:
         print(text)
     s = report["summary"]

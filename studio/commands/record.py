@@ -92,10 +92,26 @@ def build_device(args):
     return dev
 
 
+def check_paths_and_names(args) -> None:
+    """Refuse what would fail only after a whole session: a bad stream or subject name, an
+    output that is the replayed file (or the video beside it)."""
+    from collector.video import video_path_for
+    from touche.data.names import check_name
+    from touche.data.paths import refuse_overwriting_inputs
+
+    check_name(args.subject, "--subject")
+    if args.name is not None:
+        check_name(args.name, "--name")
+    video = video_path_for(args.out) if args.video is not None else None
+    refuse_overwriting_inputs([("--out", args.out), ("the video beside --out", video)],
+                              [("--replay-file", args.replay_file)])
+
+
 def run(args) -> int:
     from collector.recorder import ScaledClock, record_to_file
     from collector.session import Session, SessionConfig, Subject
 
+    check_paths_and_names(args)
     realtime, factor = _speed(args.speed)
     if (not realtime or factor != 1.0) and args.source not in ("simulated", "replay"):
         raise ToucheError(f"--speed {args.speed} needs a source that can go faster than live (simulated, replay), "

@@ -18,11 +18,22 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from collector.sample import write_sample
-    from touche.data import Dataset
+    from pathlib import Path
 
+    from collector.sample import RECIPE_PATH, load_recipe, write_sample
+    from touche.data import Dataset
+    from touche.data.names import check_name
+    from touche.data.paths import refuse_overwriting_inputs
+
+    recipe = load_recipe(args.recipe)
+    where = args.recipe or RECIPE_PATH
+    check_name(recipe.get("file", "gestures.h5"), f"{where}: file")  # stays inside --out
+    for p in recipe["players"]:
+        check_name(p["name"], f"{where}: player name")
+    out = Path(args.out) / recipe.get("file", "gestures.h5")
+    refuse_overwriting_inputs([("--out", out)], [("--recipe", where)])
     t0 = time.perf_counter()
-    path = write_sample(args.out, args.recipe)
+    path = write_sample(args.out, recipe)
     with Dataset.open(path) as ds:
         s = ds.summary()
     n_seg = sum(s["class_counts"].values())

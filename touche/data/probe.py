@@ -198,6 +198,9 @@ def _cap_memory(megabytes: int) -> None:
     with open("/proc/self/status") as f:
         size_kb = next(int(line.split()[1]) for line in f if line.startswith("VmSize:"))
     cap = size_kb * 1024 + megabytes * (1 << 20)
+    _, hard = resource.getrlimit(resource.RLIMIT_AS)
+    if hard != resource.RLIM_INFINITY:
+        cap = min(cap, hard)  # a parent that runs under a cap of its own
     resource.setrlimit(resource.RLIMIT_AS, (cap, cap))
 
 
