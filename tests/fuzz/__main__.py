@@ -1,8 +1,8 @@
 """``python -m tests.fuzz``: the long fuzz run of ``make fuzz``, with counts per reader.
 
-    python -m tests.fuzz --cases 10000 --rss-mb 2048 [--readers bvh c3d] [--keep DIR]
+    python -m tests.fuzz --cases 10000 --rss-mb 2048 [--jobs 2] [--readers bvh c3d] [--keep DIR]
 
-Prints, per reader: cases, clean errors, successes, failures by kind, and the slowest case's
+Readers run in ``--jobs`` processes at once (each with its own capped worker). Prints, per reader: cases, clean errors, successes, failures by kind, and the slowest case's
 time and peak memory (the case's worker and isolated HDF5 reader together). Failing cases are
 copied to ``--keep`` (default ``out/fuzz``). Exit status 1 when a reader other than C3D (whose
 fixes are pending in issue 17) had a failure.
@@ -11,12 +11,36 @@ fixes are pending in issue 17) had a failure.
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import json
+import subprocess
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor, as_completed
 from pathlib import Path
 
 from tests.fuzz.cases import READERS, fuzz
-from tests.fuzz.harness import Harness
+from tests.fuzz.harness import ROOT, Harness, Stats
+
+
+def run_reader(reader: str, cases: int, rss_mb: int, keep: Path) -> dict:
+    """All cases of one reader in a harness of its own: its counts and wall seconds."""
+    harness = Harness(rss_mb=rss_mb, keep=keep)
+    t0 = time.perf_counter()
+    try:
+        fuzz(harness, reader, cases, lambda reply: None, fixed=False)
+    finally:
+        harness.close()
+    return {"reader": reader, "wall": time.perf_counter() - t0, "stats": dataclasses.asdict(harness.stats[reader])}
+
+
+def _in_child(reader: str, args) -> tuple[str, Stats, float]:
+    """``run_reader`` in a process of its own (``--one``), its result as JSON on stdout."""
+    cmd = [sys.executable, "-m", "tests.fuzz", "--one", reader, "--cases", str(args.cases), "--rss-mb", str(args.rss_mb),
+           "--keep", str(args.keep)]
+    out = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, check=True).stdout
+    result = json.loads(out.strip().splitlines()[-1])
+    return reader, Stats(**result["stats"]), result["wall"]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -25,18 +49,21 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--rss-mb", type=int, default=2048, help="memory cap of a case in MB (default 2048)")
     p.add_argument("--readers", nargs="*", default=list(READERS), choices=READERS)
     p.add_argument("--keep", type=Path, default=Path("out/fuzz"), help="folder for failing cases")
+    p.add_argument("--jobs", type=int, default=2, help="readers fuzzed at once (default 2)")
+    p.add_argument("--one", choices=READERS, help=argparse.SUPPRESS)  # internal: one reader, JSON out
     args = p.parse_args(argv)
-    harness = Harness(rss_mb=args.rss_mb, keep=args.keep)
+    if args.one:
+        print(json.dumps(run_reader(args.one, args.cases, args.rss_mb, args.keep)))
+        return 0
+    t0 = time.perf_counter()
     rows = []
-    try:
-        for reader in args.readers:
-            t0 = time.perf_counter()
-            fuzz(harness, reader, args.cases, lambda reply: None, fixed=False)
-            rows.append((reader, harness.stats[reader], time.perf_counter() - t0))
+    with ThreadPoolExecutor(max(1, args.jobs)) as pool:
+        futures = [pool.submit(_in_child, r, args) for r in args.readers]
+        for future in as_completed(futures):
+            rows.append(future.result())
             print(_row(*rows[-1]), flush=True)
-    finally:
-        harness.close()
-    print("\n" + _table(rows))
+    rows.sort(key=lambda r: args.readers.index(r[0]))
+    print("\n" + _table(rows) + f"\n\n{sum(r[1].cases for r in rows):,} cases in {time.perf_counter() - t0:.0f} s")
     for reader, stats, _ in rows:
         for line in stats.first_failures:
             print(f"  {reader}: {line}")

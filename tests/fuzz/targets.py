@@ -102,7 +102,7 @@ def _format_ok(summary: dict) -> None:
 
 def gestures_h5(path: Path) -> None:
     from labeler.edits import EditSession
-    from labeler.qa import run_qa, run_qa_session
+    from labeler.qa import run_qa
     from touche.data import Dataset
 
     with Dataset.open(path) as ds:  # touche info
@@ -118,8 +118,10 @@ def gestures_h5(path: Path) -> None:
     names = {s.name for s in streams}
     need(all(m in names for members in splits.values() for m in members), "a split names a missing stream")
     _json_clean(run_qa(path))  # touche qa
-    with EditSession(path) as session:  # the Labeler
-        _json_clean(run_qa_session(session))
+    with EditSession(path) as session:  # the Labeler's reads
+        for name in session.names():
+            session.state(name)
+            session.read(name, "head")
 
 
 # --- mocap --------------------------------------------------------------------------------------------

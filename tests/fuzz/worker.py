@@ -72,7 +72,7 @@ def run_one(target: str, path: Path) -> dict:
         if "\n" in text or str(path) not in text:
             return {"outcome": "traceback", "message": f"an error that is not one line naming the file: {text!r}"}
         return {"outcome": "error", "message": text}
-    except Exception as e:  # noqa: BLE001 - any other exception is the failure being looked for
+    except Exception as e:  # any other exception is the failure being looked for
         tb = traceback.extract_tb(e.__traceback__)[-1]
         return {"outcome": "traceback", "message": f"{type(e).__name__}: {str(e)[:300]} ({Path(tb.filename).name}:{tb.lineno})"}
 

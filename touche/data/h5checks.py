@@ -72,42 +72,31 @@ def no_plugins() -> None:
 
 
 # --- the layout walk -------------------------------------------------------------------------
-def _objects(f: h5py.File) -> Iterator[tuple[str, h5py.HLObject | h5py.SoftLink | h5py.ExternalLink]]:
-    """(path, object or link) of every link under ``f``, each object visited once."""
-    seen = {h5py.h5o.get_info(f.id).addr}
-    stack = [("", f)]
-    count = 0
+def _link_problem(f: h5py.File) -> str | None:
+    """The first soft or external link of ``f`` (libhdf5 walks the links, cycles included)."""
     max_objects = limit("max_objects")
-    while stack:
-        prefix, group = stack.pop()
-        for name in group:
-            count += 1
-            if count > max_objects:
-                raise _Refused(f"holds more than {max_objects:,} objects ({hint('max_objects')})")
-            path = f"{prefix}/{name}"
-            link = group.get(name, getlink=True)
-            if isinstance(link, (h5py.SoftLink, h5py.ExternalLink)):
-                yield path, link
-                continue
-            obj = group[name]
-            addr = h5py.h5o.get_info(obj.id).addr
-            if addr in seen:
-                continue  # a second hard link to an object already checked
-            seen.add(addr)
-            yield path, obj
-            if isinstance(obj, h5py.Group):
-                stack.append((path, obj))
+    count = 0
+
+    def visit(path: str, link) -> str | None:
+        nonlocal count
+        count += 1
+        if count > max_objects:
+            return f"holds more than {max_objects:,} links ({hint('max_objects')})"
+        if isinstance(link, h5py.ExternalLink):
+            return (f"/{printable(path)} is an external link to {printable(link.filename)}:{printable(link.path)}; "
+                    "Touché files must not point into other files")
+        if isinstance(link, h5py.SoftLink):
+            return f"/{printable(path)} is a soft link to {printable(link.path)}; Touché files use no soft links (they can loop)"
+        return None
+
+    return f.visititems_links(visit)
 
 
-class _Refused(Exception):
-    """Internal: a layout problem found deep inside the walk."""
-
-
-def _link_problem(path: str, link: h5py.SoftLink | h5py.ExternalLink) -> str:
-    if isinstance(link, h5py.ExternalLink):
-        return (f"{printable(path)} is an external link to {printable(link.filename)}:{printable(link.path)}; "
-                "Touché files must not point into other files")
-    return f"{printable(path)} is a soft link to {printable(link.path)}; Touché files use no soft links (they can loop)"
+def _objects(f: h5py.File) -> list[tuple[str, h5py.HLObject]]:
+    """(path, object) of every object under ``f``, each once (hard links to it or not)."""
+    found: list[tuple[str, h5py.HLObject]] = []
+    f.visititems(lambda path, obj: found.append(("/" + path, obj)))
+    return found
 
 
 def _attribute_problem(path: str, obj: h5py.HLObject) -> str | None:
@@ -152,20 +141,15 @@ def dataset_problem(path: str, ds: h5py.Dataset, file_size: int) -> str | None:
 
 def layout_problem(f: h5py.File, file_size: int) -> str | None:
     """The first thing in ``f`` that a shared Touché file must not hold, or ``None``."""
-    try:
-        problem = _attribute_problem("", f)
+    problem = _link_problem(f) or _attribute_problem("", f)
+    if problem:
+        return problem
+    for path, obj in _objects(f):
+        problem = _attribute_problem(path, obj)
+        if problem is None and isinstance(obj, h5py.Dataset):
+            problem = dataset_problem(path, obj, file_size)
         if problem:
             return problem
-        for path, obj in _objects(f):
-            if isinstance(obj, (h5py.SoftLink, h5py.ExternalLink)):
-                return _link_problem(path, obj)
-            problem = _attribute_problem(path, obj)
-            if problem is None and isinstance(obj, h5py.Dataset):
-                problem = dataset_problem(path, obj, file_size)
-            if problem:
-                return problem
-    except _Refused as e:
-        return str(e)
     return None
 
 
@@ -175,8 +159,6 @@ def read_everything(f: h5py.File) -> None:
     for name in f.attrs:
         f.attrs[name]
     for _, obj in _objects(f):
-        if isinstance(obj, (h5py.SoftLink, h5py.ExternalLink)):
-            continue
         for name in obj.attrs:
             obj.attrs[name]
         if isinstance(obj, h5py.Dataset) and obj.shape:

@@ -46,6 +46,7 @@ LIMITS: dict[str, Limit] = {
     "max_grid_points": Limit(4096, "grid points of the defence network"),
     "max_streaming_weights": Limit(32_000_000, "weights the streaming gesture network lays out (span x channels in x out)"),
     "max_network_weights": Limit(200_000_000, "weights of one network, all layers"),
+    "max_weight": Limit(1e4, "magnitude of one model weight or normalisation value (trained ones are near 1)", integer=False),
 }
 
 

@@ -38,16 +38,16 @@ def _signature(path: Path) -> tuple:
     return (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns)
 
 
-# real path -> (signature, values checked by the child)
+# real path -> (signature, validated by the child as a dataset: structure and values)
 _verdicts: dict[str, tuple[tuple, bool]] = {}
 _verdicts_lock = threading.Lock()
 
 
-def trust(path: str | os.PathLike, values_checked: bool = False) -> None:
+def trust(path: str | os.PathLike) -> None:
     """Record that ``path`` as it is now needs no isolated read (this process wrote it)."""
     path = Path(path)
     with _verdicts_lock:
-        _verdicts[os.path.realpath(path)] = (_signature(path), values_checked)
+        _verdicts[os.path.realpath(path)] = (_signature(path), False)
 
 
 def _known(path: Path) -> tuple[tuple, bool] | None:
@@ -55,8 +55,8 @@ def _known(path: Path) -> tuple[tuple, bool] | None:
         return _verdicts.get(os.path.realpath(path))
 
 
-def values_checked(path: str | os.PathLike) -> bool:
-    """True when the isolated read validated the values of ``path`` as it is now."""
+def validated(path: str | os.PathLike) -> bool:
+    """True when the isolated read validated ``path`` as it is now (structure and values)."""
     path = Path(path)
     known = _known(path)
     try:

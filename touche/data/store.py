@@ -39,6 +39,7 @@ from touche.data.validation import (
     STREAM_ATTRS,
     read_names,
     read_skeleton,
+    root_problem,
     structure_problem,
     values_problem,
 )
@@ -213,15 +214,18 @@ class Dataset:
 
     @_reading
     def _validate_structure(self, expected_kind: str | None) -> None:
-        refuse_layout(self._h5, self.path)
-        problem = structure_problem(self._h5, expected_kind)
+        if probe.validated(self.path):  # the isolated first read validated these very bytes
+            problem = root_problem(self._h5, expected_kind)
+        else:
+            refuse_layout(self._h5, self.path)
+            problem = structure_problem(self._h5, expected_kind)
         if problem:
             raise DatasetError(self.path, problem)
 
     @_reading
     def check(self) -> None:
         """Read every value (in chunks) and raise :class:`DatasetError` at the first problem."""
-        if probe.values_checked(self.path):
+        if probe.validated(self.path):
             return  # the isolated first read checked this very file
         root = self._group_root()
         for name in self.names():

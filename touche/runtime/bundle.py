@@ -5,8 +5,8 @@ For each model ``NAME`` a bundle holds ``NAME.safetensors`` (weights, numpy arra
 Loading reads only safetensors and JSON: nothing in the folder can execute code.
 
 A bundle is a file from anywhere: :func:`load_model` checks both files' sizes against
-``max_json_bytes`` / ``max_bundle_bytes`` before reading them, refuses JSON with NaN or
-Infinity, and refuses weights that are not floating point or hold NaN or infinite values. The
+``max_json_bytes`` / ``max_bundle_bytes`` before reading them and refuses weights that are not
+floating point, hold NaN or infinite values or values beyond ``max_weight``. The
 model loaders then check every architecture number against the tensors with the helpers
 below (:func:`meta_int`, :func:`meta_float`, :func:`tensor`) before anything is allocated from
 those numbers, so a tampered ``dilations`` can neither drop a layer nor ask for 22 GiB.
@@ -62,7 +62,7 @@ def load_model(run_dir: str | os.PathLike, name: str) -> tuple[dict[str, np.ndar
     for p in (meta_path, weights_path):
         if not p.is_file():
             raise BundleError(p, f"missing: the run holds no trained {name!r} model")
-    meta = read_json(meta_path, allow_nan=False)
+    meta = read_json(meta_path)  # NaN may stand in a training summary; every number used is checked
     if not isinstance(meta, dict):
         raise BundleError(meta_path, "is not a JSON object")
     if meta.get("format") != BUNDLE_FORMAT:
@@ -79,12 +79,15 @@ def load_model(run_dir: str | os.PathLike, name: str) -> tuple[dict[str, np.ndar
 
 
 def check_tensors(tensors: dict[str, np.ndarray], path: str | os.PathLike) -> None:
-    """Every tensor floating point and finite, or :class:`BundleError`."""
+    """Every tensor floating point, finite and within ±``max_weight``, or :class:`BundleError`."""
+    bound = limit("max_weight")
     for key, value in tensors.items():
         if value.dtype.kind != "f":
             raise BundleError(path, f"tensor {key!r} has dtype {value.dtype}; model weights are floating point")
         if not np.all(np.isfinite(value)):
             raise BundleError(path, f"tensor {key!r} holds NaN or infinite values: the model is broken (retrain it)")
+        if value.size and np.max(np.abs(value)) > bound:
+            raise BundleError(path, f"tensor {key!r} holds values beyond ±{bound:g}: not a trained model ({hint('max_weight')})")
 
 
 def _check_size(path: Path, limit_name: str) -> None:
@@ -117,12 +120,15 @@ def meta_dict(d: Any, key: str, where: str) -> dict[str, Any]:
     return value
 
 
+MIN_SCALE = 1e-6  # the smallest standard deviation or size a model may divide by
+
+
 def meta_vector(d: Any, key: str, n: int, where: str, *, positive: bool = False) -> np.ndarray:
-    """``d[key]`` as ``n`` finite numbers (positive ones if asked)."""
+    """``d[key]`` as ``n`` finite numbers (at least ``MIN_SCALE`` if ``positive``)."""
     value = d.get(key) if isinstance(d, dict) else None
-    ok = isinstance(value, list) and len(value) == n and all(_is_real(v) and (v > 0 or not positive) for v in value)
+    ok = isinstance(value, list) and len(value) == n and all(_is_real(v) and (v >= MIN_SCALE or not positive) for v in value)
     if not ok:
-        what = "positive numbers" if positive else "finite numbers"
+        what = f"numbers of at least {MIN_SCALE:g}" if positive else "finite numbers"
         raise BundleError(where, f"{key} must be a list of {n} {what}")
     return np.asarray(value, np.float64)
 
@@ -149,17 +155,12 @@ def write_json(path: str | os.PathLike, obj: Any) -> None:
     atomic.write_text(path, json.dumps(obj, indent=2, sort_keys=False, default=_json_default) + "\n")
 
 
-def _no_constant(name: str) -> Any:
-    raise ValueError(f"{name} is not a number JSON allows")
-
-
-def read_json(path: str | os.PathLike, *, allow_nan: bool = True) -> Any:
-    """A JSON file of at most ``max_json_bytes``; ``allow_nan=False`` refuses NaN and Infinity."""
+def read_json(path: str | os.PathLike) -> Any:
+    """A JSON file of at most ``max_json_bytes``."""
     path = Path(path)
     try:
         _check_size(path, "max_json_bytes")
-        text = path.read_text(encoding="utf-8")
-        return json.loads(text) if allow_nan else json.loads(text, parse_constant=_no_constant)
+        return json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise BundleError(path, "no such file") from None
     except IsADirectoryError:

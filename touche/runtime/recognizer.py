@@ -193,7 +193,7 @@ class StreamingConvNet:
             for ring, taps, bias, dilation, out, shift in self._compiled_plan:
                 dilated_layer(ring, taps, bias, dilation, out, shift)
             out = np.dot(self._heads, self._hidden, out=self._out)
-            return out[:-1].astype(np.float64), 1.0 / (1.0 + math.exp(-float(out[-1])))
+            return out[:-1].astype(np.float64), 0.5 + 0.5 * math.tanh(0.5 * float(out[-1]))
         plan = self._plan
         src, dst = plan[0][0], plan[0][1]
         np.copyto(dst, src)  # overlapping shift by one row (numpy buffers overlaps)
@@ -204,7 +204,7 @@ class StreamingConvNet:
             np.dot(w, flat, out=target)
             np.maximum(target, 0.0, out=target)
         out = np.dot(self._heads, self._hidden, out=self._out)
-        return out[:-1].astype(np.float64), 1.0 / (1.0 + math.exp(-float(out[-1])))
+        return out[:-1].astype(np.float64), 0.5 + 0.5 * math.tanh(0.5 * float(out[-1]))
 
 
 _CONV_KEY = re.compile(r"convs\.(\d+)\.")
@@ -253,7 +253,7 @@ def _feature_spec(meta: dict[str, Any], where: str) -> FeatureSpec:
 
 
 def _sigmoid(x: np.ndarray) -> np.ndarray:
-    return 1.0 / (1.0 + np.exp(-x))
+    return 0.5 + 0.5 * np.tanh(0.5 * x)  # = 1 / (1 + e^-x), without overflow for large |x|
 
 
 def softmax(logits: np.ndarray) -> np.ndarray:

@@ -33,7 +33,16 @@ from scipy.spatial.transform import Rotation
 from touche import ToucheError
 from touche.data.limits import hint, limit
 from touche.features import defence as F
-from touche.runtime.bundle import BundleError, load_model, meta_dict, meta_float, meta_int, meta_vector, tensor
+from touche.runtime.bundle import (
+    MIN_SCALE,
+    BundleError,
+    load_model,
+    meta_dict,
+    meta_float,
+    meta_int,
+    meta_vector,
+    tensor,
+)
 from touche.runtime.catmull_rom import grid_weights, grid_weights_one
 from touche.runtime.kernels import HAVE_NUMBA, blended_layer, blended_layer_numpy, decode_output
 from touche.skeleton import Skeleton
@@ -224,8 +233,8 @@ class DefenceNetwork:
 def _normalisation(tensors: dict[str, np.ndarray], prefix: str, n: int, where: str) -> F.Normalisation:
     mean = tensor(tensors, f"{prefix}_mean", (n,), where)
     std = tensor(tensors, f"{prefix}_std", (n,), where)
-    if not np.all(std > 0):
-        raise BundleError(where, f"tensor '{prefix}_std' must be positive (it divides)")
+    if not np.all(std >= MIN_SCALE):
+        raise BundleError(where, f"tensor '{prefix}_std' must be at least {MIN_SCALE:g} (it divides)")
     return F.Normalisation(np.asarray(mean, np.float32), np.asarray(std, np.float32))
 
 
