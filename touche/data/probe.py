@@ -16,6 +16,7 @@ inode, size and times; a file this process committed itself (:func:`trust`) need
 
 from __future__ import annotations
 
+import atexit
 import json
 import os
 import select
@@ -158,6 +159,8 @@ class _Server:
             proc.kill()
             proc.wait()
             return None
+        if not self._owner:
+            atexit.register(self.close)  # the child must not outlive an orderly exit
         self._proc, self._owner = proc, os.getpid()
         return proc
 
@@ -172,6 +175,11 @@ class _Server:
         if code < 0:
             return {"verdict": "crash", "signal": signal.Signals(-code).name}
         return {"verdict": "crash", "code": code}
+
+    def close(self) -> None:
+        with self._lock:
+            if self._owner == os.getpid():
+                self._stop()
 
     def _stop(self) -> None:
         proc, self._proc = self._proc, None

@@ -170,7 +170,7 @@ def clip_attrs_problem(g: h5py.Group) -> str | None:
         return f"{g.name} has kind {printable(kind)!r}, expected one of {', '.join(CLIP_KINDS)}"
     direction = decode_attr(g.attrs["direction"])
     if not (isinstance(direction, int) and not isinstance(direction, bool)) or not 0 <= direction < N_CLASSES:
-        return f"{g.name} has direction {printable(direction)!r}, expected a class index 0..{N_CLASSES - 1}"
+        return f"{g.name} has direction {printable(repr(direction))}, expected a class index 0..{N_CLASSES - 1}"
     cleaning = decode_attr(g.attrs["cleaning"])
     if not isinstance(cleaning, dict) and cleaning != "":
         return f"{g.name} attribute 'cleaning' is not a JSON object"
