@@ -86,7 +86,7 @@ def test_the_window_is_16_causal_frames():
 def test_layers_that_do_not_chain_are_refused():
     t = _tensors()
     t["convs.1.weight"] = t["convs.1.weight"][:, :5]
-    with pytest.raises(ToucheError, match="convs.1.weight"):
+    with pytest.raises(ToucheError, match=r"convs\.1\.weight"):
         ConvNet.from_tensors(t, _meta())
     t = _tensors()
     del t["class_head.bias"]

@@ -64,6 +64,8 @@ def fsync_dir(path: Path) -> None:
 
 def commit(temp: Path, target: Path) -> None:
     """Make ``temp`` durable and move it over ``target`` in one step."""
+    if os.path.isdir(target):
+        raise IsADirectoryError(21, "is a folder, not a file", str(target))
     fsync_file(temp)
     os.replace(temp, target)
     fsync_dir(Path(target).parent)

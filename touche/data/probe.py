@@ -39,8 +39,8 @@ def _signature(path: Path) -> tuple:
     return (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns)
 
 
-# real path -> (signature, validated by the child as a dataset: structure and values)
-_verdicts: dict[str, tuple[tuple, bool]] = {}
+# real path -> (signature, validated by the child as a dataset, the first problem of its values)
+_verdicts: dict[str, tuple[tuple, bool, str | None]] = {}
 _verdicts_lock = threading.Lock()
 
 
@@ -48,22 +48,26 @@ def trust(path: str | os.PathLike) -> None:
     """Record that ``path`` as it is now needs no isolated read (this process wrote it)."""
     path = Path(path)
     with _verdicts_lock:
-        _verdicts[os.path.realpath(path)] = (_signature(path), False)
+        _verdicts[os.path.realpath(path)] = (_signature(path), False, None)
 
 
-def _known(path: Path) -> tuple[tuple, bool] | None:
+def _known(path: Path) -> tuple[tuple, bool, str | None] | None:
     with _verdicts_lock:
         return _verdicts.get(os.path.realpath(path))
 
 
-def validated(path: str | os.PathLike) -> bool:
-    """True when the isolated read validated ``path`` as it is now (structure and values)."""
+def validated(path: str | os.PathLike) -> tuple[bool, str | None]:
+    """(whether the isolated read validated ``path`` as it is now, the first problem it found in
+    the values or ``None``). A file with bad values opens (QA and the Labeler show them);
+    :meth:`Dataset.check` and the whole-stream reads refuse it."""
     path = Path(path)
     known = _known(path)
     try:
-        return bool(known and known[1] and known[0] == _signature(path))
+        if known and known[1] and known[0] == _signature(path):
+            return True, known[2]
     except OSError:
-        return False
+        pass
+    return False, None
 
 
 def isolation_enabled() -> bool:
@@ -89,7 +93,7 @@ def ensure_readable(path: str | os.PathLike, mode: str = "dataset") -> None:
     if verdict == "ok":
         if _signature(path) == sig:
             with _verdicts_lock:
-                _verdicts[os.path.realpath(path)] = (sig, mode == "dataset")
+                _verdicts[os.path.realpath(path)] = (sig, mode == "dataset", reply.get("values"))
         return
     raise DatasetError(path, _explain(reply, timeout))
 
@@ -239,8 +243,11 @@ def _job(request: dict[str, Any]) -> dict[str, Any]:
                 _read_all(f, path)
         else:
             with Dataset.open(path) as ds:
-                ds.check()
                 _read_all(ds.h5, path)
+                try:
+                    ds.check()
+                except DatasetError as e:
+                    return {"verdict": "ok", "values": e.problem}
     except DatasetError as e:
         return {"verdict": "error", "problem": e.problem}
     except MemoryError:

@@ -95,6 +95,7 @@ class Dataset:
         self._h5 = h5
         self.path = path
         self._temp = temp  # when set, writes go here and are committed on close
+        self._kind: str | None = None  # read once: no tool changes a file's kind
 
     # --- opening -------------------------------------------------------------------------
     @classmethod
@@ -197,7 +198,9 @@ class Dataset:
     @property
     @_reading
     def kind(self) -> str:
-        return str(_decode_attr(self._h5.attrs["kind"]))
+        if self._kind is None:
+            self._kind = str(_decode_attr(self._h5.attrs["kind"]))
+        return self._kind
 
     @property
     @_reading
@@ -214,7 +217,7 @@ class Dataset:
 
     @_reading
     def _validate_structure(self, expected_kind: str | None) -> None:
-        if probe.validated(self.path):  # the isolated first read validated these very bytes
+        if probe.validated(self.path)[0]:  # the isolated first read validated these very bytes
             problem = root_problem(self._h5, expected_kind)
         else:
             refuse_layout(self._h5, self.path)
@@ -225,8 +228,11 @@ class Dataset:
     @_reading
     def check(self) -> None:
         """Read every value (in chunks) and raise :class:`DatasetError` at the first problem."""
-        if probe.validated(self.path):
-            return  # the isolated first read checked this very file
+        validated, problem = probe.validated(self.path)
+        if validated:  # the isolated first read checked this very file
+            if problem:
+                raise DatasetError(self.path, problem)
+            return
         root = self._group_root()
         for name in self.names():
             problem = values_problem(root[name], self.kind)
