@@ -143,3 +143,19 @@ def test_the_writer_never_writes_through_a_planted_link(tmp_path):
     with LiveStreamWriter(link, "take", overwrite=True) as w:  # replaces the link, not its target
         w.append(0.0, POSE, POSE, POSE, [1, 1, 1], False)
     assert victim.read_bytes() == b"precious" and not link.is_symlink()
+
+
+def test_a_left_over_whose_last_block_was_never_written_still_recovers(tmp_path):
+    path = tmp_path / "cut.h5"
+    with LiveStreamWriter(path, "take", flush_interval=0.0) as w:
+        for i in range(100):
+            w.append(i / 90, POSE, POSE, POSE, [1, 1, 1], False)
+    with h5py.File(path, "r+") as f:  # as a kill between a resize and its write leaves it
+        f.attrs["recording"] = "in progress"
+        for key in ("t", "head", "left", "right", "tracked", "button", "label", "progress", "frame_flags"):
+            f[f"streams/take/{key}"].resize(20_000, axis=0)
+        f["streams/take/t"][100:] = np.arange(100, 20_000) / 90
+    report = recover(path)
+    assert report["streams"]["take"]["frames"] == 20_000
+    with Dataset.open(path) as ds:
+        ds.check()  # the unwritten poses were repaired from the last written one

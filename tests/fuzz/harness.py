@@ -82,6 +82,8 @@ class Harness:
         line = proc.stdout.readline() if ready else ""
         if not line.startswith('{"ready"'):
             proc.kill()
+            proc.stdin.close()
+            proc.stdout.close()
             raise RuntimeError(f"the fuzz worker did not start (exit {proc.wait()}): a seed may not read cleanly")
         return proc
 
@@ -99,16 +101,19 @@ class Harness:
         if line:
             return json.loads(line)
         code = proc.wait()
-        self._proc = None
+        self._kill()
         name = signal.Signals(-code).name if code < 0 else f"exit {code}"
         outcome = "hang" if name == "SIGXCPU" else "crash"
         return {"outcome": outcome, "message": f"the worker died ({name})"}
 
     def _kill(self) -> None:
-        if self._proc is not None:
-            self._proc.kill()
-            self._proc.wait()
-            self._proc = None
+        proc, self._proc = self._proc, None
+        if proc is not None:
+            if proc.poll() is None:
+                proc.kill()
+            proc.wait()
+            proc.stdin.close()
+            proc.stdout.close()
 
     def close(self) -> None:
         self._kill()

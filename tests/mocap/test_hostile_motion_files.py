@@ -61,19 +61,22 @@ BVH_CASES = {
 }
 
 
-@pytest.mark.parametrize("case", list(BVH_CASES))
-def test_bad_bvh_is_one_line(tmp_path, case):
-    text, pattern = BVH_CASES[case]
-    p = _bvh(tmp_path, text)
+def _one_line_within_memory(read, error: type, path: Path, pattern: str) -> None:
     tracemalloc.start()
     try:
-        with pytest.raises(BvhError) as e:
-            read_bvh(p)
+        with pytest.raises(error) as e:
+            read(path)
         peak = tracemalloc.get_traced_memory()[1]
     finally:
         tracemalloc.stop()
-    assert pattern in str(e.value) and str(p) in str(e.value) and "\n" not in str(e.value), str(e.value)
+    assert pattern in str(e.value) and str(path) in str(e.value) and "\n" not in str(e.value), str(e.value)
     assert peak < 50 << 20  # nothing sized from the claims before they were checked
+
+
+@pytest.mark.parametrize("case", list(BVH_CASES))
+def test_bad_bvh_is_one_line(tmp_path, case):
+    text, pattern = BVH_CASES[case]
+    _one_line_within_memory(read_bvh, BvhError, _bvh(tmp_path, text), pattern)
 
 
 def test_report_only_import_refuses_nan_motion(tmp_path):
@@ -119,16 +122,7 @@ CSV_CASES = {
 @pytest.mark.parametrize("case", list(CSV_CASES))
 def test_bad_nexus_csv_is_one_line(tmp_path, case):
     text, pattern = CSV_CASES[case]
-    p = _csv(tmp_path, text)
-    tracemalloc.start()
-    try:
-        with pytest.raises(MocapReadError) as e:
-            read_nexus_csv(p)
-        peak = tracemalloc.get_traced_memory()[1]
-    finally:
-        tracemalloc.stop()
-    assert pattern in str(e.value) and str(p) in str(e.value) and "\n" not in str(e.value), str(e.value)
-    assert peak < 50 << 20
+    _one_line_within_memory(read_nexus_csv, MocapReadError, _csv(tmp_path, text), pattern)
 
 
 def test_a_nan_cell_is_a_gap_like_an_empty_one(tmp_path):

@@ -31,7 +31,8 @@ from touche.data.names import printable
 
 FILTERS = {1: "deflate", 2: "shuffle", 3: "fletcher32", 32000: "lzf"}
 _COMPRESSING = {1, 32000}
-_SLACK_BYTES = 4096  # a tiny dataset may be stored compact or in its object header
+SLACK_BYTES = 4096  # a tiny dataset may be stored compact or in its object header
+LEFT_OVER_SLACK_BYTES = 16 << 20  # a killed live writer may leave its last block resized, unwritten
 READ_BLOCK_BYTES = 16 << 20
 
 
@@ -112,8 +113,9 @@ def _attribute_problem(path: str, obj: h5py.HLObject) -> str | None:
     return None
 
 
-def dataset_problem(path: str, ds: h5py.Dataset, file_size: int) -> str | None:
-    """Why ``ds`` must not be read, or ``None`` (no data is read)."""
+def dataset_problem(path: str, ds: h5py.Dataset, file_size: int, slack: int = SLACK_BYTES) -> str | None:
+    """Why ``ds`` must not be read, or ``None`` (no data is read). ``slack``: bytes a dataset may
+    claim beyond what it stores (fill values; a killed writer's last block)."""
     where = printable(path)
     dcpl = ds.id.get_create_plist()
     if dcpl.get_layout() == h5py.h5d.VIRTUAL:
@@ -133,13 +135,13 @@ def dataset_problem(path: str, ds: h5py.Dataset, file_size: int) -> str | None:
             return f"{where} has chunks of {chunk:,} bytes ({hint('max_chunk_bytes')})"
     present = min(ds.id.get_storage_size(), file_size)
     ratio = limit("max_compression_ratio") if set(filters) & _COMPRESSING else 1
-    if logical > present * ratio + _SLACK_BYTES:
+    if logical > present * ratio + slack:
         return (f"{where} claims {logical:,} bytes of data ({'x'.join(map(str, shape))}) but the file holds "
                 f"{present:,} bytes of it: truncated, damaged or absurd")
     return None
 
 
-def layout_problem(f: h5py.File, file_size: int) -> str | None:
+def layout_problem(f: h5py.File, file_size: int, slack: int = SLACK_BYTES) -> str | None:
     """The first thing in ``f`` that a shared Touché file must not hold, or ``None``."""
     problem = _link_problem(f) or _attribute_problem("", f)
     if problem:
@@ -147,7 +149,7 @@ def layout_problem(f: h5py.File, file_size: int) -> str | None:
     for path, obj in _objects(f):
         problem = _attribute_problem(path, obj)
         if problem is None and isinstance(obj, h5py.Dataset):
-            problem = dataset_problem(path, obj, file_size)
+            problem = dataset_problem(path, obj, file_size, slack)
         if problem:
             return problem
     return None

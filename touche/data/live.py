@@ -265,7 +265,7 @@ def recover(path: str | os.PathLike) -> dict[str, Any]:
 def _recover(path: Path) -> dict[str, Any]:
     probe.ensure_readable(path, mode="raw")
     with open_left_over(path) as f:
-        refuse_layout(f, path)
+        refuse_layout(f, path, left_over=True)
         with hdf5_errors(path):
             if decode_attr(f.attrs.get("recording", "complete")) == "complete":
                 return {"status": "complete", "streams": {}, "backup": None}

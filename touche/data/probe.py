@@ -239,7 +239,7 @@ def _job(request: dict[str, Any]) -> dict[str, Any]:
             from touche.data.store import refuse_layout
 
             with open_left_over(path) as f:
-                refuse_layout(f, path)
+                refuse_layout(f, path, left_over=True)
                 _read_all(f, path)
         else:
             with Dataset.open(path) as ds:

@@ -30,7 +30,14 @@ from touche.data.attrs import decode_attr as _decode_attr
 from touche.data.attrs import encode_attr as _encode_attr
 from touche.data.attrs import read_attrs as _attrs
 from touche.data.gestures import GestureStream
-from touche.data.h5checks import DatasetError, hdf5_errors, layout_problem, no_plugins
+from touche.data.h5checks import (
+    LEFT_OVER_SLACK_BYTES,
+    SLACK_BYTES,
+    DatasetError,
+    hdf5_errors,
+    layout_problem,
+    no_plugins,
+)
 from touche.data.mocap import MocapClip
 from touche.data.names import printable
 from touche.data.schema import CLASSES, FORMAT, KINDS, SCHEMA_VERSION, SEGMENT_DTYPE, STREAM_FRAME_FIELDS
@@ -644,9 +651,10 @@ def _open_h5(path: Path, mode: str) -> h5py.File:
         raise DatasetError(path, f"cannot be read as HDF5 (truncated or damaged): {printable(msg.splitlines()[0])}") from None
 
 
-def refuse_layout(f: h5py.File, path: Path) -> None:
-    """Raise :class:`DatasetError` when ``f`` holds links, external data or sizes it cannot back."""
+def refuse_layout(f: h5py.File, path: Path, *, left_over: bool = False) -> None:
+    """Raise :class:`DatasetError` when ``f`` holds links, external data or sizes it cannot back
+    (``left_over``: a killed recording, whose last rows may be claimed but never written)."""
     with hdf5_errors(path):
-        problem = layout_problem(f, path.stat().st_size)
+        problem = layout_problem(f, path.stat().st_size, LEFT_OVER_SLACK_BYTES if left_over else SLACK_BYTES)
     if problem:
         raise DatasetError(path, problem)
