@@ -65,8 +65,10 @@ def main(argv: list[str] | None = None) -> int:
     rows.sort(key=lambda r: args.readers.index(r[0]))
     print("\n" + _table(rows) + f"\n\n{sum(r[1].cases for r in rows):,} cases in {time.perf_counter() - t0:.0f} s")
     for reader, stats, _ in rows:
-        for line in stats.first_failures:
-            print(f"  {reader}: {line}")
+        for kind, n in sorted(stats.kinds.items(), key=lambda kv: -kv[1])[:12]:
+            print(f"  {reader}: {n} x {kind}")
+        for line in stats.first_failures[:3]:
+            print(f"  {reader}: e.g. {line}")
     return 1 if any(s.failed for r, s, _ in rows if r != "c3d") else 0
 
 

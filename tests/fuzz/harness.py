@@ -38,6 +38,7 @@ class Stats:
     slowest_kb: int = 0
     peak_kb: int = 0
     first_failures: list[str] = field(default_factory=list)
+    kinds: dict[str, int] = field(default_factory=dict)  # failure message (paths left out) -> cases
 
     def add(self, reply: dict, case: str) -> None:
         self.cases += 1
@@ -48,6 +49,8 @@ class Stats:
             self.errors += 1
         else:
             self.failures[outcome] = self.failures.get(outcome, 0) + 1
+            kind = f"{outcome}: {_without_paths(reply.get('message', ''))}"[:160]
+            self.kinds[kind] = self.kinds.get(kind, 0) + 1
             if len(self.first_failures) < 5:
                 self.first_failures.append(f"{outcome}: {reply.get('message', '')} [{case}]")
         seconds, kb = reply.get("seconds", 0.0), reply.get("peak_kb", 0)
@@ -58,6 +61,11 @@ class Stats:
     @property
     def failed(self) -> int:
         return sum(self.failures.values())
+
+
+def _without_paths(message: str) -> str:
+    """A failure message with case paths cut out, so that equal failures count together."""
+    return " ".join("<file>" if "touche-fuzz-" in w else w for w in message.split())
 
 
 class Harness:
