@@ -38,8 +38,10 @@ def _in_child(reader: str, args) -> tuple[str, Stats, float]:
     """``run_reader`` in a process of its own (``--one``), its result as JSON on stdout."""
     cmd = [sys.executable, "-m", "tests.fuzz", "--one", reader, "--cases", str(args.cases), "--rss-mb", str(args.rss_mb),
            "--keep", str(args.keep)]
-    out = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, check=True).stdout
-    result = json.loads(out.strip().splitlines()[-1])
+    done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
+    if done.returncode != 0:
+        raise RuntimeError(f"fuzzing {reader} stopped (exit {done.returncode}): {done.stderr.strip()[-2000:]}")
+    result = json.loads(done.stdout.strip().splitlines()[-1])
     return reader, Stats(**result["stats"]), result["wall"]
 
 

@@ -97,10 +97,15 @@ class Harness:
 
     def _ask(self, target: str, path: Path) -> dict:
         if self._proc is None or self._proc.poll() is not None:
+            self._kill()
             self._proc = self._start()
         proc = self._proc
-        proc.stdin.write(json.dumps({"target": target, "path": str(path)}) + "\n")
-        proc.stdin.flush()
+        try:
+            proc.stdin.write(json.dumps({"target": target, "path": str(path)}) + "\n")
+            proc.stdin.flush()
+        except BrokenPipeError:  # the worker died between cases: this case gets a fresh one
+            self._kill()
+            return self._ask(target, path)
         ready, _, _ = select.select([proc.stdout], [], [], self.wall_s)
         if not ready:
             self._kill()
@@ -158,7 +163,7 @@ def build(kind: str, seed: Path, case: Path, ops: list) -> None:
     elif kind in ("bvh_text", "csv_text"):
         case.write_bytes(M.apply_text(seed.read_bytes(), ops, None if kind == "bvh_text" else ","))
     elif seed.is_dir():  # a run folder: damage the weights file's bytes
-        shutil.copytree(seed, case)
+        shutil.copytree(seed, case, copy_function=shutil.copyfile)  # writable copies of read-only seeds
         weights = next(case.glob("*.safetensors"))
         weights.write_bytes(M.apply_bytes(weights.read_bytes(), ops))
     else:

@@ -18,6 +18,7 @@ as fractions of the seed's size, so one strategy fits every seed.
 
 from __future__ import annotations
 
+import copy
 import json
 import shutil
 from pathlib import Path
@@ -163,7 +164,7 @@ def _pick(f: h5py.File, at: float, want=None) -> str | None:
 
 
 def _replacement(g: h5py.Group, name: str, old: h5py.Dataset, how: str) -> None:
-    n = old.shape[0] if old.shape else 1
+    n = min(old.shape[0], 1000) if old.shape else 1  # an earlier op may have resized it to 10^8
     tail = old.shape[1:] if old.shape else ()
     del g[name]
     if how in ("int8", "float64", "bool"):
@@ -188,7 +189,7 @@ def _replacement(g: h5py.Group, name: str, old: h5py.Dataset, how: str) -> None:
         g.create_dataset(name, data=data, chunks=True, **kw)
 
 
-def _link(f: h5py.File, at: float, how: str, seed_path: Path) -> None:
+def _link(f: h5py.File, at: float, how: str, other: Path) -> None:
     group = f[_pick(f, at, h5py.Group) or "/"]
     if how == "soft":
         target = _pick(f, at, h5py.Dataset)
@@ -199,12 +200,14 @@ def _link(f: h5py.File, at: float, how: str, seed_path: Path) -> None:
         group["loop_a"] = h5py.SoftLink(group.name.rstrip("/") + "/loop_b")
         group["loop_b"] = h5py.SoftLink(group.name.rstrip("/") + "/loop_a")
     elif how == "external":
-        group["link_external"] = h5py.ExternalLink(str(seed_path), "/")
+        group["link_external"] = h5py.ExternalLink(str(other), "/")
     elif how == "hard_cycle" and group.name != "/":
         group["parent"] = f[group.parent.name]
 
 
-def _h5_op(f: h5py.File, op: tuple, seed_path: Path) -> None:
+def _h5_op(f: h5py.File, op: tuple, other: Path) -> None:
+    """One structural operation; ``other`` is a file of the case's own that links, external
+    storage and virtual sources point at (never the seed: HDF5 may write into it)."""
     kind = op[0]
     if kind == "set_attr":
         obj = f[_pick(f, op[1]) or "/"] if op[1] > 0.05 else f
@@ -230,20 +233,20 @@ def _h5_op(f: h5py.File, op: tuple, seed_path: Path) -> None:
             parent, _, leaf = name.rpartition("/")
             _replacement(f[parent or "/"], leaf, f[name], op[2])
     elif kind == "link":
-        _link(f, op[1], op[2], seed_path)
+        _link(f, op[1], op[2], other)
     elif kind == "external_storage":
         name = _pick(f, op[1], h5py.Dataset)
         if name:
             parent, _, leaf = name.rpartition("/")
             n = f[name].shape[0] if f[name].shape else 1
             del f[name]
-            f[parent or "/"].create_dataset(leaf, shape=(n,), dtype="u1", external=[(str(seed_path), 0, h5py.h5f.UNLIMITED)])
+            f[parent or "/"].create_dataset(leaf, shape=(n,), dtype="u1", external=[(str(other), 0, h5py.h5f.UNLIMITED)])
     elif kind == "virtual":
         name = _pick(f, op[1], h5py.Dataset)
         if name and f[name].shape:
             ds = f[name]
             layout = h5py.VirtualLayout(shape=ds.shape, dtype=ds.dtype)
-            layout[...] = h5py.VirtualSource(str(seed_path), name, shape=ds.shape)
+            layout[...] = h5py.VirtualSource(str(other), name, shape=ds.shape)
             parent, _, leaf = name.rpartition("/")
             del f[name]
             f[parent or "/"].create_virtual_dataset(leaf, layout)
@@ -271,14 +274,17 @@ def _h5_op(f: h5py.File, op: tuple, seed_path: Path) -> None:
 
 
 def apply_h5(seed: Path, out: Path, ops: list[tuple]) -> None:
-    """Copy ``seed`` to ``out`` and apply the structural operations with h5py (one that h5py
-    itself refuses is skipped: the case then tests the others)."""
+    """Copy ``seed`` to ``out`` (and to ``other.h5`` beside it, the target of links and
+    external data) and apply the structural operations with h5py (one that h5py itself refuses
+    is skipped: the case then tests the others)."""
     shutil.copyfile(seed, out)
+    other = out.with_name("other.h5")
+    shutil.copyfile(seed, other)
     with h5py.File(out, "r+") as f:
         for op in ops:
             try:
-                _h5_op(f, op, seed)
-            except (ValueError, TypeError, KeyError, RuntimeError, OSError, OverflowError):
+                _h5_op(f, op, other)
+            except (ValueError, TypeError, KeyError, RuntimeError, OSError, OverflowError, MemoryError):
                 continue
 
 
@@ -358,28 +364,37 @@ def _tensor_op(t: dict[str, np.ndarray], op: tuple) -> None:
         t[op[1]] = np.ones((3, 4, 2), np.float32)
 
 
+def _bundle_op(meta: dict, tensors: dict[str, np.ndarray], op: tuple) -> None:
+    if op[0] in ("json_set", "json_del"):
+        paths = _paths(meta)
+        if paths:
+            value = copy.deepcopy(JSON_VALUES[op[2]]) if op[0] == "json_set" else None  # never a shared list
+            _set_path(meta, paths[int(op[1] * len(paths))], value, delete=op[0] == "json_del")
+    else:
+        with np.errstate(all="ignore"):
+            _tensor_op(tensors, op)
+
+
 def apply_bundle(seed_run: Path, out_run: Path, ops: list[tuple]) -> None:
     """Copy the run folder and apply the description, tensor and byte operations."""
     from safetensors.numpy import load_file, save_file
 
-    shutil.copytree(seed_run, out_run)
+    shutil.copytree(seed_run, out_run, copy_function=shutil.copyfile)  # writable copies of read-only seeds
     meta_path = next(out_run.glob("*.json"))
     weights_path = next(out_run.glob("*.safetensors"))
     meta = json.loads(meta_path.read_text())
     tensors = load_file(str(weights_path))
     text_op, byte_ops = None, []
     for op in ops:
-        if op[0] in ("json_set", "json_del"):
-            paths = _paths(meta)
-            if paths:
-                path = paths[int(op[1] * len(paths))]
-                _set_path(meta, path, JSON_VALUES[op[2]] if op[0] == "json_set" else None, delete=op[0] == "json_del")
-        elif op[0] == "json_text":
+        if op[0] == "json_text":
             text_op = op[1]
         elif op[0] == "weights_bytes":
             byte_ops += op[1]
         else:
-            _tensor_op(tensors, op)
+            try:
+                _bundle_op(meta, tensors, op)
+            except (ValueError, TypeError, KeyError, IndexError, OverflowError):
+                continue  # an operation that does not apply to what earlier ones left
     text = json.dumps(meta)
     meta_path.write_text(_json_text(text, text_op) if text_op else text)
     save_file({k: np.ascontiguousarray(v) for k, v in tensors.items()}, str(weights_path))

@@ -221,6 +221,10 @@ BUILDERS = {
 
 
 def build_seeds(folder: Path) -> dict[str, list[Path]]:
-    """Every seed, by reader."""
+    """Every seed, by reader, made read-only: a mutation that writes into a seed fails loudly."""
     folder.mkdir(parents=True, exist_ok=True)
-    return {reader: [b(folder) for b in builders] for reader, builders in BUILDERS.items()}
+    seeds = {reader: [b(folder) for b in builders] for reader, builders in BUILDERS.items()}
+    for path in folder.rglob("*"):
+        if path.is_file():
+            path.chmod(0o444)
+    return seeds
