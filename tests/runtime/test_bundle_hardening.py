@@ -67,6 +67,7 @@ GESTURE = {
     "a string kernel size": ({"meta": _set(("architecture", "kernel_size"), "3")}, "kernel_size must be an integer"),
     "event split": ({"meta": _set(("events", "split"), 7.0)}, "split must be a number in 0..1"),
     "feature rate": ({"meta": _set(("features", "fps"), 1e-300)}, "fps must be a number in 1..10000"),
+    "feature names": ({"meta": _set(("features", "names"), 3.0)}, "features names must be a list"),  # found by the fuzzer
 }
 
 

@@ -249,6 +249,9 @@ def _feature_spec(meta: dict[str, Any], where: str) -> FeatureSpec:
     d = meta_dict(meta, "features", where)
     meta_float(d, "fps", 1.0, 10_000.0, where)
     meta_float(d, "head_time_constant_s", 1e-3, 1e3, where)
+    names = d.get("names")
+    if names is not None and not (isinstance(names, list) and all(isinstance(n, str) for n in names)):
+        raise BundleError(where, "features names must be a list of feature names")
     return FeatureSpec.from_dict(d)
 
 
