@@ -155,10 +155,9 @@ def c3d(folder: Path) -> Path:
     return path
 
 
-def gesture_bundle(folder: Path) -> Path:
-    run = folder / "gesture_run"
-    rng = np.random.default_rng(6)
-    channels, kernel, dilations = 6, 3, [2, 1]
+def gesture_tensors(seed: int, channels: int, dilations, kernel: int) -> dict[str, np.ndarray]:
+    """Random weights of the gesture network, as the trainer's state dict names them."""
+    rng = np.random.default_rng(seed)
     t, c_in = {}, N_FEATURES
     for i, _ in enumerate(dilations):
         t[f"convs.{i}.weight"] = rng.normal(0, 0.4, (channels, c_in, kernel)).astype(np.float32)
@@ -168,6 +167,13 @@ def gesture_bundle(folder: Path) -> Path:
     t["class_head.bias"] = rng.normal(0, 0.1, len(CLASSES)).astype(np.float32)
     t["progress_head.weight"] = rng.normal(0, 0.4, (1, channels)).astype(np.float32)
     t["progress_head.bias"] = np.zeros(1, np.float32)
+    return t
+
+
+def gesture_bundle(folder: Path) -> Path:
+    run = folder / "gesture_run"
+    channels, kernel, dilations = 6, 3, [2, 1]
+    t = gesture_tensors(6, channels, dilations, kernel)
     t["feature_mean"] = np.zeros(N_FEATURES, np.float32)
     t["feature_std"] = np.ones(N_FEATURES, np.float32)
     meta = {

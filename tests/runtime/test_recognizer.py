@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from tests.fuzz.seeds import gesture_tensors
 from touche import ToucheError
 from touche.data import CLASSES, GestureStream
 from touche.features.gesture import N_FEATURES, FeatureNormalizer, FeatureSpec, stream_features
@@ -25,17 +26,7 @@ C = 12  # small channels keep the tests fast; the maths is the same for 100
 
 
 def _tensors(seed=0, channels=C, dilations=(4, 1), kernel=4):
-    rng = np.random.default_rng(seed)
-    t, c_in = {}, N_FEATURES
-    for i, _ in enumerate(dilations):
-        t[f"convs.{i}.weight"] = rng.normal(0, 0.4, (channels, c_in, kernel)).astype(np.float32)
-        t[f"convs.{i}.bias"] = rng.normal(0, 0.1, channels).astype(np.float32)
-        c_in = channels
-    t["class_head.weight"] = rng.normal(0, 0.4, (len(CLASSES), channels)).astype(np.float32)
-    t["class_head.bias"] = rng.normal(0, 0.1, len(CLASSES)).astype(np.float32)
-    t["progress_head.weight"] = rng.normal(0, 0.4, (1, channels)).astype(np.float32)
-    t["progress_head.bias"] = np.zeros(1, np.float32)
-    return t
+    return gesture_tensors(seed, channels, dilations, kernel)
 
 
 def _meta(dilations=(4, 1), mean=0.0, std=1.0):
