@@ -20,6 +20,7 @@ from collector.sampler import RING, SamplerError
 from collector.session import REPEAT_FLAGS, STATES, SessionConfig, Subject
 from collector.take_recognition import LIVE_RECOGNITION
 from touche.data import CLASSES, SegmentFlag
+from touche.data.names import check_name
 from touche.live import Job, SharedRing, new_ring_path
 
 
@@ -186,6 +187,7 @@ class RecordModel:
             raise SamplerError("choose the file to record into first")
         if self.out_path.exists() and not self.overwrite:
             raise SamplerError(f"{self.out_path}: already exists: choose another file")
+        check_name(self.subject.name, "subject")  # refused now, before a session is recorded
         self.close_ring()
         ring_path = new_ring_path("record")
         self._ring = SharedRing(ring_path, RING, self.rows, create=True)

@@ -28,6 +28,7 @@ import numpy as np
 from collector.devices.base import DeviceLost, DeviceUnavailable, Sample
 from collector.session import Event, Session
 from touche.data import GestureStream, LiveStreamWriter, make_segments
+from touche.data.names import check_name
 from touche.data.schema import FrameFlag
 
 IDENTITY = np.array([0, 0, 0, 0, 0, 0, 1.0])
@@ -386,6 +387,7 @@ def record_to_file(
     :class:`collector.video.VideoRecorder`) records the room camera beside the file; its frame
     times are stored as the stream's ``video_t`` dataset.
     """
+    name = check_name(name or f"{session.subject.name}_{time.strftime('%Y%m%d_%H%M%S')}", "stream name")  # before the device opens
     device.open()
     try:
         writer = open_writer(device, session, path, name=name, source=source, overwrite=overwrite, attrs=attrs,
