@@ -15,7 +15,6 @@ from tests.fuzz.cases import READERS, fuzz
 from tests.fuzz.harness import GOOD, Harness, describe
 
 CASES = int(os.environ.get("TOUCHE_FUZZ_CASES", "30"))
-C3D_PENDING = "collector/mocap/c3d.py is being hardened by issue 17 (another engineer)"
 
 
 @pytest.fixture(scope="module")
@@ -29,18 +28,8 @@ def _must_be_clean(reply: dict) -> None:
     assert reply["outcome"] in GOOD, describe(reply)
 
 
-@pytest.mark.parametrize("reader", [r for r in READERS if r != "c3d"])
+@pytest.mark.parametrize("reader", READERS)
 def test_mutated_files_end_cleanly(harness, reader):
     fuzz(harness, reader, CASES, _must_be_clean, fixed="TOUCHE_FUZZ_CASES" not in os.environ)
     stats = harness.stats[reader]
     assert stats.cases >= CASES and stats.failed == 0
-
-
-def test_mutated_c3d_files_end_cleanly(harness):
-    failures: list[dict] = []
-    fuzz(harness, "c3d", CASES, lambda r: failures.append(r) if r["outcome"] not in GOOD else None,
-         fixed="TOUCHE_FUZZ_CASES" not in os.environ)
-    if failures:
-        kinds = sorted({f["outcome"] for f in failures})
-        pytest.skip(f"pending the C3D reader's fixes ({C3D_PENDING}): {len(failures)} of {harness.stats['c3d'].cases} "
-                    f"mutated C3D cases end in {', '.join(kinds)}; first: {describe(failures[0])[:200]}")
