@@ -28,6 +28,8 @@ from collector.mocap.markers import UNIT_SCALE_TO_M, Markers
 from collector.mocap.nexus_csv import read_nexus_csv
 from touche import ToucheError
 from touche.data import Dataset, MocapClip
+from touche.data.atomic import write_text
+from touche.data.names import check_name
 from touche.data.schema import CLIP_KINDS, MOCAP_FPS, class_index
 from touche.data.store import default_writer
 from touche.skeleton import Skeleton, default_skeleton
@@ -59,6 +61,18 @@ class Take:
             raise MocapImportError(f"{self.path}: {e}") from None
         if not self.name:
             self.name = clip_name(self.path.stem)
+        try:  # the name becomes a clip group and maybe a file: refused here, before any import
+            check_name(self.name, "clip name")
+        except ToucheError as e:
+            raise MocapImportError(f"{self.path}: {e}") from None
+
+
+def c3d_out_path(out: Path, take: Take) -> Path:
+    """Where ``--c3d-out OUT`` puts the cleaned markers of ``take``: OUT itself when it names a
+    .c3d file, else ``OUT/NAME.c3d``."""
+    if out.suffix.lower() != ".c3d" or (out.exists() and out.is_dir()):
+        return out / f"{take.name}.c3d"
+    return out
 
 
 @dataclass
@@ -266,9 +280,7 @@ def _run_take(res: TakeResult, opts: ImportOptions) -> None:
         units = mapping.units if mapping and mapping.units else ""
         if opts.c3d_out is not None:
             at_source, _ = clean_markers(markers, make_clean_config(None, up, units, opts.clean_options))
-            out = opts.c3d_out
-            if out.suffix.lower() != ".c3d" or (out.exists() and out.is_dir()):
-                out = out / f"{take.name}.c3d"
+            out = c3d_out_path(opts.c3d_out, take)
             write_c3d(to_source_frame(at_source, up, markers.units), out)
             res.c3d_out = str(out)
         cleaned, report = clean_markers(markers, make_clean_config(fps, up, units, opts.clean_options))
@@ -415,7 +427,7 @@ def import_manifest(
     opts = ImportOptions(fps=fps or glob.get("fps", MOCAP_FPS), mapping=glob.get("mapping"), **options)
     results = import_takes(takes, opts)
     if report is not None:
-        Path(report).write_text(json.dumps(report_document(results), indent=2) + "\n", encoding="utf-8")
+        write_text(report, json.dumps(report_document(results), indent=2) + "\n")
     if out is not None:
         write_dataset(results, out)
     return results

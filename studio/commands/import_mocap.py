@@ -122,13 +122,13 @@ def run(args) -> int:
 
 def _outputs(args, takes) -> list[tuple[str, Path | None]]:
     """Every file the command will write (``--c3d-out`` as the importer names its files)."""
+    from collector.mocap.importer import c3d_out_path
+
     outs: list[tuple[str, Path | None]] = [("--out", args.out), ("--report", args.report)]
     if args.c3d_out:
-        c3d = Path(args.c3d_out)
-        if c3d.suffix.lower() == ".c3d" and not c3d.is_dir():
-            outs.append(("--c3d-out", c3d))
-        else:
-            outs += [(f"--c3d-out file of {t.name}", c3d / f"{t.name}.c3d") for t in takes]
+        for t in takes:
+            path = c3d_out_path(Path(args.c3d_out), t)
+            outs.append(("--c3d-out" if path == Path(args.c3d_out) else f"--c3d-out file of {t.name}", path))
     return outs
 
 
