@@ -194,6 +194,9 @@ class StudioWindow(QtWidgets.QMainWindow):
         return self._open_on(name, str(path))
 
     def _open_on(self, name: str, path: str) -> bool:
+        if name not in self.pages:
+            self.show_error(f"{path}: this window has no {name} page (pages: {', '.join(self.pages)})")
+            return False
         page = self.pages[name]
         if not self.may_discard(page):
             return False

@@ -75,3 +75,12 @@ def test_a_dropped_handle_cancels_its_worker():
     del job
     gc.collect()
     assert proc.wait(timeout=15) == 0  # stdin closed -> cancel -> a clean exit
+
+
+def test_a_target_catches_the_cancel_its_context_raises():
+    # the worker runs as __main__; the context a target gets must raise touche.live.Cancelled
+    job = Job("touche.live.examples:count", {"n": 100000, "interval_s": 0.005, "catch_cancel": True}).start()
+    _until(job, lambda ev: any(e["type"] == "progress" for e in ev))
+    job.cancel()
+    _until(job, lambda ev: any(e["type"] == "exit" for e in ev))
+    assert job.state == "finished" and job.result["caught_cancel"] is True

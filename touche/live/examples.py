@@ -7,14 +7,21 @@ import signal
 import time
 
 from touche import ToucheError
-from touche.live.worker import JobContext, job_target
+from touche.live.worker import Cancelled, JobContext, job_target
 
 
 @job_target
-def count(ctx: JobContext, n: int = 10, interval_s: float = 0.01, print_too: bool = False) -> dict:
-    """Count to ``n``, one progress event per step; honours pause and cancel between steps."""
+def count(ctx: JobContext, n: int = 10, interval_s: float = 0.01, print_too: bool = False,
+          catch_cancel: bool = False) -> dict:
+    """Count to ``n``, one progress event per step; honours pause and cancel between steps
+    (``catch_cancel``: stop counting on cancel and report it as a result)."""
     for i in range(int(n)):
-        ctx.check()
+        try:
+            ctx.check()
+        except Cancelled:
+            if not catch_cancel:
+                raise
+            return {"counted": i, "caught_cancel": True}
         if print_too:
             print(f"step {i}")  # goes to stderr, never into the event stream
         time.sleep(float(interval_s))

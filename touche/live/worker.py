@@ -182,4 +182,8 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # run the module's importable twin, not this __main__ copy: a target's ``except Cancelled``
+    # must catch the class its JobContext raises
+    from touche.live import worker
+
+    sys.exit(worker.main())
