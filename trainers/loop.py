@@ -3,7 +3,9 @@
 The run folder's layout is :mod:`trainers.rundir`'s; this module adds what needs torch: the
 checkpoint's tensors (``checkpoint.safetensors``: model and optimiser state, written
 atomically, so an interrupted run resumes from the last one; nothing is loaded with pickle)
-and the loop itself.
+and the loop itself. Under torchrun (:mod:`trainers.distributed`) every rank runs the loop on
+its shard of each batch, and only rank 0 logs, validates, checkpoints and reports progress;
+the checkpoint holds the plain module, so a run resumes with another world size.
 """
 
 from __future__ import annotations
@@ -18,8 +20,26 @@ from safetensors.torch import load_file, save_file
 
 from touche.data import atomic
 from touche.runtime.bundle import write_json
+from trainers.distributed import Dist
 from trainers.progress import Cancelled, Progress
-from trainers.rundir import RunDir
+from trainers.rundir import RunDir, resume_config
+
+
+def adam(params, lr: float, weight_decay: float = 0.0) -> torch.optim.Adam:
+    """Adam with the fused kernel (one pass over every parameter: ~3x faster on a CPU for the
+    defence model's million weights; the same update up to rounding)."""
+    return torch.optim.Adam(params, lr=lr, weight_decay=weight_decay, fused=True)
+
+
+def resume_run(run: RunDir, cfg, resume: bool, dist: Dist):
+    """:func:`~trainers.rundir.resume_config` on rank 0 first (which may discard the
+    checkpoint, or refuse), then on the other ranks, which only read it."""
+    if dist.main:
+        out = resume_config(run, cfg, resume=resume)
+    dist.barrier()
+    if not dist.main:
+        out = resume_config(run, cfg)
+    return out
 
 
 def save_checkpoint(
@@ -57,7 +77,7 @@ def load_checkpoint(
     if not run.has_checkpoint():
         return 0, {}
     meta = run.checkpoint_meta()
-    tensors = load_file(str(run.weights_path))
+    tensors = load_file(str(run.weights_path), device=str(next(model.parameters()).device))
     model.load_state_dict({k[len("model."):]: v for k, v in tensors.items() if k.startswith("model.")})
     if optimizer is not None and meta.get("optimizer", {}).get("param_groups"):
         opt = meta["optimizer"]
@@ -88,18 +108,27 @@ def train_loop(
     progress: Progress | None = None,
     grad_clip: float | None = None,
     on_step: Callable[[int, dict[str, float]], None] | None = None,
+    net: torch.nn.Module | None = None,
+    dist: Dist | None = None,
 ) -> dict[str, Any]:
     """Run ``steps`` optimiser steps, resuming from the run's checkpoint when there is one.
 
     ``next_batch(step)`` returns the batch of a step (seed it from the step for a
-    reproducible resume); ``loss_fn(model, batch)`` returns (loss, scalars to log). A
-    :class:`~trainers.progress.Cancelled` raised by the progress consumer stops the loop after
-    a checkpoint of the step just finished.
+    reproducible resume; under torchrun, this rank's shard of it); ``loss_fn(net, batch)``
+    returns (loss, scalars to log), where ``net`` is the module the loss calls (default
+    ``model``; wrapped in DDP when there are several processes) and ``model`` the one that is
+    checkpointed. A :class:`~trainers.progress.Cancelled` raised by the progress consumer
+    stops the loop after a checkpoint of the step just finished.
     Returns ``{"step": final_step, "last": last logged scalars, "val": last validation}``.
     """
+    dist = dist or Dist()
     start, _extra = load_checkpoint(run, model, optimizer)
-    if start:
+    if start and dist.main:
         run.truncate_log(start)
+    dist.barrier()  # no rank reads the log rank 0 is cutting
+    net = dist.wrap(net if net is not None else model)
+    if not dist.main:
+        progress = None
     if progress is not None:
         progress.begin(start, steps)
     last: dict[str, float] = {}
@@ -108,9 +137,10 @@ def train_loop(
     t0 = time.perf_counter()
     step = start
     for step in range(start + 1, steps + 1):
-        model.train()
+        net.train()
         batch = next_batch(step)
-        loss, scalars = loss_fn(model, batch)
+        with dist.autocast():
+            loss, scalars = loss_fn(net, batch)
         if not torch.isfinite(loss):
             raise FloatingPointError(f"loss became {loss.item()} at step {step}")
         optimizer.zero_grad(set_to_none=True)
@@ -122,10 +152,11 @@ def train_loop(
         for k, v in scalars.items():
             acc.setdefault(k, []).append(v)
         if step % log_every == 0 or step == steps:
-            last = {k: float(np.mean(v)) for k, v in acc.items()}
+            last = dist.mean({k: float(np.mean(v)) for k, v in acc.items()})  # over the whole batch
             acc.clear()
-            run.log({"step": step, **last, "elapsed_s": round(time.perf_counter() - t0, 3)})
-        validated = evaluate is not None and eval_every > 0 and (step % eval_every == 0 or step == steps)
+            if dist.main:
+                run.log({"step": step, **last, "elapsed_s": round(time.perf_counter() - t0, 3)})
+        validated = dist.main and evaluate is not None and eval_every > 0 and (step % eval_every == 0 or step == steps)
         if validated:
             model.eval()
             with torch.no_grad():
@@ -133,7 +164,7 @@ def train_loop(
             run.log({"step": step, "val": val})
         if on_step is not None:
             on_step(step, scalars)
-        saved = step % checkpoint_every == 0 or step == steps
+        saved = dist.main and (step % checkpoint_every == 0 or step == steps)
         if saved:
             save_checkpoint(run, model, optimizer, step, config)
         if progress is not None:
@@ -144,4 +175,5 @@ def train_loop(
                     save_checkpoint(run, model, optimizer, step, config)
                 raise
     model.eval()
+    dist.barrier()  # the last checkpoint is written before any rank goes on
     return {"step": step, "last": last, "val": val}

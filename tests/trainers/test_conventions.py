@@ -51,7 +51,7 @@ def test_both_entry_points_have_one_signature():
     sig = [[(p.name, p.kind, p.default) for p in inspect.signature(_module(m, "train").train).parameters.values()]
            for m in MODELS]
     assert sig[0] == sig[1]  # the same names, kinds and defaults (the config's type differs)
-    assert [p[0] for p in sig[0]] == ["cfg", "data_path", "run_dir", "on_progress", "resume", "threads"]
+    assert [p[0] for p in sig[0]] == ["cfg", "data_path", "run_dir", "on_progress", "resume", "threads", "dist"]
 
 
 @pytest.mark.parametrize("model", MODELS)

@@ -47,6 +47,36 @@ def _axis_weights(u: torch.Tensor, n: int) -> torch.Tensor:
     return w + _kernel(u + 1.0)[:, None] * first + _kernel(u - float(n))[:, None] * last
 
 
+class _Penalty(torch.autograd.Function):
+    """One layer's penalty ``reg·mean(W²) + grid_reg·n_in·mean((W - mean_k W)²)`` with its
+    gradient written out, ``2/N·(reg·W + grid_reg·n_in·(W - mean_k W))`` (the mean's own
+    derivative cancels: the deviations sum to 0 over k). Autograd would keep five temporaries
+    of the million weights and take as long as the network's own step (``bench/bench_training.py``)."""
+
+    @staticmethod
+    def forward(ctx, W: torch.Tensor, reg: float, grid_reg: float) -> torch.Tensor:
+        n = W.numel()
+        flat = W.detach().reshape(-1)
+        value = reg * torch.dot(flat, flat) / n
+        dev = None
+        if grid_reg:
+            dev = W.detach() - W.detach().mean(0, keepdim=True)
+            d = dev.reshape(-1)
+            value = value + grid_reg * W.shape[1] * torch.dot(d, d) / n
+        ctx.save_for_backward(W, dev if dev is not None else W.new_zeros(()))
+        ctx.coef = (2.0 * reg / n, 2.0 * grid_reg * W.shape[1] / n)
+        return value
+
+    @staticmethod
+    def backward(ctx, grad: torch.Tensor):
+        W, dev = ctx.saved_tensors
+        a, b = ctx.coef
+        g = W.detach() * a
+        if b:
+            g = g.add_(dev, alpha=b)
+        return grad * g, None, None
+
+
 class GridBlendedMLP(nn.Module):
     """K parameterisations of one MLP, blended per example at the player's blade tip."""
 
@@ -143,12 +173,11 @@ class GridBlendedMLP(nn.Module):
         self.y_hi.copy_(torch.as_tensor(hi + pad, dtype=torch.float32))
 
     def penalties(self, reg: float, grid_reg: float) -> torch.Tensor:
-        total = torch.zeros(())
+        """``reg`` × the mean squared weight, plus ``grid_reg`` × the mean squared distance of each
+        grid point's weights from the grid's mean (× the layer's inputs), over every layer."""
+        total = torch.zeros((), device=self.W0.device)
         for W, _ in self.weights():
-            if reg:
-                total = total + reg * W.pow(2).mean()
-            if grid_reg and self.n_grid > 1:
-                total = total + grid_reg * (W - W.mean(0, keepdim=True)).pow(2).mean() * W.shape[1]
+            total = total + _Penalty.apply(W, float(reg), float(grid_reg) if self.n_grid > 1 else 0.0)
         return total
 
     # --- the bundle ----------------------------------------------------------------------

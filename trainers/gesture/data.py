@@ -83,23 +83,32 @@ class WindowSampler:
         lengths = np.array([len(s.y) for s in streams], dtype=np.float64)
         self.prob = lengths / lengths.sum()
 
-    def __call__(self, step: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(x (B, W, 14) float32, y (B, W) int64, progress (B, W) float32, gesture frames (B, W) bool)."""
+    def __call__(self, step: int, rows: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(x (R, W, 14) float32, y (R, W) int64, progress (R, W) float32, gesture frames (R, W) bool).
+
+        ``rows``: which rows of the step's global batch to fill (one rank's shard; default all B).
+        Every window is drawn, filled or not, so a row holds the same window in any shard.
+        """
         cfg = self.cfg
         rng = np.random.default_rng([cfg.seed, step])
         W, B = cfg.window, cfg.batch_size
-        x = np.zeros((B, W, N_FEATURES), dtype=np.float32)
-        y = np.full((B, W), IGNORE, dtype=np.int64)
-        p = np.zeros((B, W), dtype=np.float32)
+        rows = np.arange(B) if rows is None else np.asarray(rows)
+        slot = {int(b): r for r, b in enumerate(rows)}
+        x = np.zeros((len(rows), W, N_FEATURES), dtype=np.float32)
+        y = np.full((len(rows), W), IGNORE, dtype=np.int64)
+        p = np.zeros((len(rows), W), dtype=np.float32)
         for b, si in enumerate(rng.choice(len(self.streams), size=B, p=self.prob)):
             s = self.streams[si]
             n = len(s.y)
             start = int(rng.integers(0, max(n - W, 0) + 1))
+            if b not in slot:
+                continue
+            r = slot[b]
             stop = min(start + W, n)
             m = stop - start
-            x[b, :m], y[b, :m], p[b, :m] = s.x[start:stop], s.y[start:stop], s.p[start:stop]
+            x[r, :m], y[r, :m], p[r, :m] = s.x[start:stop], s.y[start:stop], s.p[start:stop]
             if m < W:  # repeat the last pose: padding stays plausible input, and is not scored
-                x[b, m:] = s.x[stop - 1]
+                x[r, m:] = s.x[stop - 1]
             if start > 0:  # no full receptive field here: do not score
-                y[b, : cfg.receptive_field - 1] = IGNORE
+                y[r, : cfg.receptive_field - 1] = IGNORE
         return x, y, p, y > 0

@@ -24,6 +24,23 @@ from touche.runtime.recognizer import MODEL_NAME, EventConfig
 from trainers.gesture.config import GestureConfig
 
 
+class Dropout(nn.Module):
+    """Dropout as ``nn.Dropout`` computes it (zero with probability p, scale the rest by
+    1/(1-p); the identity in eval mode), with the mask drawn by ``torch.rand``: on a CPU,
+    ``torch.dropout``'s Bernoulli draw takes ~3x as long as the rest of a recogniser layer
+    (``bench/bench_training.py``)."""
+
+    def __init__(self, p: float) -> None:
+        super().__init__()
+        self.p = float(p)
+
+    def forward(self, h: torch.Tensor) -> torch.Tensor:
+        if not self.training or self.p == 0.0:
+            return h
+        keep = torch.rand(h.shape, device=h.device) >= self.p
+        return h * keep * (1.0 / (1.0 - self.p))
+
+
 class GestureNet(nn.Module):
     """(B, T, 14) raw features -> class logits (B, T, 9), progress (B, T) in [0, 1]."""
 
@@ -39,7 +56,7 @@ class GestureNet(nn.Module):
             c_in = cfg.channels
         self.convs = nn.ModuleList(convs)
         self.pads = [(cfg.kernel_size - 1) * d for d in cfg.dilations]
-        self.drop = nn.Dropout(cfg.dropout)
+        self.drop = Dropout(cfg.dropout)
         self.class_head = nn.Linear(c_in, cfg.n_classes)
         self.progress_head = nn.Linear(c_in, 1)
 
@@ -48,7 +65,7 @@ class GestureNet(nn.Module):
         self.feature_std.copy_(torch.as_tensor(norm.std, dtype=torch.float32))
 
     def normalizer(self) -> FeatureNormalizer:
-        return FeatureNormalizer(self.feature_mean.double().numpy().copy(), self.feature_std.double().numpy().copy())
+        return FeatureNormalizer(self.feature_mean.double().cpu().numpy().copy(), self.feature_std.double().cpu().numpy().copy())
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         h = ((x - self.feature_mean) / self.feature_std).transpose(1, 2)  # (B, F, T)
@@ -61,9 +78,10 @@ class GestureNet(nn.Module):
 def predict(model: GestureNet, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Whole-sequence probabilities (T, 9) and progress (T,) with the torch model."""
     model.eval()
+    device = model.feature_mean.device
     with torch.no_grad():
-        logits, prog = model(torch.from_numpy(np.asarray(x, dtype=np.float32))[None])
-    return torch.softmax(logits[0], -1).numpy(), prog[0].numpy()
+        logits, prog = model(torch.from_numpy(np.asarray(x, dtype=np.float32))[None].to(device))
+    return torch.softmax(logits[0].float(), -1).cpu().numpy(), prog[0].float().cpu().numpy()
 
 
 # --- the bundle -----------------------------------------------------------------------------

@@ -26,20 +26,23 @@ from touche.runtime.recognizer import MODEL_NAME, EventConfig, detect_events
 from trainers.gesture.config import GestureConfig
 from trainers.gesture.data import StreamData, WindowSampler, class_weights, load_split_streams
 from trainers.gesture.evaluate import event_metrics
+from trainers.distributed import Dist
 from trainers.gesture.model import GestureNet, bundle_meta, bundle_tensors, predict
-from trainers.loop import train_loop
+from trainers.loop import adam, resume_run, train_loop
 from trainers.progress import Progress, ProgressCallback
-from trainers.rundir import RunDir, resume_config
+from trainers.rundir import RunDir
+from trainers.threads import blas_threads
 
 STAGE = "gesture"
 
 
-def make_loss(weights: np.ndarray, cfg: GestureConfig):
-    w = torch.as_tensor(weights, dtype=torch.float32)
+def make_loss(weights: np.ndarray, cfg: GestureConfig, device: torch.device | None = None):
+    w = torch.as_tensor(weights, dtype=torch.float32, device=device)
 
     def loss_fn(model: GestureNet, batch) -> tuple[torch.Tensor, dict[str, float]]:
         x, y, p, gesture = batch
         logits, prog = model(x)
+        logits, prog = logits.float(), prog.float()  # the loss in fp32 under mixed precision
         ce = F.cross_entropy(logits.reshape(-1, logits.shape[-1]), y.reshape(-1), weight=w, ignore_index=IGNORE)
         pl = ((prog - p) ** 2)[gesture].mean() if bool(gesture.any()) else prog.sum() * 0.0
         with torch.no_grad():
@@ -117,34 +120,43 @@ def train(
     on_progress: ProgressCallback | None = None,
     resume: bool = True,
     threads: int | None = None,
+    dist: Dist | None = None,
 ) -> dict[str, Any]:
     """Train (or resume) a recogniser on a gestures file; writes the bundle into ``run_dir``.
 
     Returns a JSON-able summary (also the bundle's ``training``): ``stage``, ``steps`` (the
     last step trained), ``resumed``, ``val`` (validation figures), ``last`` (the last logged
-    training scalars), ``seconds``, and the data it trained on.
+    training scalars), ``seconds``, and the data it trained on. ``dist`` (default: one CPU
+    process) gives the device and, under torchrun, this process's rank: only rank 0 writes.
     """
+    threads = max(1, int(threads or cfg.threads))
+    torch.set_num_threads(threads)
+    with blas_threads(threads):
+        return _train(cfg, Path(data_path), RunDir(run_dir), on_progress, resume, dist or Dist())
+
+
+def _train(cfg: GestureConfig, data: Path, run: RunDir, on_progress, resume: bool, dist: Dist) -> dict[str, Any]:
     t_start = time.perf_counter()
     progress = Progress(STAGE, on_progress)
-    run = RunDir(run_dir)
-    cfg, resumed = resume_config(run, cfg, resume=resume)
-    torch.set_num_threads(max(1, int(threads or cfg.threads)))
+    cfg, resumed = resume_run(run, cfg, resume, dist)
     torch.manual_seed(cfg.seed)
-    data = Path(data_path)
     splits = load_split_streams(data, cfg)
     train_streams, val = splits["train"], splits["val"] or splits["train"][:1]
     model = GestureNet(cfg)
     model.set_normalizer(FeatureNormalizer.fit([s.x for s in train_streams]))
+    model.to(dist.device)
     weights = class_weights(train_streams, cfg.class_balance)
-    optimizer = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
-    write_json(run.path / "config.json", {"data": str(data.resolve()), **cfg.to_dict()})
+    optimizer = adam(model.parameters(), cfg.lr, cfg.weight_decay)
+    if dist.main:
+        write_json(run.path / "config.json", {"data": str(data.resolve()), **cfg.to_dict()})
     sampler = WindowSampler(train_streams, cfg)
+    rows = dist.shard(cfg.batch_size)
     result = train_loop(
         model,
         optimizer,
         steps=cfg.steps,
-        next_batch=lambda step: tuple(torch.from_numpy(a) for a in sampler(step)),
-        loss_fn=make_loss(weights, cfg),
+        next_batch=lambda step: tuple(torch.from_numpy(a).to(dist.device) for a in sampler(step, rows)),
+        loss_fn=make_loss(weights, cfg, dist.device),
         run=run,
         config=cfg.to_dict(),
         evaluate=lambda m: quick_metrics(m, val),
@@ -153,7 +165,10 @@ def train(
         progress=progress,
         grad_clip=cfg.grad_clip,
         on_step=cosine_lr(optimizer, cfg),
+        dist=dist,
     )
+    if not dist.main:  # rank 0 tunes, writes the bundle and reports
+        return {"stage": STAGE, "steps": int(result["step"]), "resumed": resumed, "val": {}, "last": result["last"]}
     if not result["val"]:  # nothing left to train (the run had finished): report where it stands
         result["val"] = quick_metrics(model, val)
     events = tune_events(model, val) if cfg.tune_events else {"config": asdict(EventConfig())}
@@ -169,6 +184,7 @@ def train(
         "last": result["last"],
         "val_events": events.get("metrics"),
         "seconds": round(time.perf_counter() - t_start, 1),
+        **({"distributed": dist.describe()} if dist.distributed or dist.device.type != "cpu" else {}),
     }
     meta = bundle_meta(model, {"training": summary})
     meta["events"] = events["config"]
