@@ -93,7 +93,6 @@ def main() -> int:
 
     app = application([])
     import pyqtgraph as pg
-
     from labeler.ui.window import LabelerWindow
 
     with tempfile.TemporaryDirectory() as tmp:

@@ -85,3 +85,11 @@ def _label(ctx: PageContext) -> Page:
     from labeler.ui.page import LabelPage
 
     return LabelPage(LabelDocument(), with_3d=ctx.with_3d)
+
+
+@register("Train", "Ctrl+4", tip="train both models in one run: progress, live curves, results, runs compared")
+def _train(ctx: PageContext) -> Page:
+    from trainers.all.session import TrainSession
+    from trainers.ui.train_page import TrainPage
+
+    return TrainPage(TrainSession())

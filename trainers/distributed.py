@@ -20,8 +20,8 @@ The rules every trainer follows with a :class:`Dist`:
 from __future__ import annotations
 
 import contextlib
+import json
 import os
-from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -91,12 +91,16 @@ class Dist:
             torch_dist.barrier()
 
     def broadcast(self, obj: Any) -> Any:
-        """Rank 0's ``obj`` on every rank (a JSON-able value)."""
+        """Rank 0's ``obj`` on every rank: a JSON value, sent as JSON bytes (never pickled)."""
         if not self.distributed:
             return obj
-        box = [obj]
-        torch_dist.broadcast_object_list(box, src=0)
-        return box[0]
+        data = json.dumps(obj).encode() if self.main else b""
+        n = torch.tensor([len(data)], dtype=torch.int64, device=self.device)
+        torch_dist.broadcast(n, src=0)
+        buf = (torch.frombuffer(bytearray(data), dtype=torch.uint8).to(self.device) if self.main
+               else torch.empty(int(n.item()), dtype=torch.uint8, device=self.device))
+        torch_dist.broadcast(buf, src=0)
+        return json.loads(bytes(buf.cpu().tolist()).decode())
 
     def autocast(self) -> contextlib.AbstractContextManager:
         """bfloat16 autocast on a CUDA device that has it; nothing on CPUs."""
@@ -112,40 +116,22 @@ class Dist:
 
 def world_from_env() -> tuple[int, int, int]:
     """(rank, world size, local rank) that torchrun set, or (0, 1, 0)."""
-    return (int(os.environ.get("RANK", 0)), int(os.environ.get("WORLD_SIZE", 1)), int(os.environ.get("LOCAL_RANK", 0)))
-
-
-_CURRENT: Dist | None = None
+    env = os.environ
+    return int(env.get("RANK", "0")), int(env.get("WORLD_SIZE", "1")), int(env.get("LOCAL_RANK", "0"))
 
 
 def setup(device: str | None = None) -> Dist:
     """This process's :class:`Dist`, joining torchrun's process group the first time."""
-    global _CURRENT
     rank, world, local = world_from_env()
     dev = resolve_device(device, local)
-    if _CURRENT is not None:
-        if _CURRENT.device != dev:
-            _CURRENT = Dist(_CURRENT.rank, _CURRENT.world, _CURRENT.local_rank, dev)
-        return _CURRENT
     if world > 1 and not torch_dist.is_initialized():
         if dev.type == "cuda":
             torch.cuda.set_device(dev)
         torch_dist.init_process_group(backend="nccl" if dev.type == "cuda" else "gloo")
-    _CURRENT = Dist(rank, world, local, dev)
-    return _CURRENT
-
-
-@contextlib.contextmanager
-def main_first(dist: Dist) -> Iterator[bool]:
-    """Rank 0 runs the block (yields True there), the others wait for it (yield False)."""
-    try:
-        yield dist.main
-    finally:
-        dist.barrier()
+    return Dist(rank, world, local, dev)
 
 
 def teardown() -> None:
-    global _CURRENT
+    """Leave the process group (the end of a torchrun process)."""
     if torch_dist.is_available() and torch_dist.is_initialized():
         torch_dist.destroy_process_group()
-    _CURRENT = None

@@ -98,8 +98,9 @@ class TqdmBar:
     """An ``on_progress`` consumer: a tqdm bar on stderr. Use as a context manager, so that
     the bar is closed even when training fails."""
 
-    def __init__(self, desc: str | None = None) -> None:
+    def __init__(self, desc: str | None = None, position: int | None = None) -> None:
         self.desc = desc
+        self.position = position  # the bar's line, when several show at once
         self.bar = None
 
     def __call__(self, event: dict[str, Any]) -> None:
@@ -107,12 +108,12 @@ class TqdmBar:
 
         if self.bar is None:
             self.bar = tqdm(total=event["steps"], initial=event["step"], desc=self.desc or event["stage"],
-                            unit="step", dynamic_ncols=True)
+                            unit=event.get("unit", "step"), dynamic_ncols=True, position=self.position, leave=True)
         self.bar.update(event["step"] - self.bar.n)
-        shown = {k: f"{v:.4g}" for k, v in list(event["scalars"].items())[:3] if v is not None}
+        shown = {k: f"{v:.4g}" for k, v in list(event.get("scalars", {}).items())[:3] if v is not None}
         if shown:
             self.bar.set_postfix(shown)
-        if event["final"]:
+        if event.get("final"):
             self.close()
 
     def close(self) -> None:

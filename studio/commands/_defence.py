@@ -60,6 +60,8 @@ def run_train(args) -> int:
     cfg = preset_config(args.preset, **config_overrides(args, ("steps", "seed")))
     t0 = time.perf_counter()
     result = train_then_export(args, train, export_run, cfg, args.mocap, desc="defence", threads=args.threads)
+    if result is None:  # a torchrun process other than rank 0
+        return 0
     print(json.dumps({"step": result["steps"], **result["last"], **{f"val_{k}": v for k, v in result["val"].items()}}))
     print(f"defence model written to {args.out} in {time.perf_counter() - t0:.0f} s")
     return 0

@@ -60,6 +60,8 @@ def run_train(args) -> int:
         raise ToucheError(f"{args.data}: no such file")
     cfg = preset_config(args.preset, **config_overrides(args, ("steps", "seed", "threads")))
     summary = train_then_export(args, train, export_run, cfg, args.data, desc=f"gesture {cfg.preset}")
+    if summary is None:  # a torchrun process other than rank 0
+        return 0
     val = summary["val"]
     print(
         f"trained {summary['steps']} steps in {summary['seconds']:.0f} s on {summary['train_frames']:,} frames"

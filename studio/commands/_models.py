@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import importlib
 
-MODEL_MODULES = ("gesture", "defence")
+MODEL_MODULES = ("gesture", "defence", "all")
 
 
 def register_model_commands(sub, verb: str, doc: str | None) -> None:

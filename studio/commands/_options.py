@@ -33,6 +33,8 @@ def add_training_arguments(p, *, seed_help: str, threads_default: int | None, th
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--restart", action="store_true",
                    help="start over, discarding RUN's checkpoint and training log (default: resume from them)")
+    p.add_argument("--device", default="cpu", choices=["cpu", "cuda"],
+                   help="where to train (default cpu); under torchrun, one process per GPU or CPU process")
 
 
 def config_overrides(args, options: tuple[str, ...]) -> dict:
@@ -55,15 +57,32 @@ def torch_module(name: str, what: str):
         raise ToucheError(f"{what} needs {missing}, which is not installed: pip install 'touche-studio[train]'") from None
 
 
-def train_then_export(args, train, export_run, cfg, data: str, *, desc: str, threads: int | None = None) -> dict:
-    """``touche train MODEL``: train (a tqdm bar on stderr unless ``--no-progress``), then export."""
+def require_torch(what: str) -> None:
+    """A one-line error when torch is not installed, without importing it (a worker may)."""
+    import importlib.util
+
+    for name in ("torch", "onnx"):
+        if importlib.util.find_spec(name) is None:
+            raise ToucheError(f"{what} needs {name}, which is not installed: pip install 'touche-studio[train]'")
+
+
+def train_then_export(args, train, export_run, cfg, data: str, *, desc: str, threads: int | None = None) -> dict | None:
+    """``touche train MODEL``: train (a tqdm bar on stderr unless ``--no-progress``), then export.
+
+    Under torchrun every process trains its shard; rank 0 alone exports and gets the result
+    (the others get None and print nothing).
+    """
+    from trainers.distributed import setup
     from trainers.progress import TqdmBar
 
-    bar = None if args.no_progress else TqdmBar(desc)
+    dist = setup(args.device)
+    bar = None if args.no_progress or not dist.main else TqdmBar(desc)
     try:
-        result = train(cfg, data, args.out, on_progress=bar, resume=not args.restart, threads=threads)
+        result = train(cfg, data, args.out, on_progress=bar, resume=not args.restart, threads=threads, dist=dist)
     finally:
         if bar is not None:
             bar.close()
+    if not dist.main:
+        return None
     export_run(args.out)
     return result

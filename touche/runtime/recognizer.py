@@ -342,7 +342,12 @@ class GestureRecognizer:
 
     @classmethod
     def load(cls, run_dir: str | os.PathLike, name: str = MODEL_NAME, events: EventConfig | None = None) -> GestureRecognizer:
-        """From a run folder's bundle (no torch, nothing executed from the files)."""
+        """From a run folder's bundle (no torch, nothing executed from the files).
+
+        ``run_dir`` may also be a ``touche train all`` run, whose recogniser is in ``RUN/gesture/``.
+        """
+        if not os.path.isfile(os.path.join(run_dir, f"{name}.json")) and os.path.isfile(os.path.join(run_dir, name, f"{name}.json")):
+            run_dir = os.path.join(run_dir, name)  # a train-all run folder
         tensors, meta = load_model(run_dir, name)
         if meta.get("model") != "gesture-conv1d":
             raise BundleError(f"{run_dir}/{name}.json", f"is a {meta.get('model')!r} model, not a gesture recogniser")

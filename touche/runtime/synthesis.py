@@ -123,6 +123,9 @@ class DefenceNetwork:
 
     @classmethod
     def load(cls, run_dir: str | os.PathLike) -> DefenceNetwork:
+        """From a run folder's bundle; ``run_dir`` may also be a ``touche train all`` run (``RUN/defence/``)."""
+        if not os.path.isfile(os.path.join(run_dir, f"{MODEL_NAME}.json")) and os.path.isfile(os.path.join(run_dir, MODEL_NAME, f"{MODEL_NAME}.json")):
+            run_dir = os.path.join(run_dir, MODEL_NAME)  # a train-all run folder
         tensors, meta = load_model(run_dir, MODEL_NAME)
         if meta.get("model") != MODEL_KIND:
             raise BundleError(os.path.join(str(run_dir), f"{MODEL_NAME}.json"), f"model is {meta.get('model')!r}, not {MODEL_KIND!r}")

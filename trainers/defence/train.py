@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 import os
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -46,7 +46,7 @@ class Fitted:
     y_norm: F.Normalisation
     residual: bool  # the network predicts the change from the first n_out input columns
     n_out: int
-    device: torch.device = torch.device("cpu")
+    device: torch.device = field(default_factory=lambda: torch.device("cpu"))
 
     def inputs(self, x: np.ndarray) -> torch.Tensor:
         return torch.as_tensor(self.x_norm.apply(x), dtype=torch.float32, device=self.device)

@@ -14,6 +14,9 @@ from touche.features.gesture import DEFAULT_SKIP_FLAGS, FeatureSpec
 from trainers.configs import Config, from_preset
 
 CLASS_BALANCE = ("inverse", "sqrt", "none")
+# the paper's figure ("Technical Evaluation", Figure 3): class accuracy "around 80 %" in the
+# middle of gestures, on its held-out 20 % of real players' (augmented) recordings
+PAPER = {"mid_accuracy": 0.80}
 
 
 @dataclass

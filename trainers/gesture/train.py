@@ -23,10 +23,10 @@ import torch.nn.functional as F
 from touche.features.gesture import IGNORE, FeatureNormalizer
 from touche.runtime.bundle import save_model, write_json
 from touche.runtime.recognizer import MODEL_NAME, EventConfig, detect_events
+from trainers.distributed import Dist
 from trainers.gesture.config import GestureConfig
 from trainers.gesture.data import StreamData, WindowSampler, class_weights, load_split_streams
 from trainers.gesture.evaluate import event_metrics
-from trainers.distributed import Dist
 from trainers.gesture.model import GestureNet, bundle_meta, bundle_tensors, predict
 from trainers.loop import adam, resume_run, train_loop
 from trainers.progress import Progress, ProgressCallback

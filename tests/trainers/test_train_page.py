@@ -1,0 +1,96 @@
+"""The Train page in the shell: Train on the smoke preset, live curves, the results card, cancel."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+from PySide6 import QtWidgets
+from small_data import make_gestures, make_mocap
+
+from studio import pages as registry
+from tests.studio.helpers import studio_window
+
+pytestmark = [pytest.mark.qt_log_ignore("propagateSizeHints")]
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory):
+    root = tmp_path_factory.mktemp("data")
+    return make_gestures(root / "g.h5"), make_mocap(root / "m.h5", n_clips=5)
+
+
+def _page(qtbot, data, runs):
+    win = studio_window(qtbot, page="Train", with_3d=False, pages=("Train",))
+    page = win.pages["Train"]
+    page.session.set_runs_folder(runs)
+    g, m = data
+    page._choose("gestures", str(g))
+    page._choose("mocap", str(m))
+    page.preset_box.setCurrentText("smoke")
+    page.augment_box.setValue(1)
+    return win, page
+
+
+@pytest.mark.gl
+@pytest.mark.slow
+def test_train_on_the_smoke_preset_shows_curves_then_the_results_card(qtbot, data, tmp_path):
+    win, page = _page(qtbot, data, tmp_path / "runs")
+    assert "4 streams" in page.summaries["gestures"].text() and "5 clips (5 defence)" in page.summaries["mocap"].text()
+    assert page.train_button.isEnabled() and not page.cancel_button.isEnabled()
+    points_while_running = []
+    page.session.subscribe(lambda ev: points_while_running.append(page.curve_points()) if page.session.running else None)
+    page.train_button.click()
+    assert page.session.running and page.cancel_button.isEnabled() and page.busy_reason()
+    qtbot.waitUntil(lambda: page.results.summary is not None, timeout=240_000)
+    assert page.tabs.currentWidget() is page.results
+    assert max(p["gesture"] for p in points_while_running) > 0 and max(p["defence"] for p in points_while_running) > 0
+    assert all(st.state in ("done", "skipped") for st in page.session.stages.values())
+    assert page.results.table.item(0, 1).text() != "—" and page.results.table.item(3, 2).text() == "0.427"
+    assert not page.results.images["figure3.png"].pixmap().isNull()
+    assert page.runs_table.rowCount() == 1 and page.results.play.isEnabled()
+    asked = []
+    page.openRequested.connect(lambda name, path: asked.append((name, path)))
+    page.results.play.click()
+    assert asked == [("Play", str(page.session.run))]
+    win.grab().save(str(tmp_path / "train_page_results.png"))
+
+
+@pytest.mark.gl
+@pytest.mark.slow
+def test_cancel_stops_the_job_and_resume_goes_on(qtbot, data, tmp_path):
+    win, page = _page(qtbot, data, tmp_path / "runs")
+    page.train_button.click()
+    qtbot.waitUntil(lambda: any(st.state == "running" and st.name in ("gesture", "defence") and st.step >= 1
+                                for st in page.session.stages.values()), timeout=180_000)
+    page.cancel_button.click()
+    qtbot.waitUntil(lambda: not page.session.running, timeout=120_000)
+    assert page.session.state == "cancelled" and page.results.summary is None
+    assert not page.timer.isActive() and page.resume_button.isEnabled() and page.train_button.isEnabled()
+    page.resume_button.click()
+    qtbot.waitUntil(lambda: page.results.summary is not None, timeout=240_000)
+    assert page.session.state == "finished"
+
+
+def test_the_train_page_is_registered_and_its_module_never_imports_torch():
+    assert "Train" in registry.page_names()
+    code = ("import sys; import trainers.ui.train_page, trainers.all.session; "
+            "print(sorted(m for m in sys.modules if m.split('.')[0] in ('torch', 'onnx')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
+
+
+def test_a_dataset_of_the_wrong_kind_is_a_one_line_error(qtbot, data, tmp_path):
+    from trainers.all.session import TrainSession
+    from trainers.ui.train_page import TrainPage
+
+    errors: list[str] = []
+    page = TrainPage(TrainSession(tmp_path / "runs"))
+    qtbot.addWidget(page)
+    page.errorRaised.connect(errors.append)
+    g, _m = data
+    page._choose("mocap", str(g))
+    assert errors and "is a gestures dataset, not mocap" in errors[0] and "\n" not in errors[0]
+    assert page.session.mocap is None and not page.train_button.isEnabled()
+    assert isinstance(page.stage_table, QtWidgets.QTableWidget)
