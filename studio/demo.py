@@ -3,10 +3,11 @@
 Every stage is the same ``touche`` command a user would type (printed before it runs), so the
 demo is also a worked example. Results land in ``--out`` (default ``out/demo``):
 
-  sample (virtual players) -> info -> qa -> augment 6x -> train the recogniser (with and
-  without augmentation) -> evaluate it on held-out virtual players ->
+  sample (virtual players) -> info -> qa -> held-out players ->
   synthetic mocap studio (C3D + BVH files, imported and cleaned) -> info ->
-  train the defence model -> evaluate it -> summary.json
+  train all (augment 6x, train both models, evaluate on their held-out splits, export,
+  summary.json and report.html in runs/all) -> the recogniser without augmentation, for
+  comparison -> the recogniser evaluated on the held-out virtual players -> summary.json
 """
 
 from __future__ import annotations
@@ -25,7 +26,6 @@ MARKER = ".touche-demo"
 
 def steps(out: Path, sample_dir: Path, minutes: float) -> list[tuple[str, list[str]]]:
     sample = sample_dir / "gestures.h5"
-    x6 = out / "gestures_x6.h5"
     heldout = out / "heldout" / "gestures.h5"
     runs = out / "runs"
     mocap = out / "studio" / "mocap.h5"
@@ -35,22 +35,17 @@ def steps(out: Path, sample_dir: Path, minutes: float) -> list[tuple[str, list[s
         ("Quality checks", ["qa", str(sample), "--out", str(out / "qa.json")]),
         ("Held-out virtual players (other seeds and heights)",
          ["sample", "--out", str(heldout.parent), "--recipe", "datasets/heldout_recipe.json"]),
-        ("Augment 6x", ["augment", str(sample), "--out", str(x6), "--factor", "6", "--seed", "0", "--no-progress"]),
-        ("Train the gesture recogniser (quick preset, augmented data)",
-         ["train", "gesture", str(x6), "--out", str(runs / "gesture"), "--preset", "quick", "--no-progress"]),
-        ("Train it without augmentation, for comparison",
-         ["train", "gesture", str(sample), "--out", str(runs / "gesture_noaug"), "--preset", "quick", "--no-progress"]),
-        ("Evaluate on the held-out players",
-         ["evaluate", "gesture", str(runs / "gesture"), str(heldout), "--out", str(out / "gesture_report.json"),
-          "--plots", str(out / "plots" / "gesture"), "--compare", f"noaug={runs / 'gesture_noaug'}"]),
         ("Synthetic mocap studio: C3D + BVH files, imported and cleaned",
          ["synth-mocap", "--out", str(mocap.parent), "--minutes", f"{minutes:g}", "--seed", "0"]),
         ("What is in it", ["info", str(mocap), "--quick"]),
-        ("Train the defence model (quick preset)",
-         ["train", "defence", str(mocap), "--out", str(runs / "defence"), "--preset", "quick", "--no-progress"]),
-        ("Evaluate it on held-out clips",
-         ["evaluate", "defence", str(runs / "defence"), str(mocap), "--out", str(out / "defence_report.json"),
-          "--plots", str(out / "plots" / "defence")]),
+        ("Train both models in one run: augment 6x, train, evaluate, export, report (quick preset)",
+         ["train", "all", "--gestures", str(sample), "--mocap", str(mocap), "--out", str(runs / "all"),
+          "--preset", "quick", "--augment", "6", "--seed", "0", "--no-progress"]),
+        ("Train the recogniser without augmentation, for comparison",
+         ["train", "gesture", str(sample), "--out", str(runs / "gesture_noaug"), "--preset", "quick", "--no-progress"]),
+        ("Evaluate the recogniser on the held-out players",
+         ["evaluate", "gesture", str(runs / "all" / "gesture"), str(heldout), "--out", str(out / "gesture_report.json"),
+          "--plots", str(out / "plots" / "gesture"), "--compare", f"noaug={runs / 'gesture_noaug'}"]),
     ]
 
 
@@ -69,7 +64,7 @@ def summarise(out: Path) -> dict:
         summary["gesture"] = _headline(r)
         for label, other in (r.get("compare") or {}).items():
             summary["gesture"][f"compare_{label}"] = _headline(other)
-    d = out / "defence_report.json"
+    d = out / "runs" / "all" / "defence" / "report.json"  # train all's, on the held-out clips
     if d.exists():
         r = json.loads(d.read_text())
         summary["defence"] = {k: r.get(k) for k in ("pose_difference", "mpjpe_m", "blade_contact_rate")}
@@ -106,7 +101,7 @@ def run(argv: list[str] | None = None) -> int:
         print(f"-- {dt:.1f} s", flush=True)
     summary = {"results": summarise(out), "steps": timings, "seconds": round(time.perf_counter() - t_all, 1)}
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    print(f"\n== Done in {summary['seconds']:.0f} s. Results in {out}/ (summary.json, plots/, runs/)")
+    print(f"\n== Done in {summary['seconds']:.0f} s. Results in {out}/ (summary.json, plots/, runs/all/report.html)")
     print(json.dumps(summary["results"], indent=2))
     return 0
 

@@ -124,5 +124,6 @@ def summary_lines(s: dict) -> list[str]:
         f"frame accuracy {f(g.get('frame_accuracy'))}, events F1 {f(g.get('event_f1'))}",
         f"defence (held-out clips): pose difference mean {f(d.get('pose_difference_mean'))} m² (paper {pd['mean']}), "
         f"median {f(d.get('pose_difference_median'))}, blade contact {f(d.get('blade_contact_rate'), '{:.2f}')}",
-        f"{s['seconds']:.0f} s of stages; run folder {s['run']}: summary.json, report.html, gesture/, defence/",
+        f"{f(s.get('seconds'), '{:.0f}')} s (wall, {s.get('sessions', 1)} session(s)); run folder {s['run']}: "
+        "summary.json, report.html, gesture/, defence/",
     ]

@@ -60,7 +60,7 @@ def test_train_on_the_smoke_preset_shows_curves_then_the_results_card(qtbot, dat
 @pytest.mark.gl
 @pytest.mark.slow
 def test_cancel_stops_the_job_and_resume_goes_on(qtbot, data, tmp_path):
-    win, page = _page(qtbot, data, tmp_path / "runs")
+    _win, page = _page(qtbot, data, tmp_path / "runs")
     page.train_button.click()
     qtbot.waitUntil(lambda: any(st.state == "running" and st.name in ("gesture", "defence") and st.step >= 1
                                 for st in page.session.stages.values()), timeout=180_000)

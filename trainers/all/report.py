@@ -58,7 +58,9 @@ def summarise(folder: RunFolder, state: dict[str, Any]) -> dict[str, Any]:
         "paper": {"gesture": PAPER_GESTURE, "defence": PAPER_DEFENCE},
         "training": training,
         "stages": {k: {"seconds": v.get("seconds"), "finished": v.get("finished")} for k, v in stages.items()},
-        "seconds": round(sum(float(v.get("seconds") or 0) for v in stages.values()), 1),
+        "seconds": state.get("wall_s"),  # wall time of the run's sessions (a killed one's is not counted)
+        "stage_seconds": round(sum(float(v.get("seconds") or 0) for v in stages.values()), 1),
+        "sessions": state.get("sessions", 1),
         "bundles": {m: f"{m}/{m}.json" for m in ("gesture", "defence")},
         "reports": {m: f"{m}/report.json" for m in ("gesture", "defence")},
         "plots": {name: f"{m}/plots/{name}" for _, m, name in FIGURES if (folder.plots_dir(m) / name).is_file()},
@@ -106,7 +108,9 @@ def render_html(s: dict[str, Any]) -> str:
 td,th{{border:1px solid #ccc;padding:.3em .6em;text-align:left}}figure{{display:inline-block;margin:.5em}}
 img{{max-width:34em}}code{{font-size:.8em}}</style></head><body>
 <h1>Training run {name}</h1>
-<p>{e(s['run'])}: preset <b>{e(str(s['settings'].get('preset')))}</b>, {s['seconds']:.0f} s of stages.
+<p>{e(s['run'])}: preset <b>{e(str(s['settings'].get('preset')))}</b>, {_fmt(s['seconds'], '{:.0f}')} s
+(wall time, {s['sessions']} session{'s' if s['sessions'] != 1 else ''}; the stages' own times add up to {s['stage_seconds']:.0f} s,
+the two models' lanes may run at once).
 The held-out splits: the recogniser's test streams (with their augmented copies), the defence model's test clips.
 The paper's figures come from real players' recordings; this data may be simpler.</p>
 <h2>Metrics beside the paper's</h2>

@@ -40,14 +40,14 @@ def train_all(settings: Settings, out: str | os.PathLike, *, restart: bool = Fal
     ``check()`` is called between steps and stages; it stops the run by raising
     :class:`trainers.progress.Cancelled` (the training stage in hand checkpoints first).
     """
+    t0 = time.perf_counter()
     emit = on_event or (lambda event: None)
     folder = RunFolder(out)
     refuse_overwrite(settings, folder)
     world = int(os.environ.get("WORLD_SIZE", "1"))
-    rank = int(os.environ.get("RANK", "0"))
     inputs = {"gestures": digest(settings.gestures), "mocap": digest(settings.mocap)}
     if world > 1:
-        return _distributed(settings, folder, inputs, restart, emit, check, rank)
+        return _distributed(settings, folder, inputs, restart, emit, check, t0)
     state = folder.begin(settings, inputs, restart=restart)
     state["sessions"] = int(state.get("sessions", 0)) + 1
     folder.save_state(state)
@@ -62,8 +62,15 @@ def train_all(settings: Settings, out: str | os.PathLike, *, restart: bool = Fal
         for name in (s for lane in lanes for s in lane):
             run_stage(name, ctx)
     if any(lanes) or "report" not in ctx.results:  # something ran: the summary is rewritten
+        add_wall_time(folder, state, time.perf_counter() - t0)
         run_stage("report", ctx)
     return folder.summary() or {}
+
+
+def add_wall_time(folder: RunFolder, state: dict[str, Any], seconds: float) -> None:
+    """Add this session's wall time (a killed session's is lost: its stages' times remain)."""
+    state["wall_s"] = round(float(state.get("wall_s", 0.0)) + seconds, 1)
+    folder.save_state(state)
 
 
 def refuse_overwrite(settings: Settings, folder: RunFolder) -> None:
@@ -104,7 +111,7 @@ def _plan(emit: Event, folder: RunFolder, state: dict[str, Any], parallel: bool)
 
 
 def _distributed(settings: Settings, folder: RunFolder, inputs: dict, restart: bool, emit: Event,
-                 check: Callable[[], None] | None, rank: int) -> dict[str, Any]:
+                 check: Callable[[], None] | None, t0: float) -> dict[str, Any]:
     """Under torchrun: rank 0 keeps the state and runs every stage but training alone; every
     rank trains. The others learn what is done from rank 0 before each stage."""
     from trainers.distributed import setup
@@ -125,6 +132,7 @@ def _distributed(settings: Settings, folder: RunFolder, inputs: dict, restart: b
             run_stage(name, ctx)
         ctx.results = dist.broadcast(ctx.results)  # what rank 0 found (the augmented file) for the others
     if dist.main:
+        add_wall_time(folder, state, time.perf_counter() - t0)
         run_stage("report", ctx)
     dist.barrier()
     return (folder.summary() or {}) if dist.main else {}

@@ -164,8 +164,10 @@ class ResultsCard(QtWidgets.QWidget):
         if not ok:
             self.title.setText("No run finished yet.")
             return
-        self.title.setText(f"{run}: preset {summary['settings'].get('preset')}, {summary['seconds']:.0f} s of stages "
-                           "(held-out splits; the paper's figures are on real players)")
+        wall = summary.get("seconds")
+        self.title.setText(f"{run}: preset {summary['settings'].get('preset')}"
+                           + (f", {wall:.0f} s" if wall is not None else "")
+                           + " (held-out splits; the paper's figures are on real players)")
         for r, (label, model, key, fmt) in enumerate(self.ROWS):
             value = summary["metrics"].get(model, {}).get(key)
             pm, pk = PAPER_KEYS.get(key, (None, None))
