@@ -134,3 +134,24 @@ def test_refusals_are_one_line(data, tmp_path, capsys):
     rc = main(["train", "all", "--gestures", str(g), "--mocap", str(m), "--out", str(g), "--preset", "smoke"])
     err = capsys.readouterr().err.strip()
     assert rc == 2 and err.count("\n") == 0 and "is a file" in err
+
+
+def test_a_job_cancel_of_any_class_becomes_the_trainers_cancel():
+    from trainers.all.lanes import job_check
+
+    class Foreign(Exception):  # the worker module's own Cancelled when it runs as __main__
+        pass
+
+    class Ctx:
+        cancelled = False
+
+        def check(self):
+            if self.cancelled:
+                raise Foreign
+
+    ctx = Ctx()
+    check = job_check(ctx)
+    check()
+    ctx.cancelled = True
+    with pytest.raises(Cancelled):
+        check()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 
@@ -59,18 +60,33 @@ def test_train_on_the_smoke_preset_shows_curves_then_the_results_card(qtbot, dat
 
 @pytest.mark.gl
 @pytest.mark.slow
-def test_cancel_stops_the_job_and_resume_goes_on(qtbot, data, tmp_path):
+def test_cancel_stops_the_job_after_a_checkpoint_and_resume_goes_on_from_it(qtbot, data, tmp_path):
     _win, page = _page(qtbot, data, tmp_path / "runs")
+    page.preset_box.setCurrentText("quick")  # long enough to be cancelled while it trains
+    page.augment_box.setValue(0)
     page.train_button.click()
-    qtbot.waitUntil(lambda: any(st.state == "running" and st.name in ("gesture", "defence") and st.step >= 1
-                                for st in page.session.stages.values()), timeout=180_000)
+    stages = page.session.stages
+    qtbot.waitUntil(lambda: all(m in stages and stages[m].state == "running" and stages[m].step >= 1
+                                for m in ("gesture", "defence")), timeout=180_000)
     page.cancel_button.click()
-    qtbot.waitUntil(lambda: not page.session.running, timeout=120_000)
-    assert page.session.state == "cancelled" and page.results.summary is None
-    assert not page.timer.isActive() and page.resume_button.isEnabled() and page.train_button.isEnabled()
+    qtbot.waitUntil(lambda: not page.session.running, timeout=180_000)
+    run = page.session.run
+    assert page.session.state == "cancelled" and page.results.summary is None and not page.timer.isActive()
+    cut = {m: json.loads((run / m / "checkpoint.json").read_text())["step"] for m in ("gesture", "defence")}
+    logged = {m: [r["step"] for r in map(json.loads, (run / m / "log.jsonl").read_text().splitlines())] for m in cut}
+    assert all(cut[m] >= 1 and max(logged[m]) <= cut[m] for m in cut)  # checkpointed where it stopped
+    assert "gesture" not in json.loads((run / "run.json").read_text())["stages"]
+    assert page.resume_button.isEnabled() and page.train_button.isEnabled()
+    seen = []
+    page.session.subscribe(lambda ev: seen.append(stages.get("defence") and stages["defence"].step) if ev == "progress" else None)
     page.resume_button.click()
-    qtbot.waitUntil(lambda: page.results.summary is not None, timeout=240_000)
-    assert page.session.state == "finished"
+    assert page.session.run == run and page.session.running
+    qtbot.waitUntil(lambda: any(s and s > cut["defence"] for s in seen), timeout=180_000)
+    assert min(s for s in seen if s) >= cut["defence"]  # went on from the checkpoint, not from 0
+    assert page.curve_points()["defence"] > 0  # the resumed run's curves start from its log
+    page.cancel_button.click()
+    qtbot.waitUntil(lambda: not page.session.running, timeout=180_000)
+    assert page.session.state == "cancelled"
 
 
 def test_the_train_page_is_registered_and_its_module_never_imports_torch():

@@ -27,15 +27,30 @@ CANCEL_WAIT_S = 120.0  # a lane asked to cancel finishes its step and checkpoint
 
 
 def job_check(ctx: JobContext) -> Callable[[], None]:
-    """A stage's ``check``: the job's pause and cancel, as the trainers' :class:`Cancelled`."""
+    """A stage's ``check``: the job's pause and cancel, as the trainers' :class:`Cancelled`.
+
+    Caught by the job's state, not by class: ``python -m touche.live.worker`` runs the worker
+    module as ``__main__``, so the class that ``ctx.check()`` raises is that module's own
+    ``Cancelled``, not ``touche.live.Cancelled``.
+    """
 
     def check() -> None:
         try:
             ctx.check()
-        except JobCancelled:
-            raise Cancelled from None
+        except Exception:
+            if ctx.cancelled:
+                raise Cancelled from None
+            raise
 
     return check
+
+
+def cancelled_job(ctx: JobContext) -> None:
+    """End a job target that the trainers' :class:`Cancelled` stopped: raise the job's own
+    cancel (``ctx.check()`` raises the class the worker catches; see :func:`job_check`)."""
+    if ctx.cancelled:
+        ctx.check()
+    raise JobCancelled
 
 
 def job_emit(ctx: JobContext) -> Callable[[dict[str, Any]], None]:
@@ -54,7 +69,7 @@ def lane_job(ctx: JobContext, *, stages: list[str], settings: dict, run: str, re
         for name in stages:
             run_stage(name, sctx)
     except Cancelled:
-        raise JobCancelled from None
+        cancelled_job(ctx)
     return {"stages": stages}
 
 

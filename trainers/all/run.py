@@ -22,10 +22,9 @@ from pathlib import Path
 from typing import Any
 
 from touche import ToucheError
-from touche.live import Cancelled as JobCancelled
 from touche.live import JobContext, job_target
 from trainers.all.folder import RunFolder, digest
-from trainers.all.lanes import job_check, job_emit, run_lanes
+from trainers.all.lanes import cancelled_job, job_check, job_emit, run_lanes
 from trainers.all.settings import Settings
 from trainers.all.stages import LANES, STAGES, TITLES, TRAINING, Context, run_stage
 from trainers.progress import Cancelled
@@ -145,6 +144,6 @@ def train_all_job(ctx: JobContext, *, settings: dict, out: str, restart: bool = 
     try:
         summary = train_all(Settings.from_dict(settings), out, restart=restart, on_event=job_emit(ctx), check=job_check(ctx))
     except Cancelled:
-        raise JobCancelled from None
+        cancelled_job(ctx)
     return {"run": out, "summary": str(RunFolder(out).summary_path), "metrics": summary.get("metrics", {}),
             "seconds": round(time.perf_counter() - t0, 1)}
