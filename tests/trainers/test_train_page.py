@@ -52,6 +52,7 @@ def test_train_on_the_smoke_preset_shows_curves_then_the_results_card(qtbot, dat
     assert not page.results.images["figure3.png"].pixmap().isNull()
     assert page.runs_table.rowCount() == 1 and page.results.play.isEnabled()
     asked = []
+    page.openRequested.disconnect()  # the shell has no Play page yet (another branch adds it)
     page.openRequested.connect(lambda name, path: asked.append((name, path)))
     page.results.play.click()
     assert asked == [("Play", str(page.session.run))]
@@ -65,27 +66,30 @@ def test_cancel_stops_the_job_after_a_checkpoint_and_resume_goes_on_from_it(qtbo
     page.preset_box.setCurrentText("quick")  # long enough to be cancelled while it trains
     page.augment_box.setValue(0)
     page.train_button.click()
-    stages = page.session.stages
-    qtbot.waitUntil(lambda: all(m in stages and stages[m].state == "running" and stages[m].step >= 1
-                                for m in ("gesture", "defence")), timeout=180_000)
+
+    def step(m):  # the session replaces its stages when a run's plan arrives
+        st = page.session.stages.get(m)
+        return st.step if st is not None and st.state == "running" else 0
+
+    qtbot.waitUntil(lambda: step("gesture") >= 1 and step("defence") >= 1, timeout=180_000)
     page.cancel_button.click()
-    qtbot.waitUntil(lambda: not page.session.running, timeout=180_000)
+    qtbot.waitUntil(lambda: not page.session.running and not page.timer.isActive(), timeout=180_000)
     run = page.session.run
-    assert page.session.state == "cancelled" and page.results.summary is None and not page.timer.isActive()
+    assert page.session.state == "cancelled" and page.results.summary is None
     cut = {m: json.loads((run / m / "checkpoint.json").read_text())["step"] for m in ("gesture", "defence")}
     logged = {m: [r["step"] for r in map(json.loads, (run / m / "log.jsonl").read_text().splitlines())] for m in cut}
     assert all(cut[m] >= 1 and max(logged[m]) <= cut[m] for m in cut)  # checkpointed where it stopped
     assert "gesture" not in json.loads((run / "run.json").read_text())["stages"]
     assert page.resume_button.isEnabled() and page.train_button.isEnabled()
     seen = []
-    page.session.subscribe(lambda ev: seen.append(stages.get("defence") and stages["defence"].step) if ev == "progress" else None)
+    page.session.subscribe(lambda ev: seen.append(step("defence")) if ev == "progress" else None)
     page.resume_button.click()
     assert page.session.run == run and page.session.running
     qtbot.waitUntil(lambda: any(s and s > cut["defence"] for s in seen), timeout=180_000)
     assert min(s for s in seen if s) >= cut["defence"]  # went on from the checkpoint, not from 0
     assert page.curve_points()["defence"] > 0  # the resumed run's curves start from its log
     page.cancel_button.click()
-    qtbot.waitUntil(lambda: not page.session.running, timeout=180_000)
+    qtbot.waitUntil(lambda: not page.session.running and not page.timer.isActive(), timeout=180_000)
     assert page.session.state == "cancelled"
 
 
