@@ -24,10 +24,10 @@ GESTURE = ["--preset", "smoke", "--set", "dropout=0", "--set", "batch_size=8", "
            "--set", "eval_every=100", "--set", "checkpoint_every=100", "--no-progress"]
 
 
-def _train(model: str, data: Path, out: Path, steps: int, procs: int) -> None:
+def _train(model: str, data: Path, out: Path, steps: int, procs: int, *extra: str) -> None:
     cmd = [sys.executable, "-m", "studio.cli"] if procs == 1 else [
         TORCHRUN, "--standalone", f"--nproc-per-node={procs}", "-m", "studio.cli"]
-    args = DEFENCE if model == "defence" else GESTURE
+    args = [*(DEFENCE if model == "defence" else GESTURE), *extra]
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     r = subprocess.run([*cmd, "train", model, str(data), "--out", str(out), "--steps", str(steps), *args],
                        capture_output=True, text=True, env=env, timeout=600)
@@ -48,8 +48,8 @@ def data(tmp_path_factory):
 def test_two_gloo_processes_give_one_process_loss_and_one_bundle(tmp_path, data, model, rtol):
     # log_every is 10: 10 steps log once (the mean of the 10 steps' losses over the whole batch)
     one, two = tmp_path / "one", tmp_path / "two"
-    _train(model, data[model], one, 10, procs=1)
-    _train(model, data[model], two, 10, procs=2)
+    _train(model, data[model], one, 10, 1)
+    _train(model, data[model], two, 10, 2)
     a, b = _losses(one), _losses(two)
     assert a.keys() == b.keys() == {10}
     np.testing.assert_allclose(b[10], a[10], rtol=rtol)
@@ -60,9 +60,11 @@ def test_two_gloo_processes_give_one_process_loss_and_one_bundle(tmp_path, data,
 
 
 def test_a_checkpoint_of_two_processes_resumes_in_one(tmp_path, data):
+    # no rollouts: a session remakes them at its first step, so with them a resumed run is
+    # close to an unbroken one but not the same (docs/training.md)
     unbroken, split = tmp_path / "unbroken", tmp_path / "split"
-    _train("defence", data["defence"], unbroken, 20, procs=1)
-    _train("defence", data["defence"], split, 10, procs=2)
+    _train("defence", data["defence"], unbroken, 20, 1, "--set", "rollout_every=0")
+    _train("defence", data["defence"], split, 10, 2, "--set", "rollout_every=0")
     assert json.loads((split / "checkpoint.json").read_text())["step"] == 10
-    _train("defence", data["defence"], split, 20, procs=1)  # the same run, now with one process
-    np.testing.assert_allclose(_losses(split)[20], _losses(unbroken)[20], rtol=1e-3)
+    _train("defence", data["defence"], split, 20, 1, "--set", "rollout_every=0")  # the same run, one process
+    np.testing.assert_allclose(_losses(split)[20], _losses(unbroken)[20], rtol=1e-4)
