@@ -16,9 +16,11 @@ from PySide6 import QtCore, QtGui, QtWidgets
 from trainers.all.session import Curves, StageView
 
 COLORS = ((90, 140, 240), (230, 90, 80), (90, 200, 110), (230, 180, 60), (170, 110, 220))
-# validation figures drawn for each trainer (the others stay in the log)
+# validation figures drawn for each trainer (the others stay in the log): those on the loss's
+# scale beside the training loss, the others in the validation plot
+LOSS_KEYS = {"gesture": (), "defence": ("sse",)}
 VAL_KEYS = {"gesture": ("mid_accuracy", "frame_accuracy", "progress_mae"),
-            "defence": ("sse", "rollout_pose_difference")}
+            "defence": ("rollout_pose_difference",)}
 TITLES = {"gesture": "recogniser", "defence": "defence model"}
 # the results card's metrics with a figure in the paper: (model, key in summary["paper"])
 PAPER_KEYS = {"mid_accuracy": ("gesture", "mid_accuracy"), "pose_difference_mean": ("defence", "mean"),
@@ -61,8 +63,12 @@ class StageTable(QtWidgets.QTableWidget):
     def _row(self, row: int, st: StageView) -> None:
         done = st.state in ("done", "skipped")
         frac = 1.0 if done else (st.step / st.steps if st.steps else 0.0)
-        self.bars[st.name].setValue(int(round(1000 * min(max(frac, 0.0), 1.0))))
-        step = f"{st.step:,.0f} / {st.steps:,.0f} {st.unit}s" if st.steps else ""
+        bar = self.bars[st.name]
+        busy = st.state == "running" and not st.steps  # a stage without steps (evaluation, export)
+        bar.setRange(0, 0 if busy else 1000)
+        bar.setValue(int(round(1000 * min(max(frac, 0.0), 1.0))))
+        unit = st.unit if st.unit.endswith("s") else st.unit + "s"
+        step = f"{st.step:,.0f} / {st.steps:,.0f} {unit}" if st.steps else ""
         rate = f"{st.steps_per_s:.1f}" if st.steps_per_s and not done else ""
         when = (f"{_duration(st.seconds)}" if done else f"ETA {_duration(st.eta_s)}" if st.eta_s is not None else "")
         state = st.state + (f" ({st.note})" if st.note else "")
@@ -81,11 +87,13 @@ class CurvesPanel(QtWidgets.QWidget):
         super().__init__()
         grid = QtWidgets.QGridLayout(self)
         self.loss: dict[str, pg.PlotDataItem] = {}
+        self.held: dict[str, dict[str, pg.PlotDataItem]] = {}
         self.val: dict[str, dict[str, pg.PlotDataItem]] = {}
         self.plots: list[pg.PlotWidget] = []
         for col, model in enumerate(VAL_KEYS):
             lp = self._plot(f"{TITLES[model]}: training loss", log=True)
             self.loss[model] = self._curve(lp, COLORS[0], "loss")
+            self.held[model] = {k: self._curve(lp, COLORS[3 + i], f"held-out {k}", symbol="o") for i, k in enumerate(LOSS_KEYS[model])}
             vp = self._plot(f"{TITLES[model]}: validation")
             self.val[model] = {k: self._curve(vp, COLORS[i + 1], k, symbol="o") for i, k in enumerate(VAL_KEYS[model])}
             grid.addWidget(lp, 0, col)
@@ -110,7 +118,7 @@ class CurvesPanel(QtWidgets.QWidget):
         for model, c in curves.items():
             xs, ys = c.loss
             self.loss[model].setData(xs, ys)
-            for key, item in self.val[model].items():
+            for key, item in (*self.held[model].items(), *self.val[model].items()):
                 vx, vy = c.val.get(key, ([], []))
                 item.setData(vx, vy)
 
@@ -137,14 +145,16 @@ class ResultsCard(QtWidgets.QWidget):
         self.table.verticalHeader().setVisible(False)
         self.table.setEditTriggers(QtWidgets.QAbstractItemView.EditTrigger.NoEditTriggers)
         self.table.horizontalHeader().setSectionResizeMode(0, QtWidgets.QHeaderView.ResizeMode.Stretch)
-        v.addWidget(self.table, 1)
+        self.table.verticalHeader().setDefaultSectionSize(22)
+        self.table.setMaximumHeight(24 + 22 * len(self.ROWS) + 4)
+        v.addWidget(self.table)
         row = QtWidgets.QHBoxLayout()
         self.images = {name: QtWidgets.QLabel() for name in self.FIGURES}
         for label in self.images.values():
             label.setAlignment(QtCore.Qt.AlignmentFlag.AlignCenter)
             label.setMinimumSize(200, 150)
             row.addWidget(label, 1)
-        v.addLayout(row, 2)
+        v.addLayout(row, 1)
         buttons = QtWidgets.QHBoxLayout()
         self.open_report = QtWidgets.QPushButton("Open report")
         self.play = QtWidgets.QPushButton("Play this run")
@@ -177,7 +187,7 @@ class ResultsCard(QtWidgets.QWidget):
                 self.table.setItem(r, c, QtWidgets.QTableWidgetItem(text))
         for name, label in self.images.items():
             pix = QtGui.QPixmap(str(plots[name])) if name in plots else QtGui.QPixmap()
-            label.setPixmap(pix.scaled(420, 280, QtCore.Qt.AspectRatioMode.KeepAspectRatio,
+            label.setPixmap(pix.scaled(480, 320, QtCore.Qt.AspectRatioMode.KeepAspectRatio,
                                        QtCore.Qt.TransformationMode.SmoothTransformation) if not pix.isNull() else pix)
             label.setText("" if not pix.isNull() else f"({name} missing)")
 
@@ -208,7 +218,8 @@ class RunsTable(QtWidgets.QTableWidget):
         for r, run in enumerate(runs):
             for c, (_title, key, fmt) in enumerate(self.COLUMNS):
                 v = run.get(key)
-                self.setItem(r, c, QtWidgets.QTableWidgetItem("—" if v is None else fmt.format(v)))
+                text = "—" if v is None else ("yes" if v else "no") if isinstance(v, bool) else fmt.format(v)
+                self.setItem(r, c, QtWidgets.QTableWidgetItem(text))
 
     def selected(self) -> str | None:
         rows = {i.row() for i in self.selectedIndexes()}
