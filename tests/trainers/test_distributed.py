@@ -68,3 +68,19 @@ def test_a_checkpoint_of_two_processes_resumes_in_one(tmp_path, data):
     assert json.loads((split / "checkpoint.json").read_text())["step"] == 10
     _train("defence", data["defence"], split, 20, 1, "--set", "rollout_every=0")  # the same run, one process
     np.testing.assert_allclose(_losses(split)[20], _losses(unbroken)[20], rtol=1e-4)
+
+
+def test_train_all_under_torchrun_trains_on_every_rank_and_rank_0_does_the_rest(tmp_path, data):
+    out = tmp_path / "run"
+    cmd = [TORCHRUN, "--standalone", "--nproc-per-node=2", "-m", "studio.cli", "train", "all", "--gestures",
+           str(data["gesture"]), "--mocap", str(data["defence"]), "--out", str(out), "--preset", "smoke",
+           "--augment", "1", "--no-progress"]
+    r = subprocess.run(cmd, capture_output=True, text=True, env={**os.environ, "OMP_NUM_THREADS": "1"}, timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
+    state = json.loads((out / "run.json").read_text())
+    assert {"augment", "gesture", "evaluate_gesture", "export_gesture", "defence", "evaluate_defence",
+            "export_defence", "report"} <= set(state["stages"])
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["training"]["gesture"]["distributed"]["world_size"] == 2
+    assert summary["metrics"]["defence"]["pose_difference_mean"] > 0
+    assert r.stdout.count("recogniser (held-out test split)") == 1  # rank 0 alone reports
