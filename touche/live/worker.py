@@ -184,6 +184,4 @@ def main() -> int:
 if __name__ == "__main__":
     # run the module's importable twin, not this __main__ copy: a target's ``except Cancelled``
     # must catch the class its JobContext raises
-    from touche.live import worker
-
-    sys.exit(worker.main())
+    sys.exit(importlib.import_module("touche.live.worker").main())
