@@ -11,7 +11,15 @@ import json
 import time
 from pathlib import Path
 
-from studio.commands._options import add_training_arguments, config_overrides, torch_module, train_then_export
+from studio.commands._options import (
+    add_training_arguments,
+    config_overrides,
+    guard_evaluate,
+    guard_export,
+    guard_train,
+    torch_module,
+    train_then_export,
+)
 from touche import ToucheError
 
 
@@ -57,6 +65,7 @@ def run_train(args) -> int:
     export_run = torch_module("trainers.defence.export", "training").export_run
     if not Path(args.mocap).is_file():
         raise ToucheError(f"{args.mocap}: no such file")
+    guard_train(args.out, "defence", args.mocap)
     cfg = preset_config(args.preset, **config_overrides(args, ("steps", "seed")))
     t0 = time.perf_counter()
     result = train_then_export(args, train, export_run, cfg, args.mocap, desc="defence", threads=args.threads)
@@ -71,6 +80,7 @@ def run_evaluate(args) -> int:
     from trainers.defence.evaluate import evaluate_run
 
     out = args.out or str(Path(args.run) / "report.json")
+    guard_evaluate(args.run, "defence", args.mocap, out, args.plots, ("pose_difference.png", "training_curves.png"))
     r = evaluate_run(args.run, args.mocap, out, args.plots)
     pd, st = r["pose_difference"], r["stability"]
     print(
@@ -104,5 +114,6 @@ def run_evaluate(args) -> int:
 
 def run_export(args) -> int:
     export_run = torch_module("trainers.defence.export", "export").export_run
+    guard_export(args.run, "defence")
     print(f"wrote {export_run(args.run)}")
     return 0

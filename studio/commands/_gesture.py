@@ -10,7 +10,15 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from studio.commands._options import add_training_arguments, config_overrides, torch_module, train_then_export
+from studio.commands._options import (
+    add_training_arguments,
+    config_overrides,
+    guard_evaluate,
+    guard_export,
+    guard_train,
+    torch_module,
+    train_then_export,
+)
 from touche import ToucheError
 
 
@@ -58,6 +66,7 @@ def run_train(args) -> int:
     export_run = torch_module("trainers.gesture.export", "training").export_run
     if not Path(args.data).is_file():
         raise ToucheError(f"{args.data}: no such file")
+    guard_train(args.out, "gesture", args.data)
     cfg = preset_config(args.preset, **config_overrides(args, ("steps", "seed", "threads")))
     summary = train_then_export(args, train, export_run, cfg, args.data, desc=f"gesture {cfg.preset}")
     if summary is None:  # a torchrun process other than rank 0
@@ -84,8 +93,10 @@ def run_evaluate(args) -> int:
         compare[label] = run
     if not Path(args.data).is_file():
         raise ToucheError(f"{args.data}: no such file")
-    report = evaluate_run(args.run, args.data, split=args.split, compare=compare)
     out = Path(args.out) if args.out else Path(args.run) / "report.json"
+    guard_evaluate(args.run, "gesture", args.data, out, args.plots, ("figure3.png", "confusion.png", "training.png"),
+                   compare.values())
+    report = evaluate_run(args.run, args.data, split=args.split, compare=compare)
     write_report(report, out)
     if args.plots:
         write_plots(report, args.run, args.plots)
@@ -107,5 +118,6 @@ def summary_line(label: str, r: dict) -> str:
 
 def run_export(args) -> int:
     export_run = torch_module("trainers.gesture.export", "export").export_run
+    guard_export(args.run, "gesture")
     print(f"wrote {export_run(args.run)}")
     return 0

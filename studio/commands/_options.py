@@ -4,8 +4,38 @@ from __future__ import annotations
 
 import importlib
 import json
+from pathlib import Path
 
 from touche import ToucheError
+from touche.data.paths import refuse_overwriting_inputs
+
+RUN_FILES = ("config.json", "log.jsonl", "checkpoint.json", "checkpoint.safetensors")
+
+
+def bundle_files(run, model: str) -> list[tuple[str, Path]]:
+    """A run folder's bundle of ``model`` as labelled paths (weights, metadata, ONNX)."""
+    return [(f"RUN file {model}{ext}", Path(run) / f"{model}{ext}") for ext in (".safetensors", ".json", ".onnx")]
+
+
+def guard_train(run, model: str, data) -> None:
+    """``touche train MODEL DATA --out RUN`` writes its run folder: never over DATA."""
+    outputs = bundle_files(run, model) + [(f"RUN file {name}", Path(run) / name) for name in RUN_FILES]
+    refuse_overwriting_inputs(outputs, [("DATA", data)])
+
+
+def guard_evaluate(run, model: str, data, out, plots, plot_names: tuple[str, ...], compare=()) -> None:
+    """``touche evaluate MODEL RUN DATA``: the report and plots over neither DATA nor a bundle."""
+    outputs = [("--out", out)] + [(f"--plots file {n}", Path(plots) / n) for n in plot_names if plots]
+    inputs = [("DATA", data)] + [f for f in bundle_files(run, model) if f[1].name != f"{model}.onnx"]
+    for other in compare:
+        inputs += bundle_files(other, model)
+    refuse_overwriting_inputs(outputs, inputs)
+
+
+def guard_export(run, model: str) -> None:
+    """``touche export MODEL RUN`` writes ``RUN/MODEL.onnx``: never over the bundle it reads."""
+    weights, meta, onnx = bundle_files(run, model)
+    refuse_overwriting_inputs([onnx], [weights, meta])
 
 
 def parse_key_values(items: list[str], option: str) -> dict:

@@ -133,3 +133,29 @@ def test_the_one_check_compares_resolved_paths_and_inodes(tmp_path):
     refuse_overwriting_inputs([("--out", tmp_path / "new.h5"), ("--report", None)], [("IN", a)])  # nothing raised
     with pytest.raises(OutputError, match="--out and --report name the same file"):
         refuse_overwriting_inputs([("--out", tmp_path / "r"), ("--report", tmp_path / "x" / ".." / "r")], [])
+
+
+def test_train_evaluate_and_export_refuse_their_inputs(tmp_path, gestures):
+    """The trainer commands: a run folder over the data, a report or plot over the data or a
+    bundle, an export over the bundle it reads. Refused before any training or reading."""
+    before = _digest(gestures)
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "gesture.json").symlink_to(gestures)  # a bundle file that is the data itself
+    _refused(_touche(["train", "gesture", gestures.name, "--out", "run", "--preset", "smoke"], tmp_path),
+             "RUN file gesture.json", "DATA")
+    (run / "gesture.json").unlink()
+    (run / "gesture.json").write_text("{}")
+    _refused(_touche(["evaluate", "gesture", "run", gestures.name, "--out", f"./{gestures.name}"], tmp_path),
+             "--out", "DATA")
+    _refused(_touche(["evaluate", "gesture", "run", gestures.name, "--out", "run/gesture.json"], tmp_path),
+             "--out", "RUN file gesture.json")
+    (tmp_path / "plots").mkdir()
+    os.link(run / "gesture.json", tmp_path / "plots" / "figure3.png")
+    _refused(_touche(["evaluate", "gesture", "run", gestures.name, "--plots", "plots"], tmp_path),
+             "--plots file figure3.png")
+    (run / "gesture.onnx").symlink_to("gesture.json")
+    (run / "gesture.safetensors").write_bytes(b"")
+    _refused(_touche(["export", "gesture", "run"], tmp_path), "gesture.onnx")
+    _refused(_touche(["evaluate", "defence", "run", gestures.name, "--out", gestures.name], tmp_path), "--out", "DATA")
+    assert _digest(gestures) == before
