@@ -2,8 +2,9 @@
 
 The loops: the defence network's blended hidden layers (:func:`blended_layer`), the decoding
 of its output into a pose (:func:`decode_output`, twin of the definition in
-:mod:`touche.features.defence`), and the gesture recogniser's streaming dilated convolution
-(:func:`dilated_layer`, :func:`push_row`).
+:mod:`touche.features.defence`), the gesture recogniser's streaming dilated convolution
+(:func:`dilated_layer`, :func:`push_row`), and the fight's collision query of a blade against
+every capsule of a body (:func:`segment_capsules`).
 
 The defence network's hidden layers are products of a vector that is mostly 0 after the ReLU
 with a (in, K·out) matrix of every grid point's weights, followed by the blend over the K grid
@@ -27,6 +28,7 @@ import numpy as np
 
 from touche.features import defence as F
 from touche.features.defence import EPS
+from touche.geometry import closest_points_segments
 
 try:
     from numba import njit
@@ -173,3 +175,73 @@ if HAVE_NUMBA:
 
 else:
     dilated_layer = push_row = None
+
+
+# --- collision: one segment against many capsules -------------------------------------------
+def segment_capsules_numpy(p: np.ndarray, q: np.ndarray, a: np.ndarray, b: np.ndarray, radius: np.ndarray) -> tuple[int, float, float, float]:
+    """The capsule nearest to the segment [p, q]: (index, clearance, s, u).
+
+    ``a``, ``b`` (N, 3) are the capsules' axis ends and ``radius`` (N,) their radii; the
+    clearance is the segments' distance minus the radius (< 0: they touch), ``s`` and ``u`` in
+    [0, 1] the closest points' parameters along [p, q] and along [a, b]. Numpy twin of the
+    compiled loop (:func:`touche.geometry.closest_points_segments` over every capsule).
+    """
+    p, q = np.asarray(p, np.float64), np.asarray(q, np.float64)
+    a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
+    c1, c2, dist = closest_points_segments(p[None], q[None], a, b)
+    i = int(np.argmin(dist - radius))
+    s = segment_parameter(c1[i], p, q)
+    u = segment_parameter(c2[i], a[i], b[i])
+    return i, float(dist[i] - radius[i]), s, u
+
+
+def segment_parameter(c: np.ndarray, p: np.ndarray, q: np.ndarray) -> float:
+    """Where along [p, q] (0 at p, 1 at q) the point of the segment ``c`` lies."""
+    c, p, q = np.asarray(c, np.float64), np.asarray(p, np.float64), np.asarray(q, np.float64)
+    d = q - p
+    n = float(d @ d)
+    return float(np.clip((c - p) @ d / n, 0.0, 1.0)) if n > 1e-12 else 0.0
+
+
+if HAVE_NUMBA:
+
+    @njit(cache=True, nogil=True)
+    def _segment_capsules_compiled(p, q, a, b, radius):
+        d1x, d1y, d1z = q[0] - p[0], q[1] - p[1], q[2] - p[2]
+        aa = d1x * d1x + d1y * d1y + d1z * d1z
+        best, best_c, best_s, best_u = -1, np.inf, 0.0, 0.0
+        for i in range(a.shape[0]):
+            d2x, d2y, d2z = b[i, 0] - a[i, 0], b[i, 1] - a[i, 1], b[i, 2] - a[i, 2]
+            rx, ry, rz = p[0] - a[i, 0], p[1] - a[i, 1], p[2] - a[i, 2]
+            e = d2x * d2x + d2y * d2y + d2z * d2z
+            f = d2x * rx + d2y * ry + d2z * rz
+            c = d1x * rx + d1y * ry + d1z * rz
+            bb = d1x * d2x + d1y * d2y + d1z * d2z
+            denom = aa * e - bb * bb
+            # Ericson 5.1.9, the branches of touche.geometry.closest_points_segment_pair
+            s = min(max((bb * f - c * e) / denom, 0.0), 1.0) if denom > 1e-12 else 0.0
+            if aa <= 1e-12:
+                s = 0.0
+            t = (bb * s + f) / e if e > 1e-12 else 0.0
+            tc = min(max(t, 0.0), 1.0)
+            if t < 0.0 or t > 1.0:
+                s = min(max((tc * bb - c) / aa, 0.0), 1.0) if aa > 1e-12 else 0.0
+            t = tc
+            if aa <= 1e-12:
+                t = min(max(f / e, 0.0), 1.0) if e > 1e-12 else 0.0
+            dx = (p[0] + d1x * s) - (a[i, 0] + d2x * t)
+            dy = (p[1] + d1y * s) - (a[i, 1] + d2y * t)
+            dz = (p[2] + d1z * s) - (a[i, 2] + d2z * t)
+            clearance = np.sqrt(dx * dx + dy * dy + dz * dz) - radius[i]
+            if clearance < best_c:
+                best, best_c, best_s, best_u = i, clearance, s, t
+        return best, best_c, best_s, best_u
+
+
+def segment_capsules(p: np.ndarray, q: np.ndarray, a: np.ndarray, b: np.ndarray, radius: np.ndarray, *,
+                     compiled: bool = True) -> tuple[int, float, float, float]:
+    """:func:`segment_capsules_numpy` as one compiled loop (float64 arrays, C-contiguous)."""
+    if compiled and HAVE_NUMBA:
+        i, c, s, u = _segment_capsules_compiled(p, q, a, b, radius)
+        return int(i), float(c), float(s), float(u)
+    return segment_capsules_numpy(p, q, a, b, radius)
