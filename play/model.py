@@ -32,7 +32,7 @@ import numpy as np
 from collector.devices.base import DeviceLost
 from play.presets import Preset, load_preset
 from play.recording import FightRecorder
-from play.sources import is_live, open_source
+from play.sources import is_live, open_source, player_of
 from play.stats import fight_stats
 from touche import ToucheError
 from touche.data.fight import FightRecording, write_fight
@@ -105,11 +105,13 @@ class Play:
     def from_spec(cls, spec: PlaySpec | dict[str, Any]) -> Play:
         """Load the models, the mocap and the preset, open the source: a fight ready to step."""
         spec = spec if isinstance(spec, PlaySpec) else PlaySpec.from_dict(spec)
+        recorded = player_of(spec.player)  # a recorded player's own handedness wins
+        handedness = recorded.get("handedness", spec.handedness)
         preset = load_preset(spec.preset).with_params(**spec.params)
-        config = preset.fight_config(blade_m=spec.blade_m, handedness=spec.handedness)
+        config = preset.fight_config(blade_m=spec.blade_m, handedness=handedness)
         defence = spec.defence_run if config.animation == "network" else None
         fight = Fight.load(spec.gesture_run, defence, spec.mocap, preset.planner, config, spec.seed)
-        source = open_source(spec.player, seed=spec.seed, height_m=spec.height_m, handedness=spec.handedness,
+        source = open_source(spec.player, seed=spec.seed, height_m=spec.height_m, handedness=handedness,
                              blade_m=spec.blade_m, sparring=spec.sparring)
         info = {"player": spec.player, "models": models_info(spec.gesture_run, defence, spec.mocap),
                 "sparring": spec.sparring}

@@ -14,6 +14,7 @@ the Play model, never imported by a view.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +25,7 @@ from collector.devices import open_device
 from collector.devices.base import DeviceUnavailable, Sample
 from play.sparring import SparringPlayer, SparringStyle
 from touche import ToucheError
+from touche.data import Dataset, DatasetError
 from touche.data.fight import KIND as FIGHT_KIND
 from touche.data.fight import read_fight
 
@@ -70,6 +72,25 @@ def open_source(spec: str | dict[str, Any], *, seed: int = 0, height_m: float = 
     return dev
 
 
+def player_of(spec: str | dict[str, Any]) -> dict[str, Any]:
+    """What a recorded source knows of its player: ``handedness`` and ``height_m`` (empty when
+    the source does not say: live devices, the sparring player)."""
+    d = parse_spec(spec) if isinstance(spec, str) else dict(spec)
+    if d["kind"] != "replay" or not Path(d["path"]).is_file():
+        return {}
+    if _is_fight(d["path"]):
+        with h5py.File(d["path"], "r") as h5:
+            config = json.loads(_text(h5.attrs.get("config", "{}")) or "{}")
+        return {k: config[k] for k in ("handedness",) if k in config}
+    try:
+        with Dataset.open(d["path"], kind="gestures") as ds:
+            name = d["stream"] or (ds.names() or [None])[0]
+            info = ds.info(name) if name in ds.names() else {}
+    except DatasetError:
+        return {}
+    return {k: info[k] for k in ("handedness", "height_m") if k in info}
+
+
 def is_live(device) -> bool:
     return getattr(device, "name", "") in LIVE
 
@@ -79,8 +100,11 @@ def _is_fight(path: str) -> bool:
     if not p.is_file() or not h5py.is_hdf5(p):
         return False
     with h5py.File(p, "r") as h5:
-        kind = h5.attrs.get("kind", "")
-    return (kind.decode() if isinstance(kind, bytes) else str(kind)) == FIGHT_KIND
+        return _text(h5.attrs.get("kind", "")) == FIGHT_KIND
+
+
+def _text(v: Any) -> str:
+    return v.decode() if isinstance(v, bytes) else str(v)
 
 
 class FightPlayerReplay:

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("touche", "collector", "labeler", "augment", "trainers", "studio")
+PACKAGES = ("touche", "collector", "labeler", "augment", "trainers", "play", "studio")
 QT = ("PySide6", "pyqtgraph", "OpenGL", "shiboken6")
 
 

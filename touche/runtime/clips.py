@@ -1,7 +1,8 @@
 """The character's animation clips for the fight, taken from a mocap file.
 
 - **attack** clips by direction (the clip's ``direction``, a class index 1..8: the blade
-  travels that way as the player sees it), played when the planner attacks;
+  travels that way as the player sees it), played when the planner attacks, cut to the strike
+  itself (:func:`active_range`: wind-up to follow-through);
 - **walk** clips for Approach (the root walks towards +Z; ``distance_m`` is how far);
 - **idle** clips, the fallback when nothing else plays;
 - **blocks** for condition C: the stretch of a defence clip around each moment its blade meets
@@ -32,6 +33,8 @@ ANIMATION_FPS = 30.0
 CONTACT_M = 0.05  # blades closer than this at a local minimum of their distance: a block
 BLOCK_BEFORE, BLOCK_AFTER = 10, 16  # frames of a block kept before and after the contact
 MIN_BLOCK_GAP = 15  # frames between two blocks of one clip
+ACTIVE_SPEED = 0.15  # attack clips without a strike attribute: moving faster than this share of the fastest
+ACTIVE_MARGIN = 3  # frames kept before and after an attack's strike
 
 
 @dataclass(frozen=True, eq=False)
@@ -88,7 +91,7 @@ class ClipLibrary:
 
     def _add(self, clip: MocapClip) -> None:
         if clip.kind == "attack" and clip.direction > 0:
-            self.attacks.setdefault(clip.direction, []).append(ClipMotion.of(clip))
+            self.attacks.setdefault(clip.direction, []).append(ClipMotion.of(clip, *active_range(clip)))
         elif clip.kind == "walk":
             root = clip.joint_pos[:, 0].astype(np.float64)
             self.walks.append((ClipMotion.of(clip), float(np.hypot(*(root[-1] - root[0])[[0, 2]]))))
@@ -135,6 +138,29 @@ class ClipLibrary:
     def describe(self) -> dict[str, int]:
         return {"attack": sum(len(v) for v in self.attacks.values()), "walk": len(self.walks),
                 "idle": len(self.idles), "blocks": len(self.blocks)}
+
+
+def active_range(clip: MocapClip) -> tuple[int, int]:
+    """[start, stop) of an attack clip's strike: from the wind-up to the end of the follow-through.
+
+    The start is the clip's ``strike["start"]`` frame when it has one, else the first frame whose
+    tip speed passes ``ACTIVE_SPEED`` of the fastest; the stop is where the tip, after its
+    fastest frame, first slows below that share again (the blade has struck through). The guard
+    held before a strike and the way back to guard after it are left out: the defence network
+    takes the character back from the follow-through, so an attack ends as soon as it has struck.
+    """
+    n = clip.n_frames
+    speed = np.linalg.norm(np.diff(clip.sword[:, 0].astype(np.float64), axis=0), axis=1)
+    if len(speed) < 2 or speed.max() <= 0:
+        return 0, n
+    slow = speed < ACTIVE_SPEED * speed.max()
+    strike = clip.attrs.get("strike")
+    start = int(strike["start"]) if isinstance(strike, dict) and "start" in strike else int(np.argmax(~slow))
+    peak = start + int(np.argmax(speed[start:]))
+    after = np.flatnonzero(slow[peak:])
+    stop = peak + int(after[0]) + 1 if len(after) else n
+    lo, hi = max(0, start - ACTIVE_MARGIN), min(n, stop + ACTIVE_MARGIN)
+    return (lo, hi) if hi - lo >= 2 else (0, n)
 
 
 def contact_frames(clip: MocapClip) -> list[int]:

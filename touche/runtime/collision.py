@@ -145,6 +145,10 @@ class CollisionDetector:
         self._bone_r = np.array([BONE_RADII.get(n, DEFAULT_BONE_RADIUS) for n in self.bone_names]) + c.player_blade_radius
         self._player_r = np.array([c.head_radius, c.torso_radius, c.hand_radius, c.hand_radius]) + c.character_blade_radius
         self._contact = np.array([c.player_blade_radius + c.character_blade_radius])
+        # the player's capsules from the tracked points (head, head, left, right): a short one for
+        # the head, the torso hanging below it, a ball at each hand
+        self._part_a = np.array([[0, 0, 0], [0, -c.torso_top_m, 0], [0, 0, 0], [0, 0, 0]], np.float64)
+        self._part_b = np.array([[0, -0.10, 0], [0, -c.torso_bottom_m, 0], [0, 0, 0], [0, 0, 0]], np.float64)
         self._swings = SwingTracker(c.swing_on_speed, c.swing_off_speed, round(c.swing_off_s * self.hz))
         self._prev: tuple[np.ndarray, ...] | None = None
         self._touching = False
@@ -153,13 +157,8 @@ class CollisionDetector:
 
     def player_capsules(self, head: np.ndarray, left: np.ndarray, right: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(4, 3) axis ends a, b of the player's capsules (head, torso, hands), character space."""
-        c = self.config
-        a = np.array([head, head, left, right], np.float64)
-        b = a.copy()
-        a[1, 1] -= c.torso_top_m
-        b[0, 1] -= 0.10
-        b[1, 1] -= c.torso_bottom_m
-        return a, b
+        base = np.array([head, head, left, right], np.float64)
+        return base + self._part_a, base + self._part_b
 
     def step(
         self,

@@ -40,7 +40,7 @@ from touche.runtime.animation import SUBSTEPS, CharacterAnimator, FloorTransform
 from touche.runtime.clips import ANIMATION_FPS, ClipLibrary
 from touche.runtime.collision import CollisionConfig, CollisionDetector
 from touche.runtime.placement import CharacterFrame, rotate_vector
-from touche.runtime.planner import APPROACH, ATTACK, DEFEND, BehaviourPlanner, PlannerParams
+from touche.runtime.planner import ABORTS, APPROACH, ATTACK, DEFEND, BehaviourPlanner, PlannerParams
 from touche.runtime.recognizer import GestureRecognizer, Recognition
 from touche.runtime.synthesis import CharacterPose, DefenceNetwork
 
@@ -54,6 +54,7 @@ class FightConfig:
 
     animation: str = "network"  # "network": the defence model; "clips": condition C
     fade_s: float = 0.2  # blending time between motions
+    abort_fade_s: float = 0.1  # an aborted attack hands back to the defence this fast (quick defence)
     start_distance: float | None = None  # m from the player's head; None: IsClose + a walk clip's length
     blade_m: float = 1.0  # the player's blade
     handedness: str = "right"  # the player's upper hand on the hilt carries the blade
@@ -66,7 +67,7 @@ class FightConfig:
             raise ToucheError(f"animation must be one of {', '.join(ANIMATIONS)}, not {self.animation!r}")
         if self.handedness not in ("right", "left"):
             raise ToucheError(f"handedness must be right or left, not {self.handedness!r}")
-        for name in ("fade_s", "blade_m", "block_trigger_m", "block_lead_s"):
+        for name in ("fade_s", "abort_fade_s", "blade_m", "block_trigger_m", "block_lead_s"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 <= v <= 10:
                 raise ToucheError(f"{name} must be a number in 0..10, not {v!r}")
@@ -205,12 +206,13 @@ class Fight:
         for e in decisions:
             e["frame"] = i
             if e["type"] == "state":
-                self._enter(e["to"], e["from"], head)
+                self._enter(e["to"], e["from"], e["reason"], head)
         events += decisions
-        tip = self.placement.to_character(blade_w[0])  # placed anew when the character arrived
-        if self.planner.state == DEFEND and self.network is None:
-            self._defend_with_clips(tip)
-        self._prev_tip = tip
+        if self.network is None:  # condition C: blocks from where the player's tip is going
+            tip = self.placement.to_character(blade_w[0])  # placed anew when the character arrived
+            if self.planner.state == DEFEND:
+                self._defend_with_clips(tip)
+            self._prev_tip = tip
         self.frame += 1
         return FrameResult(i, t, pose, self.placement, rec, self.planner.state, self.animator.role, events, blade_w)
 
@@ -235,7 +237,7 @@ class Fight:
         forward = rotate_vector(head[3:7], (0.0, 0.0, -1.0))
         self.placement = CharacterFrame.facing(np.array([head[0], 0.0, head[2]]), start, forward)
         first = walk[0].pose(0) if walk else self.library.guard_pose()
-        self.animator = CharacterAnimator(first, self.network, self.config.fade_s)
+        self.animator = CharacterAnimator(first, self.network, self.library.skeleton, self.config.fade_s)
         if walk:
             self.animator.play(walk[0], "walk")
 
@@ -253,7 +255,7 @@ class Fight:
         offset = root_of(self.animator.next) - root_of(walk[0].pose(0))
         self.animator.play(walk[0], "walk", transform=FloorTransform(0.0, offset[0], offset[2]))
 
-    def _enter(self, state: str, previous: str, head: np.ndarray) -> None:
+    def _enter(self, state: str, previous: str, reason: str, head: np.ndarray) -> None:
         if previous == APPROACH:
             self._rebase(head)
         if state == ATTACK:
@@ -263,11 +265,11 @@ class Fight:
             self.animator.play(clip, "attack")
         else:
             self._attack_id = None
-            self._defend()
+            self._defend(self.config.abort_fade_s if reason in ABORTS else None)
 
-    def _defend(self) -> None:
+    def _defend(self, fade_s: float | None = None) -> None:
         if self.network is not None:
-            self.animator.play_network()
+            self.animator.play_network(fade_s)
             return
         idle = self.library.idle(self._rng)
         if idle is not None:

@@ -4,7 +4,8 @@ The loops: the defence network's blended hidden layers (:func:`blended_layer`), 
 of its output into a pose (:func:`decode_output`, twin of the definition in
 :mod:`touche.features.defence`), the gesture recogniser's streaming dilated convolution
 (:func:`dilated_layer`, :func:`push_row`), and the fight's collision query of a blade against
-every capsule of a body (:func:`segment_capsules`).
+every capsule of a body (:func:`segment_capsules`) and its bone-keeping interpolation between
+animation frames (:func:`interpolate_bones`).
 
 The defence network's hidden layers are products of a vector that is mostly 0 after the ReLU
 with a (in, K·out) matrix of every grid point's weights, followed by the blend over the K grid
@@ -245,3 +246,197 @@ def segment_capsules(p: np.ndarray, q: np.ndarray, a: np.ndarray, b: np.ndarray,
         i, c, s, u = _segment_capsules_compiled(p, q, a, b, radius)
         return int(i), float(c), float(s), float(u)
     return segment_capsules_numpy(p, q, a, b, radius)
+
+
+# --- the fight's 90 Hz poses between 30 fps keyframes ---------------------------------------
+def interpolate_bones_numpy(pa: np.ndarray, pb: np.ndarray, w: float, parents: np.ndarray) -> np.ndarray:
+    """(J, 3) joint positions between two poses that keep bone lengths: each bone's direction is
+    the normalised lerp of its two directions, its length the lerp of its two lengths, placed
+    from the (already interpolated) parent; joints whose parent is the root (the pelvis over
+    the floor) and the root itself are lerped. ``parents`` (J,) int, parents first."""
+    out = pa + w * (pb - pa)
+    for j in range(pa.shape[0]):
+        par = int(parents[j])
+        if par <= 0:
+            continue
+        da, db = pa[j] - pa[par], pb[j] - pb[par]
+        la, lb = float(np.sqrt(da @ da)), float(np.sqrt(db @ db))
+        d = da + w * (db - da)
+        n = float(np.sqrt(d @ d))
+        if n > 1e-12:
+            out[j] = out[par] + d * ((la + w * (lb - la)) / n)
+    return out
+
+
+if HAVE_NUMBA:
+
+    @njit(cache=True, nogil=True)
+    def _interpolate_bones_compiled(pa, pb, w, parents):
+        n_j = pa.shape[0]
+        out = np.empty((n_j, 3))
+        for j in range(n_j):
+            for c in range(3):
+                out[j, c] = pa[j, c] + w * (pb[j, c] - pa[j, c])
+        for j in range(n_j):
+            par = parents[j]
+            if par <= 0:
+                continue
+            la = lb = n = 0.0
+            d = np.empty(3)
+            for c in range(3):
+                a = pa[j, c] - pa[par, c]
+                b = pb[j, c] - pb[par, c]
+                la += a * a
+                lb += b * b
+                d[c] = a + w * (b - a)
+                n += d[c] * d[c]
+            n = np.sqrt(n)
+            if n > 1e-12:
+                s = (np.sqrt(la) + w * (np.sqrt(lb) - np.sqrt(la))) / n
+                for c in range(3):
+                    out[j, c] = out[par, c] + d[c] * s
+        return out
+
+
+def interpolate_bones(pa: np.ndarray, pb: np.ndarray, w: float, parents: np.ndarray, *, compiled: bool = True) -> np.ndarray:
+    """:func:`interpolate_bones_numpy` as one compiled loop (float64 (J, 3), parents int64)."""
+    if compiled and HAVE_NUMBA:
+        return _interpolate_bones_compiled(pa, pb, float(w), parents)
+    return interpolate_bones_numpy(pa, pb, w, parents)
+
+
+# --- the fight: a network pose put back on the skeleton's bone lengths ----------------------
+# (touche.runtime.rigid documents the method; chain: joints fitted by direction, parents first;
+#  arms: (shoulder, elbow, wrist) rows solved by two-bone IK; sword_hand: the wrist holding the
+#  blade, or -1)
+def rigid_fit_numpy(pred, axes, sword, parents, length, chain, arms, sword_hand):
+    """(positions (J, 3), axes (J, 6), sword (2, 3)) of a pose fitted to the bone lengths."""
+    p = pred.copy()
+    for j in chain:
+        par = parents[j]
+        d = pred[j] - p[par]
+        n = float(np.sqrt(d @ d))
+        if n > 1e-9:
+            p[j] = p[par] + d * (length[j] / n)
+    axes = axes.copy()
+    sword = sword.copy()
+    for s, e, w in arms:
+        elbow, wrist = _two_bone_numpy(p[s], pred[e], pred[w], float(length[e]), float(length[w]))
+        if w == sword_hand:
+            sword += wrist - pred[w]
+        _swing_numpy(axes, s, pred[e] - pred[s], elbow - p[s])
+        _swing_numpy(axes, e, pred[w] - pred[e], wrist - elbow)
+        p[e], p[w] = elbow, wrist
+    return p, axes, sword
+
+
+def _two_bone_numpy(s, hint, target, l1, l2):
+    d = target - s
+    dist = float(np.sqrt(d @ d))
+    u = d / dist if dist > 1e-9 else np.array([0.0, -1.0, 0.0])
+    dist = min(max(dist, abs(l1 - l2) + 1e-6), l1 + l2 - 1e-6)
+    a = (l1 * l1 - l2 * l2 + dist * dist) / (2.0 * dist)
+    h = float(np.sqrt(max(l1 * l1 - a * a, 0.0)))
+    v = hint - s
+    v = v - (v @ u) * u
+    n = float(np.sqrt(v @ v))
+    if n > 1e-9:
+        v = v / n
+    else:  # the hint on the line: any perpendicular
+        v = np.cross(u, [0.0, 0.0, 1.0] if abs(u[2]) < 0.9 else [1.0, 0.0, 0.0])
+        v = v / np.sqrt(v @ v)
+    return s + a * u + h * v, s + u * dist
+
+
+def _swing_numpy(axes, joint, old, new):
+    """Turn ``joint``'s X/Y axes (in place) by the shortest rotation taking ``old`` to ``new``."""
+    a, b = old / max(float(np.sqrt(old @ old)), 1e-9), new / max(float(np.sqrt(new @ new)), 1e-9)
+    k = np.cross(a, b)
+    sn, c = float(np.sqrt(k @ k)), float(a @ b)
+    if sn < 1e-9:
+        return
+    k = k / sn
+    for lo in (0, 3):
+        v = axes[joint, lo:lo + 3].copy()
+        axes[joint, lo:lo + 3] = v * c + np.cross(k, v) * sn + k * (k @ v) * (1.0 - c)
+
+
+if HAVE_NUMBA:
+
+    @njit(cache=True, nogil=True)
+    def _unit3(x, y, z):
+        n = np.sqrt(x * x + y * y + z * z)
+        if n < 1e-9:
+            return 0.0, 0.0, 0.0, 0.0
+        return x / n, y / n, z / n, n
+
+    @njit(cache=True, nogil=True)
+    def _swing_compiled(axes, joint, ox, oy, oz, nx, ny, nz):
+        ax, ay, az, na = _unit3(ox, oy, oz)
+        bx, by, bz, nb = _unit3(nx, ny, nz)
+        if na == 0.0 or nb == 0.0:
+            return
+        kx, ky, kz = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+        sn = np.sqrt(kx * kx + ky * ky + kz * kz)
+        c = ax * bx + ay * by + az * bz
+        if sn < 1e-9:
+            return
+        kx, ky, kz = kx / sn, ky / sn, kz / sn
+        for lo in (0, 3):
+            vx, vy, vz = axes[joint, lo], axes[joint, lo + 1], axes[joint, lo + 2]
+            kv = kx * vx + ky * vy + kz * vz
+            cx, cy, cz = ky * vz - kz * vy, kz * vx - kx * vz, kx * vy - ky * vx
+            axes[joint, lo] = vx * c + cx * sn + kx * kv * (1.0 - c)
+            axes[joint, lo + 1] = vy * c + cy * sn + ky * kv * (1.0 - c)
+            axes[joint, lo + 2] = vz * c + cz * sn + kz * kv * (1.0 - c)
+
+    @njit(cache=True, nogil=True)
+    def _rigid_fit_compiled(pred, axes_in, sword_in, parents, length, chain, arms, sword_hand):
+        p = pred.copy()
+        for j in chain:
+            par = parents[j]
+            dx, dy, dz = pred[j, 0] - p[par, 0], pred[j, 1] - p[par, 1], pred[j, 2] - p[par, 2]
+            n = np.sqrt(dx * dx + dy * dy + dz * dz)
+            if n > 1e-9:
+                f = length[j] / n
+                p[j, 0], p[j, 1], p[j, 2] = p[par, 0] + dx * f, p[par, 1] + dy * f, p[par, 2] + dz * f
+        axes = axes_in.copy()
+        sword = sword_in.copy()
+        for r in range(arms.shape[0]):
+            s, e, w = arms[r, 0], arms[r, 1], arms[r, 2]
+            l1, l2 = length[e], length[w]
+            ux, uy, uz, dist = _unit3(pred[w, 0] - p[s, 0], pred[w, 1] - p[s, 1], pred[w, 2] - p[s, 2])
+            if dist == 0.0:
+                ux, uy, uz = 0.0, -1.0, 0.0
+            dist = min(max(dist, abs(l1 - l2) + 1e-6), l1 + l2 - 1e-6)
+            a = (l1 * l1 - l2 * l2 + dist * dist) / (2.0 * dist)
+            h = np.sqrt(max(l1 * l1 - a * a, 0.0))
+            vx, vy, vz = pred[e, 0] - p[s, 0], pred[e, 1] - p[s, 1], pred[e, 2] - p[s, 2]
+            vu = vx * ux + vy * uy + vz * uz
+            vx, vy, vz, n = _unit3(vx - vu * ux, vy - vu * uy, vz - vu * uz)
+            if n == 0.0:  # the hint on the line: any perpendicular
+                if abs(uz) < 0.9:
+                    vx, vy, vz, n = _unit3(uy, -ux, 0.0)
+                else:
+                    vx, vy, vz, n = _unit3(0.0, uz, -uy)
+            ex, ey, ez = p[s, 0] + a * ux + h * vx, p[s, 1] + a * uy + h * vy, p[s, 2] + a * uz + h * vz
+            wx, wy, wz = p[s, 0] + ux * dist, p[s, 1] + uy * dist, p[s, 2] + uz * dist
+            if w == sword_hand:
+                for k in range(2):
+                    sword[k, 0] += wx - pred[w, 0]
+                    sword[k, 1] += wy - pred[w, 1]
+                    sword[k, 2] += wz - pred[w, 2]
+            _swing_compiled(axes, s, pred[e, 0] - pred[s, 0], pred[e, 1] - pred[s, 1], pred[e, 2] - pred[s, 2],
+                            ex - p[s, 0], ey - p[s, 1], ez - p[s, 2])
+            _swing_compiled(axes, e, pred[w, 0] - pred[e, 0], pred[w, 1] - pred[e, 1], pred[w, 2] - pred[e, 2],
+                            wx - ex, wy - ey, wz - ez)
+            p[e, 0], p[e, 1], p[e, 2] = ex, ey, ez
+            p[w, 0], p[w, 1], p[w, 2] = wx, wy, wz
+        return p, axes, sword
+
+
+def rigid_fit(pred, axes, sword, parents, length, chain, arms, sword_hand, *, compiled: bool = True):
+    """:func:`rigid_fit_numpy` as one compiled loop (float64 arrays, int64 index arrays)."""
+    if compiled and HAVE_NUMBA:
+        return _rigid_fit_compiled(pred, axes, sword, parents, length, chain, arms, sword_hand)
+    return rigid_fit_numpy(pred, axes, sword, parents, length, chain, arms, sword_hand)

@@ -39,6 +39,7 @@ from touche import ToucheError
 APPROACH, DEFEND, ATTACK = "approach", "defend", "attack"
 STATES = (APPROACH, DEFEND, ATTACK)
 N_DIRECTIONS = 8  # strike classes 1..8 (touche.data.schema.CLASSES)
+ABORTS = ("hit_by_player", "player_attacking")  # the reasons an attack is aborted
 
 
 class PlannerError(ToucheError):

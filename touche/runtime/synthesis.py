@@ -220,6 +220,16 @@ class DefenceSynthesizer:
         self.pose = pose
         self._sword_f[-1] = F.blade_features_one(pose.sword)
 
+    def observe(self, pose: CharacterPose, player_blade: np.ndarray) -> None:
+        """Follow a frame the network did not make (a clip shown instead): ``pose`` is the pose
+        of the next frame and ``player_blade`` (2, 3) the player's blade of the current one, as
+        :meth:`step` would have taken and returned them. Both blades' histories move on, so the
+        network can take over from a clip with the true recent motion of both blades."""
+        of = F.blade_features_one(np.asarray(player_blade, np.float64).reshape(2, 3))
+        self._opp_f = [of] * self._depth if not self._opp_f else self._opp_f[1:] + [of]
+        self.pose = pose
+        self._sword_f = self._sword_f[1:] + [F.blade_features_one(pose.sword)]
+
     def step(self, player_blade: np.ndarray) -> CharacterPose:
         """Feed the player's blade (2, 3) of the current frame; returns the pose of the next frame."""
         opp = np.asarray(player_blade, np.float64).reshape(2, 3)
