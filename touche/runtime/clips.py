@@ -6,8 +6,8 @@
 - **walk** clips for Approach (the root walks towards +Z; ``distance_m`` is how far);
 - **idle** clips, the fallback when nothing else plays;
 - **blocks** for condition C: the stretch of a defence clip around each moment its blade meets
-  the opponent's (a local minimum of the blades' distance under ``CONTACT_M``), keyed by where
-  the opponent's tip was at that moment.
+  the opponent's striking blade (:func:`contact_frames`), keyed by where the opponent's tip was
+  at that moment.
 
 Clips hold positions, rotations and their X/Y axes (the network's encoding) per frame, so that a
 clip frame becomes a :class:`~touche.runtime.synthesis.CharacterPose` without conversion.
@@ -32,7 +32,8 @@ from touche.skeleton import Skeleton
 ANIMATION_FPS = 30.0
 CONTACT_M = 0.05  # blades closer than this at a local minimum of their distance: a block
 BLOCK_BEFORE, BLOCK_AFTER = 10, 16  # frames of a block kept before and after the contact
-MIN_BLOCK_GAP = 15  # frames between two blocks of one clip
+MIN_BLOCK_GAP = 30  # frames between two blocks of one clip (a strike recoils along the blade after contact)
+STRIKE_SPEED = 1.5  # m/s of the opponent's tip at a block (slower: blades resting on each other)
 ACTIVE_SPEED = 0.15  # attack clips without a strike attribute: moving faster than this share of the fastest
 ACTIVE_MARGIN = 3  # frames kept before and after an attack's strike
 
@@ -143,33 +144,45 @@ class ClipLibrary:
 def active_range(clip: MocapClip) -> tuple[int, int]:
     """[start, stop) of an attack clip's strike: from the wind-up to the end of the follow-through.
 
-    The start is the clip's ``strike["start"]`` frame when it has one, else the first frame whose
-    tip speed passes ``ACTIVE_SPEED`` of the fastest; the stop is where the tip, after its
-    fastest frame, first slows below that share again (the blade has struck through). The guard
-    held before a strike and the way back to guard after it are left out: the defence network
-    takes the character back from the follow-through, so an attack ends as soon as it has struck.
+    The clip's ``strike`` attribute gives ``start`` (the wind-up) and ``hit`` (the blade most
+    directly at the player) when it has them; else the start is the first frame whose tip speed
+    passes ``ACTIVE_SPEED`` of the fastest, and the hit the frame whose tip is furthest towards
+    the player (+Z). The stop is where the tip, after the hit, first slows below that share (the
+    blade has struck through). The guard held before a strike and the way back to guard after it
+    are left out: the defence network takes the character back from the follow-through, so an
+    attack ends as soon as it has struck.
     """
     n = clip.n_frames
     speed = np.linalg.norm(np.diff(clip.sword[:, 0].astype(np.float64), axis=0), axis=1)
     if len(speed) < 2 or speed.max() <= 0:
         return 0, n
     slow = speed < ACTIVE_SPEED * speed.max()
-    strike = clip.attrs.get("strike")
-    start = int(strike["start"]) if isinstance(strike, dict) and "start" in strike else int(np.argmax(~slow))
-    peak = start + int(np.argmax(speed[start:]))
-    after = np.flatnonzero(slow[peak:])
-    stop = peak + int(after[0]) + 1 if len(after) else n
+    strike = clip.attrs.get("strike") if isinstance(clip.attrs.get("strike"), dict) else {}
+    start = int(strike["start"]) if "start" in strike else int(np.argmax(~slow))
+    hit = int(strike["hit"]) if "hit" in strike else int(np.argmax(clip.sword[:, 0, 2]))
+    after = np.flatnonzero(slow[hit:])
+    stop = hit + int(after[0]) + 1 if len(after) else n
     lo, hi = max(0, start - ACTIVE_MARGIN), min(n, stop + ACTIVE_MARGIN)
     return (lo, hi) if hi - lo >= 2 else (0, n)
 
 
 def contact_frames(clip: MocapClip) -> list[int]:
-    """Frames where the clip's blades meet: local minima of their distance under ``CONTACT_M``."""
+    """Frames where the clip's blades meet in a strike.
+
+    The clip's ``contacts`` attribute when it has one (the synthetic studio writes it); else
+    found: frames whose blades are within ``CONTACT_M`` while the opponent's tip moves faster
+    than ``STRIKE_SPEED`` (not guards at rest), the closest of them first, none within
+    ``MIN_BLOCK_GAP`` frames of another (a strike recoils along the blade after its contact).
+    """
+    given = clip.attrs.get("contacts")
+    if isinstance(given, list) and all(isinstance(c, int) and 0 <= c < clip.n_frames for c in given):
+        return sorted(given)
     s, o = clip.sword.astype(np.float64), clip.opponent_sword.astype(np.float64)
     _, _, d = closest_points_segments(s[:, 0], s[:, 1], o[:, 0], o[:, 1])
-    out: list[int] = []
-    for i in np.flatnonzero(d < CONTACT_M):
-        lo, hi = max(0, i - 2), min(len(d), i + 3)
-        if d[i] <= d[lo:hi].min() and (not out or i - out[-1] >= MIN_BLOCK_GAP):
-            out.append(int(i))
-    return out
+    speed = np.r_[0.0, np.linalg.norm(np.diff(o[:, 0], axis=0), axis=1)] * clip.fps
+    kept: list[int] = []
+    candidates = np.flatnonzero((d < CONTACT_M) & (speed > STRIKE_SPEED))
+    for i in candidates[np.argsort(d[candidates], kind="stable")]:
+        if all(abs(int(i) - k) >= MIN_BLOCK_GAP for k in kept):
+            kept.append(int(i))
+    return sorted(kept)

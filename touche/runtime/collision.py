@@ -69,6 +69,7 @@ class CollisionConfig:
     swing_off_speed: float = 1.0  # ... and ends after swing_off_s below this
     swing_off_s: float = 0.35  # long enough that wind-up, strike and recovery make one swing
     reach_m: float = 0.1
+    grip_m: float = 0.2  # the swords' grips behind the hilt, held by the hands: blades meet along tip .. pommel
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -179,11 +180,12 @@ class CollisionDetector:
         prev = self._prev
         self._prev = (player_blade, sword, bone_a, bone_b, pa, pb)
         self._track_strikes(t, frame, player_blade, prev, attack_id, events)
-        # blades: a block (the character's blade as a capsule of both radii)
-        _, clear, u, s = segment_capsules(player_blade[0], player_blade[1], sword[:1], sword[1:], self._contact, compiled=self.compiled)
+        # blades: a block (the character's sword as a capsule of both radii; both swords tip to pommel)
+        ps_, cs_ = self._with_grip(player_blade), self._with_grip(sword)
+        _, clear, u, s = segment_capsules(ps_[0], ps_[1], cs_[:1], cs_[1:], self._contact, compiled=self.compiled)
         touching = clear < 0
         if touching and not self._touching:
-            events.append(self._block(t, frame, player_blade, sword, s, u, prev, to_world))
+            events.append(self._block(t, frame, ps_, cs_, s, u, prev, to_world))
         self._touching = touching
         # bodies: hits, unless a block stopped them
         hit = False
@@ -194,6 +196,14 @@ class CollisionDetector:
             self._body(t, frame, self.character_strike, sword, pa, pb, self._player_r, PLAYER_PARTS,
                        prev and (prev[1], prev[4], prev[5]), touching, to_world, events)
         return events, hit
+
+    def _with_grip(self, blade: np.ndarray) -> np.ndarray:
+        """(2, 3) [tip, pommel]: the blade [tip, hilt] continued by the grip."""
+        (tx, ty, tz), (hx, hy, hz) = blade.tolist()
+        dx, dy, dz = hx - tx, hy - ty, hz - tz
+        n = math.sqrt(dx * dx + dy * dy + dz * dz)
+        g = self.config.grip_m / n if n > 1e-9 else 0.0
+        return np.array([[tx, ty, tz], [hx + dx * g, hy + dy * g, hz + dz * g]])
 
     def _body(self, t, frame, strike, blade, a, b, radius, names, prev, touching, to_world, events) -> bool:
         """The striking blade against the capsules (a, b, radius) of the body it is aimed at."""
@@ -246,8 +256,9 @@ class CollisionDetector:
         c1, c2 = _lerp(sword[0], sword[1], s), _lerp(player_blade[0], player_blade[1], u)
         speed = 0.0
         if prev is not None:
-            v_c = c1 - _lerp(prev[1][0], prev[1][1], s)
-            v_p = c2 - _lerp(prev[0][0], prev[0][1], u)
+            (p0, p1), (c0, c1_) = self._with_grip(prev[0]), self._with_grip(prev[1])
+            v_c = c1 - _lerp(c0, c1_, s)
+            v_p = c2 - _lerp(p0, p1, u)
             speed = float(np.linalg.norm(v_p - v_c)) * self.hz
         ev = {"type": "block" if len(attackers) == 1 else "clash", "t": t, "frame": frame,
               "point": _round(to_world(0.5 * (c1 + c2))), "relative_speed": round(speed, 3)}

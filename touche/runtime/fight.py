@@ -189,7 +189,7 @@ class Fight:
         events, self._pending = self._pending, []
         if i % SUBSTEPS == 0:
             self._tick(blade_c)
-        pose = self.animator.pose_at(i % SUBSTEPS)
+        pose, placement = self.animator.pose_at(i % SUBSTEPS), self.placement  # this frame's, before any re-basing
         contacts, hit = self.collision.step(t, i, pose.joint_pos, pose.sword, blade_c,
                                             self.collision.player_capsules(pts[2], pts[3], pts[4]),
                                             self._attack_id, self.placement.to_world)
@@ -214,7 +214,7 @@ class Fight:
                 self._defend_with_clips(tip)
             self._prev_tip = tip
         self.frame += 1
-        return FrameResult(i, t, pose, self.placement, rec, self.planner.state, self.animator.role, events, blade_w)
+        return FrameResult(i, t, pose, placement, rec, self.planner.state, self.animator.role, events, blade_w)
 
     def finish(self) -> list[dict[str, Any]]:
         """The events that close the fight (the outcome of strikes still in progress)."""

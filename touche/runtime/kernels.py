@@ -312,6 +312,7 @@ def interpolate_bones(pa: np.ndarray, pb: np.ndarray, w: float, parents: np.ndar
 def rigid_fit_numpy(pred, axes, sword, parents, length, chain, arms, sword_hand):
     """(positions (J, 3), axes (J, 6), sword (2, 3)) of a pose fitted to the bone lengths."""
     p = pred.copy()
+    p[0, 1] = 0.0  # the root is the floor point between the feet
     for j in chain:
         par = parents[j]
         d = pred[j] - p[par]
@@ -393,6 +394,7 @@ if HAVE_NUMBA:
     @njit(cache=True, nogil=True)
     def _rigid_fit_compiled(pred, axes_in, sword_in, parents, length, chain, arms, sword_hand):
         p = pred.copy()
+        p[0, 1] = 0.0
         for j in chain:
             par = parents[j]
             dx, dy, dz = pred[j, 0] - p[par, 0], pred[j, 1] - p[par, 1], pred[j, 2] - p[par, 2]

@@ -4,6 +4,7 @@ The defence network predicts every joint's position on its own, so its bones str
 trained model's forearms by 10-20 % in fast blocks), and crossfading two poses' positions
 shortens bones too. :class:`RigidFit` puts such a pose back on the skeleton, root first:
 
+- the root (the point on the floor between the feet) is put on the floor;
 - every joint but the arms' elbows and wrists keeps its predicted direction from its (already
   fitted) parent at the skeleton's bone length; the root -> hips link is the pelvis's height
   over the floor, not a bone, so the hips stay where predicted;
