@@ -97,6 +97,8 @@ class Play:
         self._last_input: tuple[np.ndarray, np.ndarray, bool] | None = None
         self._wall0: float | None = None
         self._wall_s = 0.0
+        if log is not None:
+            Path(log).parent.mkdir(parents=True, exist_ok=True)
         self._log = open(log, "w", buffering=1) if log is not None else None  # line-buffered: each event lands
         self._emit({"type": "start", "t": 0.0, "frame": 0, "preset": preset.to_dict() if preset else None,
                     "params": fight.params.to_dict(), "seed": fight.seed, **self.info})

@@ -6,7 +6,8 @@ demo is also a worked example. Results land in ``--out`` (default ``out/demo``):
   sample (virtual players) -> info -> qa -> augment 6x -> train the recogniser (with and
   without augmentation) -> evaluate it on held-out virtual players ->
   synthetic mocap studio (C3D + BVH files, imported and cleaned) -> info ->
-  train the defence model -> evaluate it -> summary.json
+  train the defence model -> evaluate it -> a 30 s headless fight for each of the paper's
+  conditions A, D and C against the sparring virtual player (and a video of D) -> summary.json
 """
 
 from __future__ import annotations
@@ -54,6 +55,44 @@ def steps(out: Path, sample_dir: Path, minutes: float) -> list[tuple[str, list[s
     ]
 
 
+FIGHT_PRESETS = ("A", "D", "C")
+FIGHT_KEYS = ("player_strikes", "blocked", "block_rate", "player_hits", "character_hits", "attacks", "counters",
+              "aborts", "attack_rate_measured", "realtime_factor")
+
+
+def fight_steps(out: Path) -> list[tuple[str, list[str]]]:
+    """The fights at the end of the demo, from the run folders the demo trained."""
+    runs, mocap, fights = out / "runs", out / "studio" / "mocap.h5", out / "fights"
+    plan = []
+    for preset in FIGHT_PRESETS:
+        cmd = ["play", "--gesture-run", str(runs / "gesture"), "--defence-run", str(runs / "defence"), "--mocap", str(mocap),
+               "--player", "simulated", "--preset", preset, "--seconds", "30", "--seed", "0",
+               "--log", str(fights / f"{preset}.jsonl"), "--stats", str(fights / f"{preset}.json")]
+        if preset == "D":
+            cmd += ["--record", str(fights / "D.h5"), "--video", str(fights / "D.mp4")]
+        plan.append((f"A 30 s headless fight, preset {preset}, against the sparring virtual player", cmd))
+    return plan
+
+
+def fight_table(out: Path) -> tuple[dict, str]:
+    """The fights' stats, and a table of them side by side (markdown)."""
+    stats = {p: json.loads((out / "fights" / f"{p}.json").read_text()) for p in FIGHT_PRESETS
+             if (out / "fights" / f"{p}.json").exists()}
+    if not stats:
+        return {}, ""
+    rows = ["| | " + " | ".join(stats) + " |", "| --- |" + " --- |" * len(stats)]
+    for key in FIGHT_KEYS:
+        cells = [_cell(s.get(key)) for s in stats.values()]
+        rows.append(f"| {key} | " + " | ".join(cells) + " |")
+    return {p: {k: s.get(k) for k in FIGHT_KEYS} for p, s in stats.items()}, "\n".join(rows)
+
+
+def _cell(v) -> str:
+    if v is None:
+        return "-"
+    return f"{v:.2f}" if isinstance(v, float) else str(v)
+
+
 def _headline(report: dict) -> dict:
     events = report.get("events") or {}
     out = {k: report.get(k) for k in ("frame_accuracy", "mid_accuracy", "progress_mae")}
@@ -73,6 +112,9 @@ def summarise(out: Path) -> dict:
     if d.exists():
         r = json.loads(d.read_text())
         summary["defence"] = {k: r.get(k) for k in ("pose_difference", "mpjpe_m", "blade_contact_rate")}
+    fights, _ = fight_table(out)
+    if fights:
+        summary["fights"] = fights
     return summary
 
 
@@ -91,7 +133,7 @@ def run(argv: list[str] | None = None) -> int:
         shutil.rmtree(out)
     out.mkdir(parents=True)
     (out / MARKER).write_text("made by `make demo`; replaced on the next run\n")
-    plan = steps(out, Path(args.sample), args.minutes)
+    plan = steps(out, Path(args.sample), args.minutes) + fight_steps(out)
     t_all = time.perf_counter()
     timings = []
     for i, (title, cmd) in enumerate(plan, 1):
@@ -106,8 +148,11 @@ def run(argv: list[str] | None = None) -> int:
         print(f"-- {dt:.1f} s", flush=True)
     summary = {"results": summarise(out), "steps": timings, "seconds": round(time.perf_counter() - t_all, 1)}
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    print(f"\n== Done in {summary['seconds']:.0f} s. Results in {out}/ (summary.json, plots/, runs/)")
-    print(json.dumps(summary["results"], indent=2))
+    print(f"\n== Done in {summary['seconds']:.0f} s. Results in {out}/ (summary.json, plots/, runs/, fights/)")
+    print(json.dumps({k: v for k, v in summary["results"].items() if k != "fights"}, indent=2))
+    _, table = fight_table(out)
+    if table:
+        print(f"\nThe fights (30 s each, the same sparring player; video of D: {out / 'fights' / 'D.mp4'}):\n{table}")
     return 0
 
 

@@ -142,6 +142,8 @@ def _check_outputs(args, inputs: list[Path]) -> None:
         if flag in ("record", "video") and path.exists() and not args.overwrite:
             raise ToucheError(f"--{flag} {value}: already exists (pass --overwrite to replace it)")
         outs.append(path.resolve())
+    for path in outs:
+        path.parent.mkdir(parents=True, exist_ok=True)
 
 
 def _replay(args) -> int:

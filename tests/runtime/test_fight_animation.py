@@ -28,7 +28,7 @@ def test_the_library_sorts_clips_and_cuts_attacks_to_the_strike():
     lib = library()
     assert sorted(lib.attacks) == list(range(1, 9))
     assert lib.walks and lib.idles and lib.blocks
-    skeleton, clips = synthetic_clips()
+    _, clips = synthetic_clips()
     attack = next(c for c in clips if c.kind == "attack")
     lo, hi = active_range(attack)
     s = attack.attrs["strike"]
@@ -60,7 +60,7 @@ def test_the_library_refuses_clips_it_cannot_play():
 
 @pytest.mark.parametrize("compiled", COMPILED)
 def test_rigid_fit_keeps_bone_lengths_and_the_hands(compiled):
-    skeleton, clips = synthetic_clips()
+    skeleton, _ = synthetic_clips()
     lib = library()
     fit = RigidFit(skeleton)
     fit.compiled = compiled

@@ -217,15 +217,30 @@ def _check_layout(h5: h5py.File, path: Path, n_joints: int) -> int:
             n = int(ds.shape[0])
         elif ds.shape[0] != n:
             raise DatasetError(path, f"/{name} has {ds.shape[0]} frames, /player/t {n}")
-        stored = ds.id.get_storage_size()
-        if stored > file_size or (ds.compression is None and ds.size and stored < ds.nbytes):
-            raise DatasetError(path, f"/{name} needs {stored:,} bytes but the file holds {file_size:,}: truncated")
+        problem = _storage_problem(ds, file_size)
+        if problem:
+            raise DatasetError(path, f"/{name} {problem}: truncated or forged")
     ev = h5.get("events")
     if not isinstance(ev, h5py.Dataset) or ev.ndim != 1 or ev.dtype.kind not in "OSU":
         raise DatasetError(path, "has no /events list of JSON strings")
     if ev.shape[0] > MAX_FRAMES or ev.id.get_storage_size() > file_size:
         raise DatasetError(path, f"/events claims {ev.shape[0]:,} events: corrupt or truncated")
     return int(n or 0)
+
+
+def _storage_problem(ds: h5py.Dataset, file_size: int) -> str | None:
+    """Whether ``ds``'s data is really in the file (checked before anything is allocated)."""
+    stored = ds.id.get_storage_size()
+    if stored > file_size:
+        return f"claims {stored:,} bytes of data in a file of {file_size:,}"
+    if ds.size == 0:
+        return None
+    if ds.chunks is None:
+        return f"holds {stored:,} of its {ds.nbytes:,} bytes" if stored < ds.nbytes else None
+    rows = ds.chunks[0]
+    want = -(-ds.shape[0] // rows)  # one chunk per block of rows (the trailing axes fit in one chunk)
+    have = ds.id.get_num_chunks()
+    return f"has {have:,} of its {want:,} chunks" if have < want else None
 
 
 def _values_problem(arrays: dict[str, np.ndarray]) -> str | None:

@@ -1,0 +1,81 @@
+"""The fight with well-trained models (quick presets): what the issue's Done-when asks.
+
+- ``touche play`` with the sparring player for 60 s, preset D then A: the stats agree with the
+  log, D blocks more and attacks less than A, the same seed gives the same stats;
+- recorded strikes as the player (``replay:``): D blocks at least 80 % of those that reach it;
+- ten minutes of fighting: the character stays on the floor and its bones stretch < 3 %.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from play.model import Play, PlaySpec
+from play.stats import fight_stats, without_timing
+from tests.play.conftest import touche
+
+pytestmark = pytest.mark.slow
+FEET = ("left_foot", "right_foot", "left_toe", "right_toe")
+
+
+def _play(runs, out, preset: str, seed: int = 0):
+    touche("play", "--gesture-run", runs["gesture"], "--defence-run", runs["defence"], "--mocap", runs["mocap"],
+           "--player", "simulated", "--preset", preset, "--seconds", "60", "--seed", str(seed),
+           "--log", out / f"{preset}{seed}.jsonl", "--stats", out / f"{preset}{seed}.json", "--quiet")
+    stats = json.loads((out / f"{preset}{seed}.json").read_text())
+    events = [json.loads(line) for line in (out / f"{preset}{seed}.jsonl").read_text().splitlines()]
+    assert stats == fight_stats(events)  # the stats and the log agree
+    return stats
+
+
+def test_sixty_seconds_of_d_and_of_a_against_the_sparring_player(quick_runs, tmp_path):
+    d, a = _play(quick_runs, tmp_path, "D"), _play(quick_runs, tmp_path, "A")
+    assert d["blocked"] > a["blocked"]
+    assert d["attacks"] < a["attacks"]
+    assert d["counters"] > 0 and a["counters"] == 0
+    assert d["counter_same_direction"] == 1.0
+    (tmp_path / "again").mkdir()
+    assert without_timing(_play(quick_runs, tmp_path / "again", "D")) == without_timing(d)
+
+
+def test_d_blocks_most_recorded_strikes_that_reach_it(quick_runs):
+    blocked = reached = 0
+    for stream in ("vp01", "vp03", "vp05", "vp07"):  # heights 1.56 to 1.88 m, one left-handed
+        spec = PlaySpec(gesture_run=str(quick_runs["gesture"]), defence_run=str(quick_runs["defence"]),
+                        mocap=str(quick_runs["mocap"]), player=f"replay:{quick_runs['sample']}:{stream}",
+                        preset="D", seconds=None)
+        stats = Play.from_spec(spec).run()
+        blocked, reached = blocked + stats["blocked"], reached + stats["reached"]
+    assert reached > 100
+    assert blocked / reached >= 0.8, (blocked, reached)
+
+
+def test_ten_minutes_on_the_floor_with_bones_that_keep_their_length(quick_runs):
+    spec = PlaySpec(gesture_run=str(quick_runs["gesture"]), defence_run=str(quick_runs["defence"]),
+                    mocap=str(quick_runs["mocap"]), player="simulated", preset="D", seconds=600.0, seed=1)
+    play = Play.from_spec(spec)
+    sk = play.fight.library.skeleton
+    bones = np.array([(p, c) for p, c in sk.bones() if p > 0])
+    rest = sk.rest_positions()
+    length = np.linalg.norm(rest[bones[:, 1]] - rest[bones[:, 0]], axis=1)
+    feet = [sk.index(n) for n in FEET]
+    worst = {"stretch": 0.0, "low": np.inf, "high": -np.inf, "root": 0.0}
+
+    def check(kind, r):
+        if kind != "frame":
+            return
+        joints, _ = r.character_world()
+        stretch = np.abs(np.linalg.norm(joints[bones[:, 1]] - joints[bones[:, 0]], axis=1) / length - 1).max()
+        lowest = joints[feet, 1].min()
+        worst.update(stretch=max(worst["stretch"], stretch), low=min(worst["low"], lowest),
+                     high=max(worst["high"], lowest), root=max(worst["root"], abs(joints[0, 1])))
+
+    play.subscribe(check)
+    stats = play.run()
+    assert stats["frames"] == 600 * 90 and stats["attacks"] > 50
+    assert worst["stretch"] < 0.03, worst
+    assert worst["root"] < 1e-6, worst  # the root on the floor
+    assert -0.02 < worst["low"] and worst["high"] < 0.05, worst  # a foot always on the floor
