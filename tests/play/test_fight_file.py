@@ -122,7 +122,7 @@ def test_hostile_files_are_refused_in_one_line(tmp_path):
     truncated = tmp_path / "cut.h5"
     data = (tmp_path / "f.h5").read_bytes()
     truncated.write_bytes(data[: len(data) // 2])
-    with pytest.raises(DatasetError, match="truncated|damaged"):
+    with pytest.raises(DatasetError, match=r"truncated|damaged"):
         read_fight(truncated)
     with pytest.raises(DatasetError, match="no such file"):
         read_fight(tmp_path / "none.h5")
