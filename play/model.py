@@ -23,7 +23,7 @@ import json
 import os
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -37,8 +37,10 @@ from play.stats import fight_stats
 from touche import ToucheError
 from touche.data.fight import FightRecording, write_fight
 from touche.runtime.fight import INPUT_HZ, Fight, FrameResult
+from touche.runtime.settings import from_dict
 
 READ_AHEAD = 9  # frames read from a non-live source at once
+FIRST_POSE_S = 10.0  # a live device has this long to send its first pose
 
 
 @dataclass
@@ -63,14 +65,7 @@ class PlaySpec:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> PlaySpec:
-        known = {f.name for f in fields(cls)}
-        bad = sorted(set(d) - known)
-        if bad:
-            raise ToucheError(f"unknown play setting {bad[0]!r} (known: {', '.join(sorted(known))})")
-        try:
-            return cls(**d)
-        except TypeError as e:
-            raise ToucheError(f"play spec: {e}") from None
+        return from_dict(cls, d, "play setting")
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -183,19 +178,28 @@ class Play:
         if self.realtime:
             self._wait_until(t)
         if is_live(self.source) or not hasattr(self.source, "read_many"):
-            s = self.source.read(t)
-            if s is None:  # nothing new arrived: the last pose again
-                if self._last_input is None:
-                    raise DeviceLost("no pose received yet")
-                return self._last_input
-            self._last_input = (s.poses, s.tracked, s.button)
-            return self._last_input
+            s = self.source.read(t) if self._last_input is not None else self._first_sample()
+            if s is not None:
+                self._last_input = (s.poses, s.tracked, s.button)
+            return self._last_input  # nothing new arrived: the last pose again
         b = self._buffer
         if b is None or not b[0] <= frame < b[0] + len(b[1]):
             ts = (frame + np.arange(READ_AHEAD)) / INPUT_HZ
             b = self._buffer = (frame, *self.source.read_many(ts))
         k = frame - b[0]
         return b[1][k], b[2][k], bool(b[3][k])
+
+    def _first_sample(self):
+        """A live device's first pose: wait for it (the fight's clock starts then)."""
+        deadline = time.perf_counter() + FIRST_POSE_S
+        while True:
+            s = self.source.read(0.0)
+            if s is not None:
+                self._wall0 = time.perf_counter()
+                return s
+            if time.perf_counter() > deadline:
+                raise DeviceLost(f"no pose from {getattr(self.source, 'name', 'the device')} in {FIRST_POSE_S:g} s")
+            time.sleep(0.005)
 
     def _wait_until(self, t: float) -> None:
         delay = self._wall0 + t - time.perf_counter()

@@ -30,9 +30,9 @@ from scipy.spatial.transform import Rotation
 
 from collector.devices.base import Sample
 from collector.virtual_player import QuaternionContinuity, VirtualPlayer
-from touche import ToucheError
 from touche.data.schema import CLASS_DIRECTIONS
 from touche.geometry import DEFAULT_BLADE_M, yaw_of, yaw_rotation
+from touche.runtime.settings import check_number, from_dict
 
 PARRY_FADE_S = 0.2
 DESCRIPTION = "the virtual player sparring: random strikes, parries against the character's attacks"
@@ -48,19 +48,12 @@ class SparringStyle:
 
     def __post_init__(self) -> None:
         for f in fields(self):
-            v = getattr(self, f.name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
-                raise ToucheError(f"sparring {f.name} must be a number >= 0, not {v!r}")
-        if self.p_parry > 1:
-            raise ToucheError(f"sparring p_parry must be a probability in 0..1, not {self.p_parry}")
+            hi = 1.0 if f.name == "p_parry" else 1000.0
+            object.__setattr__(self, f.name, check_number(f"sparring {f.name}", getattr(self, f.name), 0.0, hi))
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> SparringStyle:
-        known = {f.name for f in fields(cls)}
-        bad = sorted(set(d) - known)
-        if bad:
-            raise ToucheError(f"unknown sparring option {bad[0]!r} (known: {', '.join(sorted(known))})")
-        return cls(**d)
+        return from_dict(cls, d, "sparring option")
 
     def to_dict(self) -> dict[str, float]:
         return asdict(self)

@@ -82,14 +82,10 @@ def run(args) -> int:
         print(f"preset {p.name} ({p.animation}): {json.dumps(play.fight.params.to_dict())}; player {args.player}; "
               f"{args.seconds:g} s, seed {args.seed}", flush=True)
     stats = play.run()
-    _report(stats, args.quiet)
-    if args.stats:
-        _write_json(args.stats, stats)
     if args.record:
         play.save_recording(args.record)
         _say(args, f"fight recorded to {args.record}")
-    if args.video:
-        _video(play.recording(), args)
+    _outputs(args, stats, play.recording if args.video else None)
     return 0
 
 
@@ -151,20 +147,26 @@ def _replay(args) -> int:
 
     _check_outputs(args, [Path(args.replay)])
     replay = FightReplay.open(args.replay)
-    rec = replay.recording
-    stats = replay.stats
+    rec, stats = replay.recording, replay.stats
     if not args.quiet:
         print(f"{args.replay}: {rec.n_frames} frames ({rec.duration:.1f} s), preset {rec.preset.get('name')}, "
               f"seed {rec.seed}, player {rec.source.get('player')}", flush=True)
-    _report(stats, args.quiet)
-    if args.stats:
-        _write_json(args.stats, stats)
     if args.log:
         replay.write_log(args.log)
         _say(args, f"events written to {args.log}")
-    if args.video:
-        _video(rec, args)
+    _outputs(args, stats, lambda: rec)
     return 0
+
+
+def _outputs(args, stats: dict, recording) -> None:
+    """The report line, ``--stats`` and ``--video`` (of ``recording()``), for a fight or a replay."""
+    _report(stats, args.quiet)
+    if args.stats:
+        from touche.runtime.bundle import write_json
+
+        write_json(args.stats, stats)
+    if args.video:
+        _video(recording(), args)
 
 
 def _video(rec, args) -> None:
@@ -185,12 +187,6 @@ def _report(stats: dict, quiet: bool) -> None:
           f"character attacks {stats['attacks']} (counters {stats['counters']}, aborted {stats['aborts']}, "
           f"hits {stats['character_hits']}); {stats['frames']} frames, {stats['realtime_factor'] or '-'}x real time",
           flush=True)
-
-
-def _write_json(path: str, obj) -> None:
-    from touche.runtime.bundle import write_json
-
-    write_json(path, obj)
 
 
 def _say(args, text: str) -> None:

@@ -123,6 +123,8 @@ def test_parameters_are_checked_and_can_change_between_frames():
         PlannerParams(p_counter=1.5)
     with pytest.raises(PlannerError, match="unknown planner parameter 'rate'"):
         PlannerParams.from_dict({"rate": 1.0})
+    with pytest.raises(PlannerError, match="unknown planner parameter 'speed'"):
+        PlannerParams().replace(speed=2.0)
     planner = BehaviourPlanner(PlannerParams(attack_rate=0.0), np.random.default_rng(0))
     planner.update(0.0, distance=0.0)
     assert planner.to_dict()["timer_due"] is None  # rate 0: never

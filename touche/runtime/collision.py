@@ -40,8 +40,8 @@ from typing import Any
 
 import numpy as np
 
-from touche import ToucheError
 from touche.runtime.kernels import HAVE_NUMBA, segment_capsules
+from touche.runtime.settings import check_number, from_dict
 from touche.skeleton import Skeleton
 
 # capsule radius (m) of the bone ending at each joint; the root -> hips link is no bone
@@ -73,17 +73,11 @@ class CollisionConfig:
 
     def __post_init__(self) -> None:
         for f in fields(self):
-            v = getattr(self, f.name)
-            if not isinstance(v, (int, float)) or isinstance(v, bool) or not 0.0 <= float(v) <= 10.0:
-                raise ToucheError(f"collision {f.name} must be a number in 0..10, not {v!r}")
+            object.__setattr__(self, f.name, check_number(f"collision {f.name}", getattr(self, f.name), 0.0, 10.0))
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> CollisionConfig:
-        known = {f.name for f in fields(cls)}
-        bad = sorted(set(d) - known)
-        if bad:
-            raise ToucheError(f"unknown collision setting {bad[0]!r} (known: {', '.join(sorted(known))})")
-        return cls(**d)
+        return from_dict(cls, d, "collision setting")
 
     def to_dict(self) -> dict[str, float]:
         return asdict(self)

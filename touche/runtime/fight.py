@@ -30,7 +30,7 @@ too, so a worker process can stream them.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
@@ -42,6 +42,7 @@ from touche.runtime.collision import CollisionConfig, CollisionDetector
 from touche.runtime.placement import CharacterFrame, rotate_vector
 from touche.runtime.planner import ABORTS, APPROACH, ATTACK, DEFEND, BehaviourPlanner, PlannerParams
 from touche.runtime.recognizer import GestureRecognizer, Recognition
+from touche.runtime.settings import check_number, from_dict
 from touche.runtime.synthesis import CharacterPose, DefenceNetwork
 
 INPUT_HZ = 90.0
@@ -68,22 +69,16 @@ class FightConfig:
         if self.handedness not in ("right", "left"):
             raise ToucheError(f"handedness must be right or left, not {self.handedness!r}")
         for name in ("fade_s", "abort_fade_s", "blade_m", "block_trigger_m", "block_lead_s"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 <= v <= 10:
-                raise ToucheError(f"{name} must be a number in 0..10, not {v!r}")
-        if self.start_distance is not None and not 0.1 <= float(self.start_distance) <= 50:
-            raise ToucheError(f"start_distance must be in 0.1..50 m, not {self.start_distance!r}")
+            object.__setattr__(self, name, check_number(name, getattr(self, name), 0.0, 10.0))
+        if self.start_distance is not None:
+            object.__setattr__(self, "start_distance", check_number("start_distance", self.start_distance, 0.1, 50.0))
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> FightConfig:
         d = dict(d)
-        known = {f.name for f in fields(cls)}
-        bad = sorted(set(d) - known)
-        if bad:
-            raise ToucheError(f"unknown fight setting {bad[0]!r} (known: {', '.join(sorted(known))})")
         if "collision" in d:
             d["collision"] = CollisionConfig.from_dict(d["collision"] or {})
-        return cls(**d)
+        return from_dict(cls, d, "fight setting")
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)

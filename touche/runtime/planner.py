@@ -29,12 +29,13 @@ the same events.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
 
 from touche import ToucheError
+from touche.runtime.settings import check_number, from_dict
 
 APPROACH, DEFEND, ATTACK = "approach", "defend", "attack"
 STATES = (APPROACH, DEFEND, ATTACK)
@@ -57,34 +58,21 @@ class PlannerParams:
     close_distance: float = 1.7  # IsClose: character root to the player's head, on the floor (m)
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise PlannerError(f"{f.name} must be a finite number, not {v!r}")
-            object.__setattr__(self, f.name, float(v))
-        for name in ("p_counter", "p_abort"):
-            if not 0.0 <= getattr(self, name) <= 1.0:
-                raise PlannerError(f"{name} must be a probability in 0..1, not {getattr(self, name)}")
-        if not 0.0 <= self.attack_rate <= 100.0:
-            raise PlannerError(f"attack_rate must be in 0..100 per second, not {self.attack_rate}")
-        if not 0.0 <= self.reaction_time <= 60.0:
-            raise PlannerError(f"reaction_time must be in 0..60 s, not {self.reaction_time}")
-        if not 0.1 <= self.close_distance <= 20.0:
-            raise PlannerError(f"close_distance must be in 0.1..20 m, not {self.close_distance}")
+        limits = {"attack_rate": (0.0, 100.0), "p_counter": (0.0, 1.0), "reaction_time": (0.0, 60.0),
+                  "p_abort": (0.0, 1.0), "close_distance": (0.1, 20.0)}
+        for name, (lo, hi) in limits.items():
+            object.__setattr__(self, name, check_number(name, getattr(self, name), lo, hi, PlannerError))
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> PlannerParams:
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(d) - known)
-        if unknown:
-            raise PlannerError(f"unknown planner parameter {unknown[0]!r} (known: {', '.join(sorted(known))})")
-        return cls(**d)
+        return from_dict(cls, d, "planner parameter", PlannerError)
 
     def to_dict(self) -> dict[str, float]:
         return asdict(self)
 
     def replace(self, **changes: Any) -> PlannerParams:
-        return replace(self, **{k: v for k, v in changes.items() if v is not None})
+        """These parameters with some changed (``None`` values are ignored; unknown names are errors)."""
+        return PlannerParams.from_dict({**self.to_dict(), **{k: v for k, v in changes.items() if v is not None}})
 
 
 class BehaviourPlanner:
