@@ -10,7 +10,8 @@ fight one 90 Hz frame at a time, and keeps what a designer needs:
 
 Views and workers subscribe (:meth:`Play.subscribe`) and get ``("frame", FrameResult)``,
 ``("event", dict)`` and ``("end", stats)``; the model never knows them. Parameters change
-between frames (:meth:`Play.set_params`). :meth:`Play.from_spec` builds everything from a plain
+between frames (:meth:`Play.set_params`); :meth:`Play.pause` stops the clock (``step`` returns
+None until :meth:`Play.resume`). :meth:`Play.from_spec` builds everything from a plain
 JSON-ready dict (:class:`PlaySpec`), which is how a worker process starts one; a live source
 (UDP, OpenVR) runs at the wall clock, the others as fast as the machine allows unless
 ``realtime`` is set.
@@ -91,6 +92,7 @@ class Play:
         self._buffer: tuple[int, np.ndarray, np.ndarray, np.ndarray] | None = None
         self._last_input: tuple[np.ndarray, np.ndarray, bool] | None = None
         self._wall0: float | None = None
+        self._paused_at: float | None = None
         self._wall_s = 0.0
         if log is not None:
             Path(log).parent.mkdir(parents=True, exist_ok=True)
@@ -136,13 +138,28 @@ class Play:
     def frame(self) -> int:
         return self.fight.frame
 
+    def pause(self) -> None:
+        """Stop the clock (a real-time fight does not rush to catch up when resumed)."""
+        if self._paused_at is None:
+            self._paused_at = time.perf_counter()
+
+    def resume(self) -> None:
+        if self._paused_at is not None:
+            if self._wall0 is not None:
+                self._wall0 += time.perf_counter() - self._paused_at
+            self._paused_at = None
+
+    @property
+    def paused(self) -> bool:
+        return self._paused_at is not None
+
     def set_params(self, **changes: Any) -> None:
         """New planner parameters from the next frame on (a ``params`` event records them)."""
         self.fight.set_params(**changes)
 
     def step(self) -> FrameResult | None:
-        """One frame; None once the fight is over (time up, the source ended, or finished)."""
-        if self.finished:
+        """One frame; None while paused and once the fight is over (time up, the source ended, finished)."""
+        if self.finished or self.paused:
             return None
         if self.seconds is not None and self.frame >= round(self.seconds * INPUT_HZ):
             self.finish("seconds")

@@ -40,7 +40,7 @@ DESCRIPTION = "the virtual player sparring: random strikes, parries against the 
 
 @dataclass(frozen=True)
 class SparringStyle:
-    strike_rate: float = 0.5  # strikes per second while free to strike
+    strike_rate: float = 1.0  # strikes per second while free to strike
     p_parry: float = 0.7  # probability of parrying an attack of the character
     parry_reaction_s: float = 0.25
     parry_hold_s: float = 0.9

@@ -3,7 +3,7 @@
 | key | what it counts |
 | --- | --- |
 | ``player_swings`` | swings of the player's blade (``strike`` events by the player: strikes, parries, guard changes) |
-| ``player_strikes`` | the swings that were strikes: recognised as one, or reaching the character |
+| ``player_strikes`` | the swings that were strikes: recognised as one (the recogniser's class held for a few frames during the swing), or reaching the character's body unblocked; a parry or a guard change is not a strike |
 | ``blocked`` | strikes the defending character's blade stopped |
 | ``clashed`` | strikes that met the blade of an attacking character |
 | ``player_hits`` | strikes hitting the character's body (at most one hit per strike) |
@@ -33,6 +33,7 @@ from touche.runtime.planner import STATES
 
 TIMING_KEYS = ("wall_s", "realtime_factor")
 REACHED = ("blocked", "hit", "unblocked")  # outcomes of a strike that reached the character
+BODY = ("hit", "unblocked")  # an unrecognised swing that reached the body is a strike all the same
 
 
 def fight_stats(events: list[dict[str, Any]]) -> dict[str, Any]:
@@ -41,7 +42,7 @@ def fight_stats(events: list[dict[str, Any]]) -> dict[str, Any]:
     for e in events:
         by.setdefault(e.get("type", ""), []).append(e)
     swings = [e for e in by.get("strike", []) if e.get("attacker") == "player"]
-    strikes = [e for e in swings if e.get("recognised") or e.get("outcome") in REACHED]
+    strikes = [e for e in swings if e.get("recognised") or e.get("outcome") in BODY]
     theirs = [e for e in by.get("strike", []) if e.get("attacker") == "character"]
     outcome = lambda rows, o: sum(1 for e in rows if e.get("outcome") == o)  # noqa: E731
     blocked, hits = outcome(strikes, "blocked"), outcome(strikes, "hit")

@@ -45,7 +45,7 @@ def register(sub) -> None:
         fight.add_argument(f"--{flag}", dest=key, type=float, help=f"override: {text}")
     fight.add_argument("--seconds", type=float, default=60.0, help="fight length (default 60; replays end with their stream)")
     fight.add_argument("--seed", type=int, default=0)
-    fight.add_argument("--strike-rate", type=float, help="sparring player: strikes per second while free (default 0.5)")
+    fight.add_argument("--strike-rate", type=float, help="sparring player: strikes per second while free (default 1.0)")
     fight.add_argument("--parry", type=float, help="sparring player: probability of parrying an attack (default 0.7)")
     fight.add_argument("--realtime", action="store_true", help="run at the wall clock (live sources always do)")
     out = p.add_argument_group("outputs")

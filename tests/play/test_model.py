@@ -27,6 +27,9 @@ def test_a_play_from_a_json_spec_steps_and_tells_its_subscribers(smoke_runs, tmp
     assert [r.frame for r in frames] == list(range(90)) and seen["frame"] == 90
     json.dumps(frames[-1].to_dict())
     play.set_params(attack_rate=3.0)  # between frames
+    play.pause()
+    assert play.step() is None and not play.finished and play.frame == 90
+    play.resume()
     stats = play.run()
     assert play.step() is None and play.finished
     assert seen["end"] == 1 and seen["event"] == len(play.events) - 1  # all but the start, sent before subscribing

@@ -23,8 +23,10 @@ The paper names its basic collision as a weakness; here a *strike* is the unit:
 - a strike that neither met the other blade nor hit but passed within ``reach_m`` of the body
   it was aimed at is ``unblocked`` (it reached the character and would have hit a little
   further in); otherwise ``missed``. When a strike ends, a ``strike`` event gives its outcome,
-  and for the player's swings the class the recogniser saw during it (``recognised``, 0 for
-  none: a parry or a guard change rather than a strike).
+  and for the player's swings the class the recogniser gave on most of its frames, when on at
+  least ``RECOGNISED_FRAMES`` (``recognised``; 0 for none: a parry or a guard change rather than
+  a strike; the recogniser's per-frame class, not its begin/end events, which a fast strike can
+  pass without).
 
 Contact events carry the time, the frame, the contact point (in the world, by the ``to_world``
 callable passed in) and the relative speed of the two touching points (m/s), from the previous
@@ -35,7 +37,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
 import numpy as np
@@ -54,6 +56,7 @@ BONE_RADII = {
 }
 DEFAULT_BONE_RADIUS = 0.05
 PLAYER_PARTS = ("head", "torso", "left_hand", "right_hand")
+RECOGNISED_FRAMES = 5  # frames of one class during a swing that make it a recognised strike
 
 
 @dataclass(frozen=True)
@@ -115,6 +118,7 @@ class Strike:
     outcome: str | None = None  # "blocked", "clashed" or "hit" once resolved
     clearance: float = np.inf  # the closest the blade came to the body it was aimed at (m)
     recognised: int = 0  # the player's: the class the recogniser saw during the swing (0: none)
+    seen: dict = field(default_factory=dict)  # frames of each class seen during the swing
 
     def event(self, t: float, frame: int, reach_m: float) -> dict[str, Any]:
         outcome = self.outcome or ("unblocked" if self.clearance < reach_m else "missed")
@@ -262,9 +266,14 @@ class CollisionDetector:
         return ev
 
     def recognised(self, label: int) -> None:
-        """The recogniser saw a strike of class ``label`` during the player's current swing."""
-        if self.player_strike is not None and not self.player_strike.recognised:
-            self.player_strike.recognised = int(label)
+        """The recogniser's class of this frame (0: none), during the player's current swing: the
+        swing is *recognised* as the class seen on the most frames, once seen on ``RECOGNISED_FRAMES``."""
+        ps = self.player_strike
+        if ps is not None and label:
+            ps.seen[label] = ps.seen.get(label, 0) + 1
+            best = max(ps.seen, key=ps.seen.get)
+            if ps.seen[best] >= RECOGNISED_FRAMES:
+                ps.recognised = best
 
     def finish(self, t: float, frame: int) -> list[dict[str, Any]]:
         """The outcome events of the strikes still in progress (at the end of a fight)."""

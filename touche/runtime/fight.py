@@ -193,8 +193,7 @@ class Fight:
         begun = [e.label for e in rec.events if e.kind == "begin"]
         ended = [e.label for e in rec.events if e.kind == "end" and e.complete]
         events += [_gesture_event(e, t, i) for e in rec.events]
-        for label in begun + ended:
-            self.collision.recognised(label)
+        self.collision.recognised(rec.label)
         finished = self.animator.role == "attack" and self.animator.playing.finished
         decisions = self.planner.update(t, distance=self.placement.distance_to(head, pose.joint_pos[0]), strikes_begun=begun,
                                         strikes_ended=ended, hit_by_player=hit, attack_finished=finished)
