@@ -17,7 +17,8 @@ from play.model import Play, PlaySpec
 from play.stats import fight_stats, without_timing
 from tests.play.conftest import touche
 
-pytestmark = pytest.mark.slow
+# the quick presets train for minutes (more on a loaded machine) before the first test
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(2400)]
 FEET = ("left_foot", "right_foot", "left_toe", "right_toe")
 
 
@@ -32,13 +33,17 @@ def _play(runs, out, preset: str, seed: int = 0):
 
 
 def test_sixty_seconds_of_d_and_of_a_against_the_sparring_player(quick_runs, tmp_path):
-    d, a = _play(quick_runs, tmp_path, "D"), _play(quick_runs, tmp_path, "A")
-    assert d["blocked"] > a["blocked"]
-    assert d["attacks"] < a["attacks"]
-    assert d["counters"] > 0 and a["counters"] == 0
-    assert d["counter_same_direction"] == 1.0
+    """Two seeds each (a minute holds only ~15 strikes): D blocks more, of more strikes, and attacks less."""
+    d = [_play(quick_runs, tmp_path, "D", seed) for seed in (0, 1)]
+    a = [_play(quick_runs, tmp_path, "A", seed) for seed in (0, 1)]
+    total = lambda runs, key: sum(r[key] for r in runs)  # noqa: E731
+    assert total(d, "blocked") > total(a, "blocked")
+    assert total(d, "blocked") / total(d, "reached") > total(a, "blocked") / total(a, "reached")
+    assert all(x["attacks"] < y["attacks"] for x, y in zip(d, a))
+    assert total(d, "counters") > 0 and total(a, "counters") == 0
+    assert all(x["counter_same_direction"] == 1.0 for x in d)
     (tmp_path / "again").mkdir()
-    assert without_timing(_play(quick_runs, tmp_path / "again", "D")) == without_timing(d)
+    assert without_timing(_play(quick_runs, tmp_path / "again", "D", 0)) == without_timing(d[0])
 
 
 def test_d_blocks_most_recorded_strikes_that_reach_it(quick_runs):

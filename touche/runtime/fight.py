@@ -187,28 +187,29 @@ class Fight:
         pose, placement = self.animator.pose_at(i % SUBSTEPS), self.placement  # this frame's, before any re-basing
         contacts, hit = self.collision.step(t, i, pose.joint_pos, pose.sword, blade_c,
                                             self.collision.player_capsules(pts[2], pts[3], pts[4]),
-                                            self._attack_id, self.placement.to_world)
-        events += contacts
+                                            self._attack_id, placement.to_world)
         rec = self.recognizer.update(head, left, right)
-        begun = [e.label for e in rec.events if e.kind == "begin"]
-        ended = [e.label for e in rec.events if e.kind == "end" and e.complete]
-        events += [_gesture_event(e, t, i) for e in rec.events]
         self.collision.recognised(rec.label)
-        finished = self.animator.role == "attack" and self.animator.playing.finished
-        decisions = self.planner.update(t, distance=self.placement.distance_to(head, pose.joint_pos[0]), strikes_begun=begun,
-                                        strikes_ended=ended, hit_by_player=hit, attack_finished=finished)
+        events += contacts + [_gesture_event(e, t, i) for e in rec.events]
+        events += self._decide(t, i, rec, hit, placement.distance_to(head, pose.joint_pos[0]), head)
+        if self.network is None:  # condition C: blocks from where the player's tip is going
+            self._defend_with_clips(self.placement.to_character(blade_w[0]))  # placed anew when the character arrived
+        self.frame += 1
+        return FrameResult(i, t, pose, placement, rec, self.planner.state, self.animator.role, events, blade_w)
+
+    def _decide(self, t: float, i: int, rec: Recognition, hit: bool, distance: float, head: np.ndarray) -> list[dict[str, Any]]:
+        """The planner's frame, and the motions its transitions start."""
+        decisions = self.planner.update(
+            t, distance=distance, hit_by_player=hit,
+            strikes_begun=[e.label for e in rec.events if e.kind == "begin"],
+            strikes_ended=[e.label for e in rec.events if e.kind == "end" and e.complete],
+            attack_finished=self.animator.role == "attack" and self.animator.playing.finished,
+        )
         for e in decisions:
             e["frame"] = i
             if e["type"] == "state":
                 self._enter(e["to"], e["from"], e["reason"], head)
-        events += decisions
-        if self.network is None:  # condition C: blocks from where the player's tip is going
-            tip = self.placement.to_character(blade_w[0])  # placed anew when the character arrived
-            if self.planner.state == DEFEND:
-                self._defend_with_clips(tip)
-            self._prev_tip = tip
-        self.frame += 1
-        return FrameResult(i, t, pose, placement, rec, self.planner.state, self.animator.role, events, blade_w)
+        return decisions
 
     def finish(self) -> list[dict[str, Any]]:
         """The events that close the fight (the outcome of strikes still in progress)."""
@@ -283,13 +284,14 @@ class Fight:
 
     def _defend_with_clips(self, tip: np.ndarray) -> None:
         """Condition C: a block clip for each swing that comes close, idle between."""
+        prev, self._prev_tip = self._prev_tip, tip
         a, col = self.animator, self.collision
-        if a.role == "block" and not a.playing.finished:
+        if self.planner.state != DEFEND or (a.role == "block" and not a.playing.finished):
             return
         swing = col.player_strike.id if col.player_strike is not None else -1
         chest = np.array([0.0, 1.3, 0.0])
         if swing >= 0 and swing != self._block_swing and float(np.linalg.norm(tip - chest)) < self.config.block_trigger_m:
-            v = (tip - self._prev_tip) * INPUT_HZ if self._prev_tip is not None else np.zeros(3)
+            v = (tip - prev) * INPUT_HZ if prev is not None else np.zeros(3)
             block = self.library.block_for(tip + v * self.config.block_lead_s)
             if block is not None:
                 self._block_swing = swing
