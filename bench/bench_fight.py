@@ -15,7 +15,8 @@
 4. **baselines**, in the same process on the same input: the recogniser alone frame by frame,
    and the defence network alone (``DefenceSynthesizer.step`` at 30 fps on the same blades).
 
-Prints numbers and ratios; asserts nothing (timings vary with the machine, which is shared).
+Each measurement is the best of ``--repeats`` runs (3), as the other benches do: the machine is
+shared. Prints numbers and ratios; asserts nothing.
 """
 
 from __future__ import annotations
@@ -145,6 +146,7 @@ def main() -> int:
     ap.add_argument("--preset", default="D")
     ap.add_argument("--seconds", type=float, default=60.0)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--repeats", type=int, default=3, help="best of this many runs of each measurement")
     args = ap.parse_args()
     g, d = args.gesture_run or args.run, args.defence_run or args.run
     if not g or not d:
@@ -152,10 +154,13 @@ def main() -> int:
     spec = PlaySpec(gesture_run=g, defence_run=d, mocap=args.mocap, preset=args.preset, seconds=args.seconds, seed=args.seed)
     _fight(spec).step(*np.tile([0, 1.6, 0, 0, 0, 0, 1.0], (3, 1)))  # compile the numba kernels before timing
 
-    rtf, wall, poses, n = headless(spec)
-    print(f"preset {args.preset}, {args.seconds:g} s fight ({n} frames at 90 Hz), sparring virtual player, seed {args.seed}")
-    print(f"headless (source + step + events + stats, no video): {wall:.2f} s wall, real-time factor {rtf:.1f}x (target >= 50x)")
-    steps = whole_steps(spec, poses)
+    runs = [headless(spec) for _ in range(args.repeats)]
+    rtf, wall, poses, n = max(runs, key=lambda r: r[0])
+    print(f"preset {args.preset}, {args.seconds:g} s fight ({n} frames at 90 Hz), sparring virtual player, seed {args.seed}; "
+          f"best of {args.repeats} runs (the machine is shared)")
+    print(f"headless (source + step + events + stats, no video): {wall:.2f} s wall, real-time factor {rtf:.1f}x (target >= 50x); "
+          f"all runs {', '.join(f'{r[0]:.1f}x' for r in runs)}")
+    steps = min((whole_steps(spec, poses) for _ in range(args.repeats)), key=np.median)
     tick = steps[::3]
     print(f"whole step: median {np.median(steps):.0f} µs (target <= 500), mean {steps.mean():.0f}, "
           f"p99 {np.percentile(steps, 99):.0f}, keyframe frames median {np.median(tick):.0f}, "
@@ -167,7 +172,7 @@ def main() -> int:
             total, calls = tm.total[name], tm.calls[name]
             per_call = total / calls * 1e6 if calls else 0.0
             print(f"  {name:14s} {total / len(poses) * 1e6:7.1f}   ({per_call:6.1f} µs × {calls})")
-    t_rec, t_net = baselines(spec, poses)
+    t_rec, t_net = (min(v) for v in zip(*(baselines(spec, poses) for _ in range(args.repeats))))
     print(f"baselines: recogniser alone {t_rec:.1f} µs/frame; network alone {t_net:.1f} µs per 30 fps step "
           f"({t_net / 3:.1f} µs per 90 Hz frame)")
     m = steps.mean()

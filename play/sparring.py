@@ -92,11 +92,16 @@ class SparringPlayer:
     def read_many(self, ts) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Poses (N, 3, 7), tracked (N, 3), button (N,) at increasing times ``ts``."""
         ts = np.atleast_1d(np.asarray(ts, np.float64))
+        i = self._cached(float(ts[0]))
+        c = self._cache_t
+        if i + len(ts) <= len(c) and np.allclose(c[i : i + len(ts)], ts, rtol=0, atol=1e-9):  # the usual case: one block
+            sl = slice(i, i + len(ts))
+            return self._cache[0][sl].copy(), np.ones((len(ts), 3), bool), self._cache[1][sl].copy()
         poses = np.empty((len(ts), 3, 7))
         button = np.empty(len(ts), bool)
         for k, t in enumerate(ts.tolist()):
-            i = self._cached(t)
-            poses[k], button[k] = self._cache[0][i], self._cache[1][i]
+            j = self._cached(t)
+            poses[k], button[k] = self._cache[0][j], self._cache[1][j]
         return poses, np.ones((len(ts), 3), bool), button
 
     def _cached(self, t: float) -> int:

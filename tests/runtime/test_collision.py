@@ -14,7 +14,7 @@ SK = default_skeleton()
 POSE = SK.rest_positions()  # the character stands at the origin, arms out to the sides
 SWORD_AWAY = np.array([[0.5, 0.3, -0.6], [0.5, 0.3, -1.4]])  # the character's blade, behind it, far down
 HEAD = np.array([0.0, 1.63, 1.75])
-PARTS_ARGS = (HEAD, HEAD + [-0.2, -0.5, -0.3], HEAD + [0.2, -0.5, -0.3])
+TRACKED = np.array([HEAD, HEAD + [-0.2, -0.5, -0.3], HEAD + [0.2, -0.5, -0.3]])  # head, left, right
 
 
 def identity(p):
@@ -29,7 +29,7 @@ def horizontal_sweep(y: float, z_from: float, z_to: float, n: int):
 
 def run(det: CollisionDetector, blades, sword=SWORD_AWAY, attack_id=None, frame0: int = 0):
     events, hits = [], 0
-    parts = det.player_capsules(*PARTS_ARGS)
+    parts = det.player_capsules(TRACKED)
     for k, blade in enumerate(blades):
         ev, hit = det.step((frame0 + k) / 90, frame0 + k, POSE, sword, blade, parts, attack_id, identity)
         events += ev
@@ -115,7 +115,7 @@ def test_the_characters_attack_hits_the_player_once_and_a_parry_stops_it():
     # the character's blade sweeps through the player's head height, in front of the player
     sweep = [np.array([[x, 1.6, 1.7], [x, 1.6, 0.8]]) for x in np.linspace(-1.0, 1.0, 30)]
     det = CollisionDetector(SK)
-    parts = det.player_capsules(*PARTS_ARGS)
+    parts = det.player_capsules(TRACKED)
     still_blade = np.array([[3.0, 0.2, 3.0], [3.0, 0.2, 2.5]])  # the player's blade far away, resting
     events = []
     for k, sword in enumerate(sweep + [sweep[-1]] * 5):

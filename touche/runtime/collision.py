@@ -56,6 +56,7 @@ BONE_RADII = {
 }
 DEFAULT_BONE_RADIUS = 0.05
 PLAYER_PARTS = ("head", "torso", "left_hand", "right_hand")
+PART_POINTS = np.array([0, 0, 1, 2])  # the tracked point (head, left, right) each part hangs from
 RECOGNISED_FRAMES = 5  # frames of one class during a swing that make it a recognised strike
 
 
@@ -154,9 +155,10 @@ class CollisionDetector:
         self.player_strike: Strike | None = None
         self.character_strike: Strike | None = None
 
-    def player_capsules(self, head: np.ndarray, left: np.ndarray, right: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(4, 3) axis ends a, b of the player's capsules (head, torso, hands), character space."""
-        base = np.array([head, head, left, right], np.float64)
+    def player_capsules(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(4, 3) axis ends a, b of the player's capsules (head, torso, hands) from the tracked
+        points (3, 3) head, left hand, right hand, in character space."""
+        base = points[PART_POINTS]
         return base + self._part_a, base + self._part_b
 
     def step(

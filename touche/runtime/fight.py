@@ -186,7 +186,7 @@ class Fight:
             self._tick(blade_c)
         pose, placement = self.animator.pose_at(i % SUBSTEPS), self.placement  # this frame's, before any re-basing
         contacts, hit = self.collision.step(t, i, pose.joint_pos, pose.sword, blade_c,
-                                            self.collision.player_capsules(pts[2], pts[3], pts[4]),
+                                            self.collision.player_capsules(pts[2:]),
                                             self._attack_id, placement.to_world)
         rec = self.recognizer.update(head, left, right)
         self.collision.recognised(rec.label)
