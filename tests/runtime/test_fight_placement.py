@@ -35,14 +35,12 @@ def test_a_turned_player_still_faces_the_character(yaw):
     np.testing.assert_allclose(frame.to_world(frame.to_character(head)), head, atol=1e-12)
 
 
-def test_pose_round_trip_and_rebase():
+def test_pose_round_trip():
     frame = CharacterFrame([1.0, 5.0, -2.0], 0.7)
     assert frame.origin[1] == 0.0  # on the floor
     back = CharacterFrame.from_pose(frame.as_pose())
     np.testing.assert_allclose(back.origin, frame.origin)
     assert back.yaw == pytest.approx(0.7)
-    moved = frame.moved(np.array([0.0, 0.0, 1.5]))
-    np.testing.assert_allclose(moved.origin, frame.to_world([0.0, 0.0, 1.5]))
 
 
 def test_rotate_vector_equals_scipy_and_the_blade():

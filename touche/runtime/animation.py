@@ -28,8 +28,6 @@ consecutive walk clips continue from where the previous one ended.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from scipy.spatial.transform import Rotation
 
@@ -40,7 +38,7 @@ from touche.runtime.synthesis import CharacterPose, DefenceNetwork, DefenceSynth
 from touche.skeleton import Skeleton
 
 SUBSTEPS = 3  # input frames (90 Hz) per animation frame (30 fps)
-NETWORK, CLIP = "network", "clip"
+NETWORK = "network"  # the role of the defence network (clips carry their own: attack, walk, idle, block)
 
 
 class FloorTransform:
@@ -116,10 +114,6 @@ class CharacterAnimator:
         self._fade_now = self.fade_s  # the running fade's length
 
     # --- what plays ----------------------------------------------------------------------
-    @property
-    def motion(self) -> str:
-        return NETWORK if self.playing is None else CLIP
-
     @property
     def role(self) -> str:
         """What the character is doing: ``network`` or the playing clip's role (attack, walk, ...)."""
@@ -200,9 +194,3 @@ def root_of(pose: CharacterPose) -> np.ndarray:
     """(3,) the root joint on the floor."""
     r = np.asarray(pose.joint_pos[0], np.float64)
     return np.array([r[0], 0.0, r[2]])
-
-
-def heading_of(pose: CharacterPose) -> float:
-    """Yaw (about +Y) of the root's +Z axis: 0 when the character faces +Z."""
-    z = Rotation.from_quat(pose.joint_rot[0]).apply([0.0, 0.0, 1.0])
-    return math.atan2(z[0], z[2])

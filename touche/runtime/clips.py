@@ -136,10 +136,6 @@ class ClipLibrary:
         clip = self.idles[0] if self.idles else next(iter(self.attacks.values()))[0]
         return clip.pose(0)
 
-    def describe(self) -> dict[str, int]:
-        return {"attack": sum(len(v) for v in self.attacks.values()), "walk": len(self.walks),
-                "idle": len(self.idles), "blocks": len(self.blocks)}
-
 
 def active_range(clip: MocapClip) -> tuple[int, int]:
     """[start, stop) of an attack clip's strike: from the wind-up to the end of the follow-through.

@@ -70,12 +70,6 @@ class CharacterFrame:
         """(7,) the frame as a pose x y z qx qy qz qw (what a fight recording stores per frame)."""
         return np.concatenate([self.origin, self.yaw_quaternion()])
 
-    def moved(self, root_c: np.ndarray, yaw_change: float = 0.0) -> CharacterFrame:
-        """The frame re-based onto a character-space floor point ``root_c`` and turned by
-        ``yaw_change`` (the walk's root motion handed over to the frame)."""
-        o = self.to_world(np.array([root_c[0], 0.0, root_c[2]]))
-        return CharacterFrame(o, self.yaw + yaw_change)
-
     def to_dict(self) -> dict[str, Any]:
         return {"origin": self.origin.tolist(), "yaw": self.yaw}
 
