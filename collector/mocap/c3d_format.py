@@ -208,16 +208,22 @@ def _number(params: dict[str, dict[str, Any]], group: str, name: str) -> np.ndar
     return np.asarray(v, dtype=np.float64).reshape(-1) if isinstance(v, np.ndarray) else np.zeros(0)
 
 
+def trial_field(params: dict[str, dict[str, Any]], name: str) -> int | None:
+    """``TRIAL:ACTUAL_START_FIELD`` / ``ACTUAL_END_FIELD``: a frame number stored as two 16-bit
+    words (low, high); None when absent or not finite (a damaged file)."""
+    v = _number(params, "TRIAL", name)
+    if v.size < 2 or not np.isfinite(v[:2]).all():
+        return None
+    return int(v[0]) % 65536 + int(v[1]) % 65536 * 65536
+
+
 def frame_count(params: dict[str, dict[str, Any]], header_frames: int) -> int:
     """Frames of the trial: the header's, unless ``TRIAL:ACTUAL_END_FIELD`` or
     ``POINT:LONG_FRAMES`` says more (files over 65,535 frames)."""
     n = header_frames
-    end = _number(params, "TRIAL", "ACTUAL_END_FIELD")
-    start = _number(params, "TRIAL", "ACTUAL_START_FIELD")
-    if end.size >= 2:
-        e = int(end[0]) % 65536 + int(end[1]) % 65536 * 65536
-        s = int(start[0]) % 65536 + int(start[1]) % 65536 * 65536 if start.size >= 2 else 1
-        n = max(n, e - s + 1)
+    end, start = trial_field(params, "ACTUAL_END_FIELD"), trial_field(params, "ACTUAL_START_FIELD")
+    if end is not None:
+        n = max(n, end - (1 if start is None else start) + 1)
     long = _number(params, "POINT", "LONG_FRAMES")
     if long.size and np.isfinite(long[0]):
         n = max(n, int(long[0]))
@@ -324,8 +330,8 @@ def parse_c3d(path: str | os.PathLike) -> C3DContent:
     else:
         xyz, word = read_points(path, hdr, n_points, 0, frames)
     rot = _rotations(path, size, hdr, params, frames) if "ROTATION" in params else None
-    first = _number(params, "TRIAL", "ACTUAL_START_FIELD")
-    first_frame = int(first[0]) % 65536 + int(first[1]) % 65536 * 65536 if first.size >= 2 else hdr["first_frame"]
+    first = trial_field(params, "ACTUAL_START_FIELD")
+    first_frame = hdr["first_frame"] if first is None else first
     return C3DContent(
         processor=hdr["processor"],
         storage="float" if hdr["scale"] < 0 else "integer",

@@ -75,6 +75,16 @@ def test_long_frames_beyond_65535_with_a_scalar_count(tmp_path):
     np.testing.assert_allclose(m.positions[:, 0, 0], np.arange(T))
 
 
+@pytest.mark.parametrize("field", ["ACTUAL_END_FIELD", "ACTUAL_START_FIELD"])
+def test_a_nan_trial_field_is_ignored_not_a_traceback(tmp_path, field):
+    # found by the fuzz suite: TRIAL:ACTUAL_END_FIELD stored as NaN floats
+    f = tmp_path / "nan_trial.c3d"
+    other = "ACTUAL_START_FIELD" if field == "ACTUAL_END_FIELD" else "ACTUAL_END_FIELD"
+    C3D(_points(T=120), ["A", "B", "C"], extra=[floats("TRIAL", field, [np.nan, np.nan]),
+                                                floats("TRIAL", other, [1.0, 0.0])]).write(f)
+    assert read_c3d(f).n_frames == 120
+
+
 def test_non_integer_rate(tmp_path):
     f = tmp_path / "ntsc.c3d"
     C3D(_points(T=120), ["A", "B", "C"], rate=59.94).write(f)
