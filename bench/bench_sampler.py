@@ -17,7 +17,7 @@ file is written by the writer process, as in the app):
   page-normal  the same page with the sampler left at normal priority;
   thread   the same recorder in a thread of the GUI process: what the separate process avoids.
 It prints p50 / p99 / max of |wake time - scheduled tick| in ms, late and dropped frames, the
-load average around each mode, and, when both ran, the issue's verdict for the page against
+load average around each mode, and, when both ran, the verdict for the page against
 the floor of the same run (dropped <= floor's, p99 <= 0.3 ms). It never asserts timings.
 """
 
@@ -197,7 +197,7 @@ def _line(name: str, s: dict) -> str:
 
 
 def verdict(page: dict, floor: dict, p99_target_ms: float = 0.3) -> str:
-    """The issue's target: dropped frames no more than the floor's, p99 within 0.3 ms."""
+    """The target: dropped frames no more than the floor's, p99 within 0.3 ms."""
     drops_ok = page["dropped"] <= floor["dropped"]
     p99_ok = page["p99_ms"] <= p99_target_ms
     return (f"page against the floor of this run: dropped {page['dropped']} vs {floor['dropped']} "

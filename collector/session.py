@@ -15,7 +15,6 @@ a model that relays :meth:`Session.status`.
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -378,7 +377,3 @@ class Session:
                 self.state = "gap"
                 self._until = self._next_prompt_time(self.t)
         return events
-
-
-def replace_config(config: SessionConfig, **changes) -> SessionConfig:
-    return dataclasses.replace(config, **changes)

@@ -348,10 +348,6 @@ class EditSession:
         """Edits since the file was opened or saved that are not undone (undoing them all is clean)."""
         return bool(self._undo)
 
-    @property
-    def pending_audit(self) -> list[dict[str, Any]]:
-        return list(self._audit)
-
     def _record(self, action: str, edit: Edit) -> None:
         self._audit.append({"time": now_iso(), "user": _user(), "action": action, "command": edit.command,
                             "stream": edit.stream, "params": edit.params})

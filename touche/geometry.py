@@ -84,11 +84,6 @@ def transform_points(pose: np.ndarray, p: np.ndarray) -> np.ndarray:
     return out.reshape(lead + (3,))
 
 
-def normalize_quaternions(q: np.ndarray) -> np.ndarray:
-    q = np.asarray(q, dtype=np.float64)
-    return q / np.maximum(np.linalg.norm(q, axis=-1, keepdims=True), _EPS)
-
-
 def continuous_quaternions(q: np.ndarray) -> np.ndarray:
     """Flip signs along axis 0 so that consecutive quaternions have a positive dot product."""
     q = np.array(q, dtype=np.float64)

@@ -20,7 +20,6 @@ from pathlib import Path
 
 import numpy as np
 
-from collector.mocap.bvh import BvhClip
 from collector.mocap.import_job import options_spec, read_take, take_spec
 from collector.mocap.importer import ImportOptions, Take, TakeResult, format_report, import_take
 from collector.mocap.mapping import Mapping, load_mapping, up_to_y
@@ -115,11 +114,6 @@ class ImportSession:
             return
         self._forget_results()
         self._emit("files")
-        self._emit("result")
-
-    def set_fps(self, fps: float) -> None:
-        self.options.fps = float(fps)
-        self._forget_results()
         self._emit("result")
 
     def _forget_results(self) -> None:
@@ -352,9 +346,3 @@ class ImportSession:
         sword = None if absent.get("sword") == "absent" else c.sword[f]
         opp = None if absent.get("opponent_sword") == "absent" else c.opponent_sword[f]
         return c.joint_pos[f], PARENTS, sword, opp
-
-    def source_kind(self) -> str:
-        r = self.result()
-        if r is None or r.error:
-            return ""
-        return "bvh" if isinstance(r.raw, BvhClip) or r.report.get("summary", {}).get("source") == "bvh" else "markers"

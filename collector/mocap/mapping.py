@@ -733,7 +733,3 @@ def _source_frames(clip: Any, mapping: Mapping, scale: float, A: np.ndarray) -> 
         S = _align([v[0] for v in vecs], [v[1] for v in vecs]) if vecs else np.eye(3)
         frames[JOINTS[j]] = Rb[:, k] @ S
     return frames
-
-
-def rotations_to_quat(R: np.ndarray) -> np.ndarray:
-    return Rotation.from_matrix(R.reshape(-1, 3, 3)).as_quat().reshape(R.shape[:-2] + (4,))

@@ -1,4 +1,4 @@
-"""Hostile and damaged HDF5 files (issue 14): each is refused with one line, never followed,
+"""Hostile and damaged HDF5 files: each is refused with one line, never followed,
 allocated, hung on or silently accepted. Every file is built here, in code."""
 
 from __future__ import annotations
@@ -220,7 +220,7 @@ def test_hdf5_errors_become_dataset_errors():
 
 @pytest.mark.timeout(180)
 def test_a_corruption_that_makes_libhdf5_spin_is_bounded(tmp_path):
-    """Three bytes of a mocap file (found by the fuzzer, issue 14's "hang") send libhdf5 into
+    """Three bytes of a mocap file (found by the fuzzer: a hang) send libhdf5 into
     an endless allocation in-process; the isolated first read ends it with one line."""
     path = _mocap(tmp_path / "spin.h5")
     data = bytearray(path.read_bytes())

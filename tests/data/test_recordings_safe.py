@@ -1,4 +1,4 @@
-"""Recordings stay safe (issue 14, item 6): ``recover`` refuses a live recording, which goes on;
+"""Recordings stay safe: ``recover`` refuses a live recording, which goes on;
 a second recovery never replaces the first backup; bad names fail before anything is recorded."""
 
 from __future__ import annotations

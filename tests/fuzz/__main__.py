@@ -4,8 +4,7 @@
 
 Readers run in ``--jobs`` processes at once (each with its own capped worker). Prints, per reader: cases, clean errors, successes, failures by kind, and the slowest case's
 time and peak memory (the case's worker and isolated HDF5 reader together). Failing cases are
-copied to ``--keep`` (default ``out/fuzz``). Exit status 1 when a reader other than C3D (whose
-fixes are pending in issue 17) had a failure.
+copied to ``--keep`` (default ``out/fuzz``). Exit status 1 when any reader had a failure.
 """
 
 from __future__ import annotations
@@ -71,7 +70,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"  {reader}: {n} x {kind}")
         for line in stats.first_failures[:3]:
             print(f"  {reader}: e.g. {line}")
-    return 1 if any(s.failed for r, s, _ in rows if r != "c3d") else 0
+    return 1 if any(s.failed for _, s, _ in rows) else 0
 
 
 HEADER = ("reader", "cases", "clean errors", "successes", "failures", "slowest case", "its memory", "peak memory", "wall")

@@ -1,4 +1,4 @@
-"""QA flags the values a damaged recording can hold (issue 14): NaN or infinite positions and
+"""QA flags the values a damaged recording can hold: NaN or infinite positions and
 zero (or NaN) quaternions, in gestures and mocap files, with a report that stays valid JSON."""
 
 from __future__ import annotations

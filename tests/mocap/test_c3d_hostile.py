@@ -47,7 +47,7 @@ def test_scalar_and_zero_dimension_parameters(tmp_path):
 
     with open(f, "rb") as handle, warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        with pytest.raises(AssertionError):  # the bug this guards against (issue 14)
+        with pytest.raises(AssertionError):  # the bug this guards against
             _ = c3dpkg.Reader(handle).get("POINT:LONG_FRAMES").float_array
     assert read_isolated(f, "c3d").params["POINT"]["LONG_FRAMES"].tolist() == [60.0]
 
@@ -121,7 +121,7 @@ def _mutated(tmp_path, name: str, offset_in_record: int, value: int) -> tuple:
 
 @pytest.mark.parametrize("name, value", [("LABELS", 3), ("RATE", 0x7F), ("UNITS", 2), ("SCALE", 8)])
 def test_mutated_type_byte_gives_one_line(tmp_path, name, value):
-    """A parameter's type byte changed (the byte that made ezc3d crash in issue 14)."""
+    """A parameter's type byte changed (the byte that made ezc3d crash)."""
     f = _mutated(tmp_path, name, 0, value)
     with pytest.raises(MocapReadError) as e:
         read_c3d(f)

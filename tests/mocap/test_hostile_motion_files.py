@@ -1,4 +1,4 @@
-"""Hostile and damaged BVH and Nexus CSV files (issue 14): one line each, memory tied to the
+"""Hostile and damaged BVH and Nexus CSV files: one line each, memory tied to the
 bytes really there, NaN motion refused (in report-only import too). Files built here."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The fight with well-trained models (quick presets): what the issue's Done-when asks.
+"""The fight with well-trained models (quick presets): what a designer expects of a fight.
 
 - ``touche play`` with the sparring player for 60 s, preset D then A: the stats agree with the
   log, D blocks more and attacks less than A, the same seed gives the same stats;

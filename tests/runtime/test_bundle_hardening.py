@@ -1,4 +1,4 @@
-"""Tampered model bundles (issue 14): every architecture number is checked against the tensors
+"""Tampered model bundles: every architecture number is checked against the tensors
 before anything is allocated, and a NaN model never loads, so nothing (``evaluate``, the
 compiled streaming path) can run one."""
 

@@ -203,7 +203,7 @@ def test_import_runs_in_the_background_with_progress_and_cancel(qtbot, tmp_path)
 
 @pytest.mark.gl
 def test_edit_then_open_another_file_asks_and_the_shortcuts_work(qtbot, tmp_path, dataset, monkeypatch):
-    """The issue's end-to-end check under Xvfb, with every page's 3D view."""
+    """A new user's session end to end under Xvfb, with every page's 3D view."""
     other = write_gestures(tmp_path / "other.h5", names=("b",))
     win = studio_window(qtbot, dataset, with_3d=True, size=(1400, 900))
     page = win.pages["Label"]

@@ -1,4 +1,4 @@
-"""Every command that writes refuses to write over one of its inputs (issue 14, item 6), however
+"""Every command that writes refuses to write over one of its inputs, however
 the output is spelled: the same path, ``./`` or ``dir/..``, a symlink or a hard link to it."""
 
 from __future__ import annotations

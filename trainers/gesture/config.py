@@ -71,7 +71,7 @@ class GestureConfig(Config):
 
 
 PRESETS: dict[str, dict[str, Any]] = {
-    # reaches the quality on the embedded sample (x6 augmented) in minutes on 2 cores
+    # reaches the recogniser's quality bar (tests/trainers/test_gesture_quality.py) on the embedded sample (x6 augmented) in minutes on 2 cores
     # (one thread: on a shared 2-core machine two torch threads contend and run ~5x slower)
     "quick": {"preset": "quick", "steps": 800, "batch_size": 16, "window": 256, "lr": 3e-3, "eval_every": 100, "threads": 1},
     # the paper: batches of 175 sequences of 2000 frames, 6200 epochs (~one batch per epoch
