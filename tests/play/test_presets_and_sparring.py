@@ -55,9 +55,12 @@ def test_the_sparring_player_strikes_at_its_rate_after_the_approach():
     poses, _, _ = sp.read_many(ts)
     strikes = sp.player.strikes
     assert strikes and min(s.t0 for s in strikes) > 2.0
-    # a strike every (strike time + a wait of mean 1 s) on average: 0.3-1 s reaction, ~1.5 s strike
+    # a strike every (reaction + the player's strike, recovery included + a wait of mean 1 / rate):
+    # the reaction is lognormal about 0.55 s (mean ~0.57 s), the strike as long as the player makes it
+    busy = np.mean([s.last_event - s.t0 for s in strikes])
+    expected = 1.0 / (0.57 + busy + 1.0 / sp.style.strike_rate)
     per_s = len(strikes) / 118.0
-    assert 0.25 < per_s < 0.5
+    assert abs(per_s - expected) < 0.2 * expected, (per_s, expected, busy)
     assert len({s.label for s in strikes}) == 8
     speed = np.linalg.norm(np.diff(_blades(poses)[:, 0], axis=0), axis=1) * 90
     assert speed.max() > 3.0  # real strikes
