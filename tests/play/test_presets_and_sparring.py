@@ -60,7 +60,7 @@ def test_the_sparring_player_strikes_at_its_rate_after_the_approach():
     busy = np.mean([s.last_event - s.t0 for s in strikes])
     expected = 1.0 / (0.57 + busy + 1.0 / sp.style.strike_rate)
     per_s = len(strikes) / 118.0
-    assert abs(per_s - expected) < 0.2 * expected, (per_s, expected, busy)
+    assert abs(per_s - expected) < 0.1 * expected, (per_s, expected, busy)  # ~2 sigma of 29 strikes
     assert len({s.label for s in strikes}) == 8
     speed = np.linalg.norm(np.diff(_blades(poses)[:, 0], axis=0), axis=1) * 90
     assert speed.max() > 3.0  # real strikes
