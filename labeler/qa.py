@@ -176,6 +176,178 @@ class SessionSource:
                                            st.segments, tracked=r(name, "tracked"), fps=st.fps)
 
 
+@dataclass
+class _Stream:
+    """One stream's arrays as the per-segment checks read them."""
+
+    name: str
+    fps: float
+    label: np.ndarray  # (N,) per-frame class
+    progress: np.ndarray  # (N,) float64
+    edited: bool  # progress curves hand-edited: monotone 0..1, not linear
+    blade_m: float
+    head: np.ndarray  # (N, 7)
+    hand: np.ndarray  # (N, 7) the sword hand
+    any_lost: np.ndarray  # (N,) some device untracked
+    unusable: np.ndarray  # (N,) non-finite position or bad rotation
+    probs: np.ndarray | None  # (N, classes) recogniser output, or None without --model
+
+
+def _span(name: str, a: int, z: int, fps: float, label: str, reasons: list[str],
+          details: dict[str, Any]) -> dict[str, Any]:
+    return {"stream": name, "start": a, "stop": z, "seconds": [round(a / fps, 3), round(z / fps, 3)],
+            "label": label, "reasons": reasons, "details": details}
+
+
+def _lost_frames(ds: FileSource | SessionSource, name: str) -> np.ndarray:
+    """(N, 3) True where head, left or right is untracked, or the frame is flagged DEVICE_LOST."""
+    lost = ~ds.read_frames(name, "tracked")
+    if ds.has_field(name, "frame_flags"):
+        ff = ds.read_frames(name, "frame_flags")
+        lost |= ((ff & FrameFlag.DEVICE_LOST) != 0)[:, None]
+    return lost
+
+
+def _progress_ok(p: np.ndarray, edited: bool) -> bool:
+    """Edited curves need only rise monotonically from 0 to 1; generated ones are linear."""
+    n = p.shape[0]
+    if edited:
+        return bool(np.all(np.diff(p) >= -1e-5) and abs(p[-1] - 1) <= 1e-5 and (n == 1 or abs(p[0]) <= 1e-5)
+                    and np.all((p >= -1e-5) & (p <= 1 + 1e-5)))
+    lin = np.arange(n) / (n - 1) if n > 1 else np.ones(1)
+    return bool(np.allclose(p, lin, atol=1e-4))
+
+
+def _motion_check(st: _Stream, a: int, z: int, c: int, cfg: QAConfig,
+                  reasons: list[str], details: dict[str, Any]) -> None:
+    """The blade tip's travel over the segment against its class direction."""
+    if c not in CLASS_DIRECTIONS or z - a < 2 or st.unusable[a:z].any():
+        return
+    v = blade_motion(st.head[a:z], st.hand[a:z], st.blade_m, cfg.end_frames)
+    dist = float(np.hypot(*v))
+    details["motion_m"] = round(dist, 4)
+    if dist < cfg.min_motion_m:
+        reasons.append("little_motion")
+        return
+    cosang = float(np.dot(v / dist, CLASS_DIRECTIONS[c]))
+    angle = float(np.degrees(np.arccos(np.clip(cosang, -1, 1))))
+    details["motion_angle_deg"] = round(angle, 1)
+    if angle > cfg.max_angle_deg:
+        reasons.append("direction_mismatch")
+        details["motion_class"] = CLASSES[nearest_class(v / dist)]
+
+
+def _model_check(probs: np.ndarray, a: int, z: int, c: int, cfg: QAConfig,
+                 reasons: list[str], details: dict[str, Any]) -> None:
+    """The recogniser's mean over the middle half of the segment, against its label."""
+    k0, k1 = a + (z - a) // 4, a + max(1, (3 * (z - a)) // 4)
+    mean = probs[k0:k1].mean(axis=0)
+    pred = int(np.argmax(mean))
+    if pred != c and mean[pred] >= cfg.model_min_share * mean.sum():
+        reasons.append("model_disagrees")
+        details["model_label"] = CLASSES[pred]
+        details["model_confidence"] = round(float(mean[pred]), 3)
+
+
+def _check_segment(st: _Stream, i: int, s: np.void, cfg: QAConfig) -> dict[str, Any]:
+    """The suspicious entry of segment ``i`` (its ``reasons`` empty when nothing is wrong)."""
+    a, z, c = int(s["start"]), int(s["stop"]), int(s["label"])
+    reasons: list[str] = []
+    details: dict[str, Any] = {"segment": i}
+    if np.any(st.any_lost[a:z]):
+        reasons.append("tracking_lost")
+        details["lost_frames"] = int(st.any_lost[a:z].sum())
+    if np.any(st.label[a:z] != c):
+        reasons.append("label_invalid")
+    if not _progress_ok(st.progress[a:z], st.edited):
+        reasons.append("progress_invalid")
+    prompted = int(s["prompted"])
+    if prompted and prompted != c:
+        reasons.append("prompt_mismatch")
+        details["prompted"] = CLASSES[prompted]
+    if int(s["flags"]):
+        reasons.append("flagged")
+        details["flags"] = _flag_names(int(s["flags"]))
+    _motion_check(st, a, z, c, cfg, reasons, details)
+    if st.probs is not None:
+        _model_check(st.probs, a, z, c, cfg, reasons, details)
+    return _span(st.name, a, z, st.fps, CLASSES[c] if 0 <= c < len(CLASSES) else str(c), reasons, details)
+
+
+def _outside_segments(st: _Stream, inside: np.ndarray, cfg: QAConfig) -> list[dict[str, Any]]:
+    """Tracking dropouts and stray labels or progress between the segments."""
+    out = [_span(st.name, a, z, st.fps, "none", ["tracking_lost"], {"lost_frames": z - a})
+           for a, z in _runs(st.any_lost & ~inside) if z - a >= cfg.dropout_min_frames]
+    stray_progress = np.abs(st.progress) > 1e-5
+    for a, z in _runs(~inside & ((st.label != 0) | stray_progress)):
+        r = []
+        if np.any(st.label[a:z] != 0):
+            r.append("label_invalid")
+        if np.any(stray_progress[a:z]):
+            r.append("progress_invalid")
+        out.append(_span(st.name, a, z, st.fps, "none", r, {}))
+    return out
+
+
+def _read_stream(ds: FileSource | SessionSource, name: str, info: dict[str, Any], any_lost: np.ndarray,
+                 recognizer) -> tuple[_Stream, list[dict[str, Any]]]:
+    """The stream's arrays, and the suspicious spans of its non-finite or bad-rotation frames."""
+    fps = float(info["fps"])
+    handed = str(info.get("handedness", "right"))
+    head = ds.read_frames(name, "head")
+    hand = ds.read_frames(name, "left" if handed == "left" else "right")
+    other = ds.read_frames(name, "right" if handed == "left" else "left")
+    poses = (head, hand, other)
+    bad_pos = bad_positions(ds.read_frames(name, "t"), *(p[:, :3] for p in poses))
+    bad_rot = bad_rotations(np.stack([p[:, 3:] for p in poses], axis=1))
+    probs = None
+    if recognizer is not None and len(info["segments"]):
+        probs = _model_predictions(recognizer, ds.read_stream(name))
+    st = _Stream(name=name, fps=fps, label=ds.read_frames(name, "label"),
+                 progress=ds.read_frames(name, "progress").astype(np.float64),
+                 edited=bool(info.get(PROGRESS_EDITED_ATTR)), blade_m=float(info.get("blade_m", 1.0) or 1.0),
+                 head=head, hand=hand, any_lost=any_lost, unusable=bad_pos | bad_rot, probs=probs)
+    return st, _value_spans(name, fps, {"not_finite": bad_pos, "bad_rotation": bad_rot})
+
+
+def _duration_checks(per_segment: list[tuple[float, dict[str, Any]]], durations: dict[str, list[float]],
+                     cfg: QAConfig) -> list[dict[str, Any]]:
+    """Adds too_short / too_long (absolute, and against each class's median pooled over the file);
+    returns the segments' entries that have any reason."""
+    medians = {c: float(np.median(v)) for c, v in durations.items() if len(v) >= cfg.min_class_n}
+    out = []
+    for dur, entry in per_segment:
+        med = medians.get(entry["label"])
+        if dur < cfg.min_s or (med is not None and dur < cfg.rel_short * med):
+            entry["reasons"].insert(0, "too_short")
+        if dur > cfg.max_s or (med is not None and dur > cfg.rel_long * med):
+            entry["reasons"].insert(0, "too_long")
+        if entry["reasons"]:
+            entry["details"]["duration_s"] = round(dur, 4)
+            out.append(entry)
+    return out
+
+
+def _gestures_summary(streams: list[dict[str, Any]], total_s: float, tracking: dict[str, float],
+                      suspicious: list[dict[str, Any]]) -> dict[str, Any]:
+    total_frames = sum(s["frames"] for s in streams)
+    by_reason = {r: 0 for r in REASONS}
+    for e in suspicious:
+        for r in e["reasons"]:
+            by_reason[r] += 1
+    lost_total = sum(tracking[s["name"]] * s["frames"] for s in streams)
+    return {
+        "streams": len(streams),
+        "segments": sum(s["segments"] for s in streams),
+        "frames": total_frames,
+        "seconds": round(total_s, 3),
+        "tracking_loss": round(lost_total / total_frames, 6) if total_frames else 0.0,
+        "suspicious": len(suspicious),
+        "by_reason": {r: k for r, k in by_reason.items() if k},
+        "bad_streams": [s["name"] for s in streams if "bad" in s["flags"]],
+    }
+
+
 def qa_gestures(ds: Dataset | FileSource | SessionSource, config: QAConfig = QAConfig(), recognizer=None) -> dict[str, Any]:
     cfg = config
     ds = FileSource(ds) if isinstance(ds, Dataset) else ds
@@ -185,127 +357,35 @@ def qa_gestures(ds: Dataset | FileSource | SessionSource, config: QAConfig = QAC
     tracking: dict[str, float] = {}
     tracking_dev: dict[str, dict[str, float]] = {}
     streams: list[dict[str, Any]] = []
-    per_segment: list[tuple[str, int, float, dict[str, Any]]] = []
-    total_frames = 0
+    per_segment: list[tuple[float, dict[str, Any]]] = []
     total_s = 0.0
     for name in ds.names():
         info = ds.info(name)
         n, fps = int(info["frames"]), float(info["fps"])
         seg = np.asarray(info["segments"])
-        total_frames += n
         total_s += n / fps
-        tracked = ds.read_frames(name, "tracked")
-        lost = ~tracked
-        if ds.has_field(name, "frame_flags"):
-            ff = ds.read_frames(name, "frame_flags")
-            lost |= ((ff & FrameFlag.DEVICE_LOST) != 0)[:, None]
+        lost = _lost_frames(ds, name)
         any_lost = lost.any(axis=1)
         tracking[name] = round(float(any_lost.mean()) if n else 0.0, 6)
         tracking_dev[name] = {d: round(float(lost[:, i].mean()) if n else 0.0, 6)
                               for i, d in enumerate(("head", "left", "right"))}
         streams.append({"name": name, "subject": info.get("subject", ""), "frames": n, "seconds": round(n / fps, 3),
                         "segments": len(seg), "flags": info.get("flags", []) or []})
-        label = ds.read_frames(name, "label")
-        progress = ds.read_frames(name, "progress").astype(np.float64)
-        edited = bool(info.get(PROGRESS_EDITED_ATTR))
-        handed = str(info.get("handedness", "right"))
-        blade_m = float(info.get("blade_m", 1.0) or 1.0)
-        head = ds.read_frames(name, "head")
-        hand = ds.read_frames(name, "left" if handed == "left" else "right")
-        other = ds.read_frames(name, "right" if handed == "left" else "left")
-        poses = (head, hand, other)
-        bad_pos = bad_positions(ds.read_frames(name, "t"), *(p[:, :3] for p in poses))
-        bad_rot = bad_rotations(np.stack([p[:, 3:] for p in poses], axis=1))
-        suspicious += _value_spans(name, fps, {"not_finite": bad_pos, "bad_rotation": bad_rot})
-        unusable = bad_pos | bad_rot
-        probs = None
-        if recognizer is not None and len(seg):
-            probs = _model_predictions(recognizer, ds.read_stream(name))
+        st, bad_values = _read_stream(ds, name, info, any_lost, recognizer)
+        suspicious += bad_values
         inside = np.zeros(n, bool)
         for i, s in enumerate(seg):
-            a, z, c = int(s["start"]), int(s["stop"]), int(s["label"])
-            inside[a:z] = True
-            cname = CLASSES[c] if 0 <= c < len(CLASSES) else str(c)
-            reasons: list[str] = []
-            details: dict[str, Any] = {"segment": i}
-            if cname in class_counts:
-                class_counts[cname] += 1
-                durations[cname].append((z - a) / fps)
-            if np.any(any_lost[a:z]):
-                reasons.append("tracking_lost")
-                details["lost_frames"] = int(any_lost[a:z].sum())
-            if np.any(label[a:z] != c):
-                reasons.append("label_invalid")
-            p = progress[a:z]
-            lin = np.arange(z - a) / (z - a - 1) if z - a > 1 else np.ones(1)
-            if edited:
-                ok = (np.all(np.diff(p) >= -1e-5) and abs(p[-1] - 1) <= 1e-5 and (z - a == 1 or abs(p[0]) <= 1e-5)
-                      and np.all((p >= -1e-5) & (p <= 1 + 1e-5)))
-            else:
-                ok = bool(np.allclose(p, lin, atol=1e-4))
-            if not ok:
-                reasons.append("progress_invalid")
-            prompted = int(s["prompted"])
-            if prompted and prompted != c:
-                reasons.append("prompt_mismatch")
-                details["prompted"] = CLASSES[prompted]
-            if int(s["flags"]):
-                reasons.append("flagged")
-                details["flags"] = _flag_names(int(s["flags"]))
-            if c in CLASS_DIRECTIONS and z - a >= 2 and not unusable[a:z].any():
-                v = blade_motion(head[a:z], hand[a:z], blade_m, cfg.end_frames)
-                dist = float(np.hypot(*v))
-                details["motion_m"] = round(dist, 4)
-                if dist < cfg.min_motion_m:
-                    reasons.append("little_motion")
-                else:
-                    cosang = float(np.dot(v / dist, CLASS_DIRECTIONS[c]))
-                    angle = float(np.degrees(np.arccos(np.clip(cosang, -1, 1))))
-                    details["motion_angle_deg"] = round(angle, 1)
-                    if angle > cfg.max_angle_deg:
-                        reasons.append("direction_mismatch")
-                        details["motion_class"] = CLASSES[nearest_class(v / dist)]
-            if probs is not None:
-                k0, k1 = a + (z - a) // 4, a + max(1, (3 * (z - a)) // 4)
-                mean = probs[k0:k1].mean(axis=0)
-                pred = int(np.argmax(mean))
-                if pred != c and mean[pred] >= cfg.model_min_share * mean.sum():
-                    reasons.append("model_disagrees")
-                    details["model_label"] = CLASSES[pred]
-                    details["model_confidence"] = round(float(mean[pred]), 3)
-            per_segment.append((name, i, (z - a) / fps, {"stream": name, "start": a, "stop": z,
-                                                          "seconds": [round(a / fps, 3), round(z / fps, 3)],
-                                                          "label": cname, "reasons": reasons, "details": details}))
-        # outside the segments: tracking dropouts and stray labels or progress
-        for a, z in _runs(any_lost & ~inside):
-            if z - a >= cfg.dropout_min_frames:
-                suspicious.append({"stream": name, "start": a, "stop": z, "seconds": [round(a / fps, 3), round(z / fps, 3)],
-                                   "label": "none", "reasons": ["tracking_lost"], "details": {"lost_frames": z - a}})
-        for a, z in _runs(~inside & ((label != 0) | (np.abs(progress) > 1e-5))):
-            r = []
-            if np.any(label[a:z] != 0):
-                r.append("label_invalid")
-            if np.any(np.abs(progress[a:z]) > 1e-5):
-                r.append("progress_invalid")
-            suspicious.append({"stream": name, "start": a, "stop": z, "seconds": [round(a / fps, 3), round(z / fps, 3)],
-                               "label": "none", "reasons": r, "details": {}})
-    # durations against each class's median (pooled over the file)
-    medians = {c: float(np.median(v)) for c, v in durations.items() if len(v) >= cfg.min_class_n}
-    for _, _, dur, entry in per_segment:
-        med = medians.get(entry["label"])
-        if dur < cfg.min_s or (med is not None and dur < cfg.rel_short * med):
-            entry["reasons"].insert(0, "too_short")
-        if dur > cfg.max_s or (med is not None and dur > cfg.rel_long * med):
-            entry["reasons"].insert(0, "too_long")
-        if entry["reasons"]:
-            entry["details"]["duration_s"] = round(dur, 4)
-            suspicious.append(entry)
+            entry = _check_segment(st, i, s, cfg)
+            inside[entry["start"]:entry["stop"]] = True
+            dur = (entry["stop"] - entry["start"]) / fps
+            if entry["label"] in class_counts:
+                class_counts[entry["label"]] += 1
+                durations[entry["label"]].append(dur)
+            per_segment.append((dur, entry))
+        suspicious += _outside_segments(st, inside, cfg)
+    suspicious += _duration_checks(per_segment, durations, cfg)
     suspicious.sort(key=lambda e: (e["stream"], e["start"]))
-    by_reason = {r: 0 for r in REASONS}
-    for e in suspicious:
-        for r in e["reasons"]:
-            by_reason[r] += 1
-    lost_total = sum(tracking[s["name"]] * s["frames"] for s in streams)
+    summary = _gestures_summary(streams, total_s, tracking, suspicious)
     return {
         "class_counts": class_counts,
         "durations": {c: _stats(v) for c, v in durations.items()},
@@ -313,16 +393,7 @@ def qa_gestures(ds: Dataset | FileSource | SessionSource, config: QAConfig = QAC
         "tracking_loss_by_device": tracking_dev,
         "suspicious": suspicious,
         "streams": streams,
-        "summary": {
-            "streams": len(streams),
-            "segments": sum(s["segments"] for s in streams),
-            "frames": total_frames,
-            "seconds": round(total_s, 3),
-            "tracking_loss": round(lost_total / total_frames, 6) if total_frames else 0.0,
-            "suspicious": len(suspicious),
-            "by_reason": {r: k for r, k in by_reason.items() if k},
-            "bad_streams": [s["name"] for s in streams if "bad" in s["flags"]],
-        },
+        "summary": summary,
     }
 
 
