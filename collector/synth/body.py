@@ -110,141 +110,183 @@ def torso_from_hilt(h: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
     return crouch, lean, twist, side
 
 
-def solve_body(skeleton: Skeleton, track: PoseTrack) -> BodyFrames:
-    sk = skeleton
-    off = sk.offsets.astype(np.float64)
-    idx = {n: i for i, n in enumerate(sk.joints)}
-    T = track.n_frames
-    J = sk.n_joints
-    pos = np.zeros((T, J, 3))
-    rots: list[Rotation | None] = [None] * J
+class _Pose:
+    """The pose being solved: (T, J, 3) positions and global rotations, filled parents first."""
 
-    def child_pos(i: int) -> np.ndarray:
-        p = sk.parents[i]
-        return pos[:, p] + rots[p].apply(rep(off[i], T))
+    def __init__(self, skeleton: Skeleton, track: PoseTrack) -> None:
+        self.sk, self.track = skeleton, track
+        self.off = skeleton.offsets.astype(np.float64)
+        self.idx = {n: i for i, n in enumerate(skeleton.joints)}
+        self.T = track.n_frames
+        self.pos = np.zeros((self.T, skeleton.n_joints, 3))
+        self.rots: list[Rotation | None] = [None] * skeleton.n_joints
+        self.ankles = np.asarray(track.ankles, dtype=np.float64)
 
-    # --- root: the floor between the ankles, heading given ----------------------------------
-    ankles = np.asarray(track.ankles, dtype=np.float64)
-    mid = ankles.mean(axis=1)
-    pos[:, 0] = np.column_stack([mid[:, 0], np.zeros(T), mid[:, 2]])
-    r_root = _yaw(track.heading)
-    rots[0] = r_root
+    def child_pos(self, i: int) -> np.ndarray:
+        p = self.sk.parents[i]
+        return self.pos[:, p] + self.rots[p].apply(rep(self.off[i], self.T))
 
-    # --- torso from the hilt target -----------------------------------------------------------
-    h_local = r_root.inv().apply(track.hilt - pos[:, 0])
+    def place(self, i: int) -> None:
+        """Joint ``i`` at its offset from its (solved) parent."""
+        self.pos[:, i] = self.child_pos(i)
+
+    def bone(self, i: int) -> float:
+        """Length of the bone from joint ``i``'s parent to it."""
+        return float(np.linalg.norm(self.off[i]))
+
+    def along(self, r: Rotation, v) -> np.ndarray:
+        """(T, 3) the constant vector ``v`` turned by the (T,) rotations ``r``."""
+        return r.apply(rep(v, self.T))
+
+
+def _solve_root(b: _Pose) -> Rotation:
+    """The root on the floor between the ankles, turned to the track's heading."""
+    mid = b.ankles.mean(axis=1)
+    b.pos[:, 0] = np.column_stack([mid[:, 0], np.zeros(b.T), mid[:, 2]])
+    b.rots[0] = _yaw(b.track.heading)
+    return b.rots[0]
+
+
+def _torso_angles(b: _Pose, r_root: Rotation) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(crouch, lean, twist, side) from the hilt target, plus the track's additive offsets."""
+    h_local = r_root.inv().apply(b.track.hilt - b.pos[:, 0])
     crouch, lean, twist, side = torso_from_hilt(h_local)
-    if track.torso_add is not None:
-        crouch = crouch + track.torso_add[:, 0]
-        lean = lean + track.torso_add[:, 1]
-        twist = twist + track.torso_add[:, 2]
-        side = side + track.torso_add[:, 3]
-    r_hips = r_root * _euler_local(0.35 * lean, 0.35 * twist, 0.3 * side)
-    rots[idx["hips"]] = r_hips
-    # the root's rotation is the heading of the hips (yaw of their +Z), as the mapping makes it
-    fwd = r_hips.apply(rep([0.0, 0.0, 1.0], T))
-    rots[0] = _yaw(np.arctan2(fwd[:, 0], fwd[:, 2]))
-    # the pelvis moves back as the torso leans forward, and towards the side it bends to
-    pelvis = np.column_stack([-0.10 * side, off[idx["hips"], 1] - crouch, -0.12 * np.sin(lean)])
-    if track.pelvis_add is not None:
-        pelvis = pelvis + track.pelvis_add
-    hips = pos[:, 0] + r_root.apply(pelvis)
-    # cap the pelvis height so both legs reach their ankles
-    l_thigh = float(np.linalg.norm(off[idx["left_leg"]]))
-    l_shin = float(np.linalg.norm(off[idx["left_foot"]]))
-    reach = LEG_REACH * (l_thigh + l_shin)
+    if b.track.torso_add is not None:
+        add = b.track.torso_add
+        crouch, lean, twist, side = crouch + add[:, 0], lean + add[:, 1], twist + add[:, 2], side + add[:, 3]
+    return crouch, lean, twist, side
+
+
+def _cap_pelvis(b: _Pose, hips: np.ndarray, r_hips: Rotation) -> None:
+    """Lowers ``hips`` (in place) where a leg could not reach its ankle."""
+    reach = LEG_REACH * (b.bone(b.idx["left_leg"]) + b.bone(b.idx["left_foot"]))
+    ankles = b.ankles
     for leg, k in (("left_upleg", 0), ("right_upleg", 1)):
-        hip_off = r_hips.apply(rep(off[idx[leg]], T))
+        hip_off = b.along(r_hips, b.off[b.idx[leg]])
         horiz = np.hypot(hips[:, 0] + hip_off[:, 0] - ankles[:, k, 0], hips[:, 2] + hip_off[:, 2] - ankles[:, k, 2])
         y_max = ankles[:, k, 1] + np.sqrt(np.maximum(reach**2 - horiz**2, 0.01)) - hip_off[:, 1]
         hips[:, 1] = np.minimum(hips[:, 1], y_max)
-    pos[:, idx["hips"]] = hips
 
+
+def _solve_hips(b: _Pose, r_root: Rotation, crouch, lean, twist, side) -> Rotation:
+    i_hips = b.idx["hips"]
+    r_hips = r_root * _euler_local(0.35 * lean, 0.35 * twist, 0.3 * side)
+    b.rots[i_hips] = r_hips
+    # the root's rotation is the heading of the hips (yaw of their +Z), as the mapping makes it
+    fwd = b.along(r_hips, [0.0, 0.0, 1.0])
+    b.rots[0] = _yaw(np.arctan2(fwd[:, 0], fwd[:, 2]))
+    # the pelvis moves back as the torso leans forward, and towards the side it bends to
+    pelvis = np.column_stack([-0.10 * side, b.off[i_hips, 1] - crouch, -0.12 * np.sin(lean)])
+    if b.track.pelvis_add is not None:
+        pelvis = pelvis + b.track.pelvis_add
+    hips = b.pos[:, 0] + r_root.apply(pelvis)
+    _cap_pelvis(b, hips, r_hips)
+    b.pos[:, i_hips] = hips
+    return r_hips
+
+
+def _solve_spine(b: _Pose, r_hips: Rotation, lean, twist, side) -> Rotation:
+    """The three spine joints share the torso's remaining bend; returns the chest's rotation."""
     r_spine_local = _euler_local(0.65 * lean / 3, 0.65 * twist / 3, 0.7 * side / 3)
     parent_rot = r_hips
     for name in ("spine", "spine1", "spine2"):
-        i = idx[name]
-        pos[:, i] = child_pos(i)
-        rots[i] = parent_rot * r_spine_local
-        parent_rot = rots[i]
-    r_chest = rots[idx["spine2"]]
+        i = b.idx[name]
+        b.place(i)
+        b.rots[i] = parent_rot * r_spine_local
+        parent_rot = b.rots[i]
+    return parent_rot
 
-    # --- neck and head look at the target ----------------------------------------------------
-    i_neck, i_head, i_end = idx["neck"], idx["head"], idx["head_end"]
-    pos[:, i_neck] = child_pos(i_neck)
-    look_local = unit(r_chest.inv().apply(track.look - pos[:, i_neck]))
+
+def _solve_head(b: _Pose, r_chest: Rotation) -> None:
+    """Neck and head share the turn towards the look target, half each."""
+    i_neck, i_head, i_end = b.idx["neck"], b.idx["head"], b.idx["head_end"]
+    b.place(i_neck)
+    look_local = unit(r_chest.inv().apply(b.track.look - b.pos[:, i_neck]))
     yaw = soft_clip(np.arctan2(look_local[:, 0], look_local[:, 2]), -1.0, 1.0)
     pitch = soft_clip(-np.arcsin(np.clip(look_local[:, 1], -1, 1)), -0.6, 0.6)
     r_half = Rotation.from_euler("YX", np.column_stack([yaw / 2, pitch / 2]))
-    rots[i_neck] = r_chest * r_half
-    pos[:, i_head] = child_pos(i_head)
-    rots[i_head] = rots[i_neck] * r_half
-    pos[:, i_end] = child_pos(i_end)
-    rots[i_end] = rots[i_head]
+    b.rots[i_neck] = r_chest * r_half
+    b.place(i_head)
+    b.rots[i_head] = b.rots[i_neck] * r_half
+    b.place(i_end)
+    b.rots[i_end] = b.rots[i_head]
 
-    # --- the sword frame: blade along +Z, +Y from the hilt back towards the wrist ---------------
-    v = unit(track.blade_dir)
-    r_shoulder_guess = pos[:, idx["spine2"]] + r_chest.apply(rep(off[idx["right_shoulder"]] + off[idx["right_arm"]], T))
+
+def _sword_frame(b: _Pose, r_chest: Rotation) -> tuple[np.ndarray, np.ndarray, Rotation]:
+    """(blade direction, sword +Y, sword rotation): blade along +Z, +Y from the hilt back to the wrist."""
+    v = unit(b.track.blade_dir)
+    r_shoulder_guess = b.pos[:, b.idx["spine2"]] + b.along(
+        r_chest, b.off[b.idx["right_shoulder"]] + b.off[b.idx["right_arm"]])
     # the forearm runs roughly from the shoulder to the hilt: the sword's -Y points along it
-    wanted = -perpendicular(track.hilt - r_shoulder_guess, v, r_chest.apply(rep([0.0, -1.0, 0.0], T)))
+    wanted = -perpendicular(b.track.hilt - r_shoulder_guess, v, b.along(r_chest, [0.0, -1.0, 0.0]))
     y_axis = _follow(wanted, v)
-    r_sword = Rotation.from_matrix(np.stack([np.cross(y_axis, v), y_axis, v], axis=-1))
+    return v, y_axis, Rotation.from_matrix(np.stack([np.cross(y_axis, v), y_axis, v], axis=-1))
 
-    # --- arms: clavicle shrug towards the hand, then two-bone IK --------------------------------
-    grip_right = track.hilt
-    grip_left = track.hilt - LEFT_GRIP_M * v
+
+def _solve_arm(b: _Pose, side_name: str, sx: float, target: np.ndarray, r_chest: Rotation,
+               r_sword: Rotation) -> None:
+    """Clavicle shrug towards the wrist target, then two-bone IK, elbow down and out."""
+    i_clav, i_arm = b.idx[f"{side_name}_shoulder"], b.idx[f"{side_name}_arm"]
+    i_fore, i_hand = b.idx[f"{side_name}_forearm"], b.idx[f"{side_name}_hand"]
+    b.place(i_clav)
+    rest_dir = np.array([sx, 0.0, 0.0])
+    want = r_chest.inv().apply(target - b.pos[:, i_clav])
+    b.rots[i_clav] = r_chest * partial_rotation(rep(rest_dir, b.T), want, 0.18)
+    b.place(i_arm)
+    pole = b.along(r_chest, unit(np.array([0.8 * sx, -1.0, -0.35])))
+    elbow, wrist = two_bone_ik(b.pos[:, i_arm], target, b.bone(i_fore), b.bone(i_hand), pole)
+    down = np.array([0.0, -1.0, 0.0])
+    b.rots[i_arm] = rotation_mapping(rest_dir, down, elbow - b.pos[:, i_arm], pole)
+    b.place(i_fore)
+    # the forearm's twist follows the hand (the sword's +X), which never flips
+    f_dir = unit(wrist - elbow)
+    twist_ref = _follow(perpendicular(b.along(r_sword, [1.0, 0.0, 0.0]), f_dir, pole), f_dir)
+    b.rots[i_fore] = rotation_mapping(rest_dir, down, wrist - elbow, twist_ref)
+    b.place(i_hand)
+    b.rots[i_hand] = r_sword
+
+
+def _solve_leg(b: _Pose, side_name: str, k: int) -> None:
+    """Two-bone IK to ankle ``k``, knee over the toes."""
+    i_up, i_leg = b.idx[f"{side_name}_upleg"], b.idx[f"{side_name}_leg"]
+    i_foot, i_toe = b.idx[f"{side_name}_foot"], b.idx[f"{side_name}_toe"]
+    b.place(i_up)
+    r_foot = _yaw(b.track.foot_yaw[:, k]) * Rotation.from_rotvec(np.outer(b.track.foot_pitch[:, k], [1.0, 0.0, 0.0]))
+    pole = b.along(r_foot, [0.1 * (1 if k == 0 else -1), 0.0, 1.0])
+    knee, ankle = two_bone_ik(b.pos[:, i_up], b.ankles[:, k], b.bone(i_leg), b.bone(i_foot), pole, reach=0.9999)
+    down, fwd = np.array([0.0, -1.0, 0.0]), np.array([0.0, 0.0, 1.0])
+    b.rots[i_up] = rotation_mapping(down, fwd, knee - b.pos[:, i_up], pole)
+    b.place(i_leg)
+    b.rots[i_leg] = rotation_mapping(down, fwd, ankle - knee, pole)
+    b.place(i_foot)
+    b.rots[i_foot] = r_foot
+    b.place(i_toe)
+    b.rots[i_toe] = r_foot
+
+
+def solve_body(skeleton: Skeleton, track: PoseTrack) -> BodyFrames:
+    b = _Pose(skeleton, track)
+    r_root = _solve_root(b)
+    crouch, lean, twist, side = _torso_angles(b, r_root)
+    r_hips = _solve_hips(b, r_root, crouch, lean, twist, side)
+    r_chest = _solve_spine(b, r_hips, lean, twist, side)
+    _solve_head(b, r_chest)
+    v, y_axis, r_sword = _sword_frame(b, r_chest)
     wrist_targets = {
-        "right": grip_right + GRIP_M * y_axis,
-        "left": grip_left + GRIP_M * y_axis,
+        "right": track.hilt + GRIP_M * y_axis,
+        "left": track.hilt - LEFT_GRIP_M * v + GRIP_M * y_axis,
     }
     for side_name, sx in (("left", 1.0), ("right", -1.0)):
-        i_clav, i_arm = idx[f"{side_name}_shoulder"], idx[f"{side_name}_arm"]
-        i_fore, i_hand = idx[f"{side_name}_forearm"], idx[f"{side_name}_hand"]
-        pos[:, i_clav] = child_pos(i_clav)
-        target = wrist_targets[side_name]
-        rest_dir = np.array([sx, 0.0, 0.0])
-        want = r_chest.inv().apply(target - pos[:, i_clav])
-        rots[i_clav] = r_chest * partial_rotation(rep(rest_dir, T), want, 0.18)
-        pos[:, i_arm] = child_pos(i_arm)
-        l1 = float(np.linalg.norm(off[i_fore]))
-        l2 = float(np.linalg.norm(off[i_hand]))
-        pole = r_chest.apply(rep(unit(np.array([0.8 * sx, -1.0, -0.35])), T))
-        elbow, wrist = two_bone_ik(pos[:, i_arm], target, l1, l2, pole)
-        down = np.array([0.0, -1.0, 0.0])
-        rots[i_arm] = rotation_mapping(rest_dir, down, elbow - pos[:, i_arm], pole)
-        pos[:, i_fore] = child_pos(i_fore)
-        # the forearm's twist follows the hand (the sword's +X), which never flips
-        f_dir = unit(wrist - elbow)
-        twist_ref = _follow(perpendicular(r_sword.apply(rep([1.0, 0.0, 0.0], T)), f_dir, pole), f_dir)
-        rots[i_fore] = rotation_mapping(rest_dir, down, wrist - elbow, twist_ref)
-        pos[:, i_hand] = child_pos(i_hand)
-        rots[i_hand] = r_sword
-
-    # --- legs: two-bone IK to the ankles, knees over the toes ---------------------------------
+        _solve_arm(b, side_name, sx, wrist_targets[side_name], r_chest, r_sword)
     for side_name, k in (("left", 0), ("right", 1)):
-        i_up, i_leg = idx[f"{side_name}_upleg"], idx[f"{side_name}_leg"]
-        i_foot, i_toe = idx[f"{side_name}_foot"], idx[f"{side_name}_toe"]
-        pos[:, i_up] = child_pos(i_up)
-        l1 = float(np.linalg.norm(off[i_leg]))
-        l2 = float(np.linalg.norm(off[i_foot]))
-        r_foot = _yaw(track.foot_yaw[:, k]) * Rotation.from_rotvec(np.outer(track.foot_pitch[:, k], [1.0, 0.0, 0.0]))
-        pole = r_foot.apply(rep([0.1 * (1 if k == 0 else -1), 0.0, 1.0], T))
-        knee, ankle = two_bone_ik(pos[:, i_up], ankles[:, k], l1, l2, pole, reach=0.9999)
-        down, fwd = np.array([0.0, -1.0, 0.0]), np.array([0.0, 0.0, 1.0])
-        rots[i_up] = rotation_mapping(down, fwd, knee - pos[:, i_up], pole)
-        pos[:, i_leg] = child_pos(i_leg)
-        rots[i_leg] = rotation_mapping(down, fwd, ankle - knee, pole)
-        pos[:, i_foot] = child_pos(i_foot)
-        rots[i_foot] = r_foot
-        pos[:, i_toe] = child_pos(i_toe)
-        rots[i_toe] = r_foot
-
-    # --- the blade, rigid in the solved right hand -------------------------------------------
-    r_hand = rots[idx["right_hand"]]
-    hilt = pos[:, idx["right_hand"]] - GRIP_M * r_hand.apply(rep([0.0, 1.0, 0.0], T))
-    tip = hilt + BLADE_M * r_hand.apply(rep([0.0, 0.0, 1.0], T))
-    quats = continuous_quaternions(np.stack([r.as_quat() for r in rots], axis=1))
+        _solve_leg(b, side_name, k)
+    # the blade, rigid in the solved right hand
+    r_hand = b.rots[b.idx["right_hand"]]
+    hilt = b.pos[:, b.idx["right_hand"]] - GRIP_M * b.along(r_hand, [0.0, 1.0, 0.0])
+    tip = hilt + BLADE_M * b.along(r_hand, [0.0, 0.0, 1.0])
+    quats = continuous_quaternions(np.stack([r.as_quat() for r in b.rots], axis=1))
     return BodyFrames(
-        joint_pos=pos,
+        joint_pos=b.pos,
         joint_rot=quats,
         sword=np.stack([tip, hilt], axis=1),
         sword_rot=r_sword.as_quat(),
