@@ -115,20 +115,11 @@ def attack_clip(skeleton: Skeleton, rng: np.random.Generator, name: str, k: int)
     return _clip(name, body, opp, "attack", k, {"strike": {"start": t_w, "hit": hit, "end": t_r}})
 
 
-def walk_clip(skeleton: Skeleton, rng: np.random.Generator, name: str) -> MocapClip:
-    """Walk towards the opponent (+Z) from 1.5-3.5 m away and stop in the fighting stance."""
-    stance = fighting_stance(skeleton, rng)
-    guard = character_guard(rng)
-    distance = rng.uniform(1.5, 3.5)
-    og = opponent_guard(rng, distance_z=distance)
-    stride = rng.uniform(0.38, 0.5)
-    n_step, n_double = int(rng.integers(13, 18)), int(rng.integers(3, 6))
-    n_start, n_end = int(rng.integers(10, 20)), int(rng.integers(20, 35))
-    feet = stance.ankles.copy()
-    final = stance.ankles + np.array([0.0, 0.0, distance])
+def _walk_steps(start: np.ndarray, final: np.ndarray, stride: float) -> list[tuple[int, np.ndarray]]:
+    """(foot, landing) of each step from the (2, 3) ankles ``start`` to ``final``."""
     # alternate steps: the back foot (right) first, each landing a stride ahead of the other
-    steps: list[tuple[int, np.ndarray]] = []  # (foot, landing)
-    cur = feet.copy()
+    steps: list[tuple[int, np.ndarray]] = []
+    cur = start.copy()
     foot = 1
     while True:
         other = 1 - foot
@@ -143,12 +134,16 @@ def walk_clip(skeleton: Skeleton, rng: np.random.Generator, name: str) -> MocapC
     for f in order:
         steps.append((f, final[f].copy()))
         cur[f] = final[f]
-    n = n_start + len(steps) * (n_step + n_double) + n_end
-    ankles = np.tile(feet, (n, 1, 1))
+    return steps
+
+
+def _step_feet(start: np.ndarray, steps: list[tuple[int, np.ndarray]], n: int, n_start: int, n_step: int,
+               n_double: int) -> tuple[np.ndarray, np.ndarray, int]:
+    """(T, 2, 3) ankles and (T, 2) toe pitch over the steps, and the frame the last one ends."""
+    ankles = np.tile(start, (n, 1, 1))
     pitch = np.zeros((n, 2))
-    pos = feet.copy()
+    pos = start.copy()
     t = n_start
-    fr_all = np.arange(n)
     for f, land in steps:
         fr = np.arange(t, t + n_step + 1)
         tau = (fr - t) / n_step
@@ -160,6 +155,23 @@ def walk_clip(skeleton: Skeleton, rng: np.random.Generator, name: str) -> MocapC
         ankles[t + n_step + 1 :, f] = land
         pos[f] = land
         t += n_step + n_double
+    return ankles, pitch, t
+
+
+def walk_clip(skeleton: Skeleton, rng: np.random.Generator, name: str) -> MocapClip:
+    """Walk towards the opponent (+Z) from 1.5-3.5 m away and stop in the fighting stance."""
+    stance = fighting_stance(skeleton, rng)
+    guard = character_guard(rng)
+    distance = rng.uniform(1.5, 3.5)
+    og = opponent_guard(rng, distance_z=distance)
+    stride = rng.uniform(0.38, 0.5)
+    n_step, n_double = int(rng.integers(13, 18)), int(rng.integers(3, 6))
+    n_start, n_end = int(rng.integers(10, 20)), int(rng.integers(20, 35))
+    feet = stance.ankles.copy()
+    steps = _walk_steps(feet, stance.ankles + np.array([0.0, 0.0, distance]), stride)
+    n = n_start + len(steps) * (n_step + n_double) + n_end
+    ankles, pitch, t = _step_feet(feet, steps, n, n_start, n_step, n_double)
+    fr_all = np.arange(n)
     # the pelvis glides at a steady pace while the feet step (the root, between them, does not)
     glide = gaussian_filter1d(ankles[:, :, 2].mean(axis=1), sigma=0.6 * n_step, mode="nearest")
     mid = ankles.mean(axis=1)
