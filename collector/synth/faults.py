@@ -67,16 +67,10 @@ def _seen(valid: np.ndarray, cols: list[int], a: int, b: int) -> bool:
     return bool(valid[a:b][:, cols].all())
 
 
-def inject(
-    P: np.ndarray, markers: list[MarkerDef], rate: float, rng: np.random.Generator, cfg: FaultConfig | None = None
-):
-    """(positions with faults and NaN gaps, record of the faults with short labels and frames)."""
-    cfg = cfg or FaultConfig()
-    T, M = P.shape[:2]
-    out = P.copy()
-    seconds = T / rate
-    valid = np.ones((T, M), dtype=bool)
-    gaps: list[list] = []
+def _place_gaps(valid: np.ndarray, markers: list[MarkerDef], seconds: float, rng: np.random.Generator,
+                cfg: FaultConfig) -> list[list]:
+    """Clears ``valid`` (T, M) over occlusion gaps; returns them as [label, start, stop]."""
+    T = valid.shape[0]
     for k, m in enumerate(markers):
         lam = (cfg.exposed_gaps_per_s if _exposed(m) else cfg.gaps_per_s) * seconds
         for _ in range(int(rng.poisson(lam))):
@@ -89,11 +83,13 @@ def inject(
             if (~valid[:, k]).sum() + length > cfg.max_missing_share * T:
                 continue
             valid[s : s + length, k] = False
-    for k, m in enumerate(markers):
-        for s, e in find_gaps(~valid[:, k]):
-            gaps.append([m.label, int(s), int(e)])
+    return [[m.label, int(s), int(e)] for k, m in enumerate(markers) for s, e in find_gaps(~valid[:, k])]
 
-    busy = np.zeros((T, M), dtype=bool)  # frames already used by a spike or a swap (with margin)
+
+def _place_swaps(out: np.ndarray, valid: np.ndarray, busy: np.ndarray, markers: list[MarkerDef], seconds: float,
+                 rng: np.random.Generator, cfg: FaultConfig) -> list[list]:
+    """Swaps pairs' labels in ``out`` where their segments are seen; returns [label, label, start, stop]."""
+    T = out.shape[0]
     swaps: list[list] = []
     pairs = _swap_pairs(markers)
     for _ in range(int(rng.poisson(cfg.swaps_per_s * seconds))):
@@ -110,6 +106,13 @@ def inject(
                 busy[s - 8 : s + n + 8, mates] = True
                 swaps.append([markers[i].label, markers[j].label, s, s + n])
                 break
+    return swaps
+
+
+def _place_spikes(out: np.ndarray, valid: np.ndarray, busy: np.ndarray, markers: list[MarkerDef], seconds: float,
+                  rng: np.random.Generator, cfg: FaultConfig) -> list[list]:
+    """Throws seen markers off for one or two frames in ``out``; returns [label, frame] per frame."""
+    T, M = out.shape[:2]
     spikes: list[list] = []
     for _ in range(int(rng.poisson(cfg.spikes_per_s * seconds))):
         for _try in range(20):
@@ -121,9 +124,24 @@ def inject(
                 d *= rng.uniform(*cfg.spike_m) / np.linalg.norm(d)
                 out[s : s + n, k] += d
                 busy[s - 6 : s + n + 6, k] = True
-                for f in range(s, s + n):
-                    spikes.append([markers[k].label, f])
+                spikes.extend([markers[k].label, f] for f in range(s, s + n))
                 break
+    return spikes
+
+
+def inject(
+    P: np.ndarray, markers: list[MarkerDef], rate: float, rng: np.random.Generator, cfg: FaultConfig | None = None
+):
+    """(positions with faults and NaN gaps, record of the faults with short labels and frames)."""
+    cfg = cfg or FaultConfig()
+    T, M = P.shape[:2]
+    out = P.copy()
+    seconds = T / rate
+    valid = np.ones((T, M), dtype=bool)
+    gaps = _place_gaps(valid, markers, seconds, rng, cfg)
+    busy = np.zeros((T, M), dtype=bool)  # frames already used by a spike or a swap (with margin)
+    swaps = _place_swaps(out, valid, busy, markers, seconds, rng, cfg)
+    spikes = _place_spikes(out, valid, busy, markers, seconds, rng, cfg)
     out += rng.normal(0.0, cfg.noise_m, size=out.shape)
     out[~valid] = np.nan
     record = {
