@@ -163,69 +163,100 @@ def _number(path: Path, word: str, bound: float, what: str) -> float:
     return value
 
 
+class _HierarchyParser:
+    """The HIERARCHY section's words, read statement by statement into a :class:`_Hierarchy`.
+
+    ``stack`` holds the open joints, ``in_end`` one entry per open ``{`` (True for an End
+    Site) and ``pending`` the joint whose ``{`` comes next (-2: an End Site). Each statement's
+    method checks it is in place and returns how many words it took.
+    """
+
+    def __init__(self, path: Path, tok: list[str]) -> None:
+        self.path, self.tok = path, tok
+        self.h = _Hierarchy()
+        self.stack: list[int] = []
+        self.pending: int | None = None
+        self.in_end: list[bool] = []
+
+    def parse(self) -> _Hierarchy:
+        path, h = self.path, self.h
+        statements = {"ROOT": self._joint, "JOINT": self._joint, "End": self._end_site, "{": self._open,
+                      "}": self._close, "OFFSET": self._offset, "CHANNELS": self._channel_list}
+        i = 0
+        try:
+            while i < len(self.tok):
+                t = self.tok[i]
+                if t not in statements:
+                    raise BvhError(path, f"unexpected word {printable(t)[:40]!r} in the hierarchy")
+                i += statements[t](t, i)
+        except IndexError:
+            raise BvhError(path, f"the hierarchy ends in the middle of a statement (word {i})") from None
+        if not h.joints:
+            raise BvhError(path, "has no joints")
+        if self.in_end or self.pending is not None:
+            raise BvhError(path, "the hierarchy is not closed ('{' without '}')")
+        return h
+
+    def _joint(self, t: str, i: int) -> int:
+        h = self.h
+        if self.pending is not None:
+            raise BvhError(self.path, f"expected '{{' before {t!r} in the hierarchy")
+        if (t == "ROOT") != (not h.joints) or (t == "JOINT" and not self.stack):
+            raise BvhError(self.path, "one ROOT first, every JOINT inside a joint (only one skeleton per file)")
+        name = self.tok[i + 1]
+        if name in h.joints:
+            raise BvhError(self.path, f"names the joint {printable(name)!r} twice")
+        h.joints.append(name)
+        h.parents.append(self.stack[-1] if self.stack else -1)
+        h.offsets.append([0.0, 0.0, 0.0])
+        h.channels.append(())
+        self.pending = len(h.joints) - 1
+        return 2
+
+    def _end_site(self, t: str, i: int) -> int:
+        if self.pending is not None:
+            raise BvhError(self.path, f"expected '{{' before {t!r} in the hierarchy")
+        if not self.stack or (self.in_end and self.in_end[-1]):
+            raise BvhError(self.path, "an End Site outside a joint")
+        self.pending = -2
+        return 2  # "End Site"
+
+    def _open(self, t: str, i: int) -> int:
+        if self.pending is None:
+            raise BvhError(self.path, "unexpected '{' in the hierarchy")
+        self.in_end.append(self.pending == -2)
+        if self.pending >= 0:
+            self.stack.append(self.pending)
+        self.pending = None
+        return 1
+
+    def _close(self, t: str, i: int) -> int:
+        if not self.in_end or self.pending is not None:
+            raise BvhError(self.path, "unbalanced '}' in the hierarchy")
+        if not self.in_end.pop():
+            self.stack.pop()
+        return 1
+
+    def _offset(self, t: str, i: int) -> int:
+        off = [_number(self.path, x, MAX_POSITION, "offset") for x in self.tok[i + 1:i + 4]]
+        if len(off) != 3 or not self.stack or self.pending is not None:
+            raise BvhError(self.path, f"an OFFSET out of place near word {i}")
+        if self.in_end[-1]:
+            self.h.end_sites[self.stack[-1]] = np.array(off)
+        else:
+            self.h.offsets[self.stack[-1]] = off
+        return 4
+
+    def _channel_list(self, t: str, i: int) -> int:
+        if not self.stack or self.pending is not None or self.in_end[-1]:
+            raise BvhError(self.path, f"CHANNELS out of place near word {i}")
+        j = self.stack[-1]
+        self.h.channels[j] = _channels(self.path, self.tok, i, self.h.joints[j])
+        return 2 + len(self.h.channels[j])
+
+
 def _parse_hierarchy(path: Path, tok: list[str]) -> _Hierarchy:
-    h = _Hierarchy()
-    stack: list[int] = []
-    pending: int | None = None  # joint waiting for its "{" (-2: an End Site)
-    in_end: list[bool] = []
-    i = 0
-    try:
-        while i < len(tok):
-            t = tok[i]
-            if t in ("ROOT", "JOINT") or t == "End":
-                if pending is not None:
-                    raise BvhError(path, f"expected '{{' before {t!r} in the hierarchy")
-                if t == "End":
-                    if not stack or (in_end and in_end[-1]):
-                        raise BvhError(path, "an End Site outside a joint")
-                    pending, i = -2, i + 2  # "End Site"
-                    continue
-                if (t == "ROOT") != (not h.joints) or (t == "JOINT" and not stack):
-                    raise BvhError(path, "one ROOT first, every JOINT inside a joint (only one skeleton per file)")
-                name = tok[i + 1]
-                if name in h.joints:
-                    raise BvhError(path, f"names the joint {printable(name)!r} twice")
-                h.joints.append(name)
-                h.parents.append(stack[-1] if stack else -1)
-                h.offsets.append([0.0, 0.0, 0.0])
-                h.channels.append(())
-                pending, i = len(h.joints) - 1, i + 2
-            elif t == "{":
-                if pending is None:
-                    raise BvhError(path, "unexpected '{' in the hierarchy")
-                in_end.append(pending == -2)
-                if pending >= 0:
-                    stack.append(pending)
-                pending, i = None, i + 1
-            elif t == "}":
-                if not in_end or pending is not None:
-                    raise BvhError(path, "unbalanced '}' in the hierarchy")
-                if not in_end.pop():
-                    stack.pop()
-                i += 1
-            elif t == "OFFSET":
-                off = [_number(path, x, MAX_POSITION, "offset") for x in tok[i + 1:i + 4]]
-                if len(off) != 3 or not stack or pending is not None:
-                    raise BvhError(path, f"an OFFSET out of place near word {i}")
-                if in_end[-1]:
-                    h.end_sites[stack[-1]] = np.array(off)
-                else:
-                    h.offsets[stack[-1]] = off
-                i += 4
-            elif t == "CHANNELS":
-                if not stack or pending is not None or in_end[-1]:
-                    raise BvhError(path, f"CHANNELS out of place near word {i}")
-                h.channels[stack[-1]] = _channels(path, tok, i, h.joints[stack[-1]])
-                i += 2 + len(h.channels[stack[-1]])
-            else:
-                raise BvhError(path, f"unexpected word {printable(t)[:40]!r} in the hierarchy")
-    except IndexError:
-        raise BvhError(path, f"the hierarchy ends in the middle of a statement (word {i})") from None
-    if not h.joints:
-        raise BvhError(path, "has no joints")
-    if in_end or pending is not None:
-        raise BvhError(path, "the hierarchy is not closed ('{' without '}')")
-    return h
+    return _HierarchyParser(path, tok).parse()
 
 
 def _channels(path: Path, tok: list[str], i: int, joint: str) -> tuple[str, ...]:
