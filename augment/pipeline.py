@@ -78,6 +78,28 @@ def augment_stream(stream: GestureStream, index: int, *, seed: int = 0, cfg: dic
     )
 
 
+def _check_originals(src: Path, ds_in: Dataset, names: list[str], factor: int) -> None:
+    """The input holds originals only, and no stream is named like a copy to be made."""
+    already = [n for n in names if ds_in.info(n).get("augmented_from")]
+    if already:
+        raise DatasetError(src, f"already holds {len(already)} augmented copies (first {already[0]!r}); augment the file of originals")
+    taken = set(names)
+    for n in names:
+        clash = next((copy_name(n, i) for i in range(1, factor + 1) if copy_name(n, i) in taken), None)
+        if clash:
+            raise DatasetError(src, f"stream {clash!r} would clash with a copy of {n!r}")
+
+
+def _write_splits(ds_out: Dataset, splits: dict[str, list[str]], copies: dict[str, list[str]],
+                  seed: int) -> dict[str, int]:
+    """Each copy joins its original's splits, or splits are made; returns the split sizes."""
+    if splits:
+        for split, members in splits.items():
+            ds_out.set_split(split, [m for n in members for m in (n, *copies.get(n, []))])
+        return {k: len(v) for k, v in ds_out.splits().items()}
+    return {k: len(v) for k, v in ds_out.make_splits(seed=seed).items()}
+
+
 def augment_file(
     src: str | Path,
     dst: str | Path,
@@ -106,14 +128,7 @@ def augment_file(
     with Dataset.open(src, kind="gestures") as ds_in:
         names = ds_in.names()
         splits = ds_in.splits()
-        already = [n for n in names if ds_in.info(n).get("augmented_from")]
-        if already:
-            raise DatasetError(src, f"already holds {len(already)} augmented copies (first {already[0]!r}); augment the file of originals")
-        taken = set(names)
-        for n in names:
-            clash = next((copy_name(n, i) for i in range(1, factor + 1) if copy_name(n, i) in taken), None)
-            if clash:
-                raise DatasetError(src, f"stream {clash!r} would clash with a copy of {n!r}")
+        _check_originals(src, ds_in, names, factor)
         copies: dict[str, list[str]] = {}
         frames_out = 0
         with Dataset.create(dst, "gestures", writer=default_writer("touche augment"), overwrite=overwrite) as ds_out:
@@ -131,12 +146,7 @@ def augment_file(
                     frames_out += copy.n_frames
                     if progress:
                         progress(stream.n_frames)
-            if splits:
-                for split, members in splits.items():
-                    ds_out.set_split(split, [m for n in members for m in (n, *copies.get(n, []))])
-                out_splits = {k: len(v) for k, v in ds_out.splits().items()}
-            else:
-                out_splits = {k: len(v) for k, v in ds_out.make_splits(seed=seed).items()}
+            out_splits = _write_splits(ds_out, splits, copies, seed)
     return {
         "streams": len(names),
         "copies": sum(len(v) for v in copies.values()),
