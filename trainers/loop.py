@@ -92,6 +92,41 @@ def load_checkpoint(
     return int(meta["step"]), dict(meta.get("extra", {}))
 
 
+def _optimiser_step(net, model, optimizer, loss_fn, batch, step: int, dist: Dist,
+                    grad_clip: float | None) -> dict[str, float]:
+    """One forward, backward and update; returns the step's scalars (``loss`` first)."""
+    with dist.autocast():
+        loss, scalars = loss_fn(net, batch)
+    if not torch.isfinite(loss):
+        raise FloatingPointError(f"loss became {loss.item()} at step {step}")
+    optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    if grad_clip:
+        torch.nn.utils.clip_grad_norm_(model.parameters(), grad_clip)
+    optimizer.step()
+    return {"loss": float(loss.detach()), **{k: float(v) for k, v in scalars.items()}}
+
+
+def _validate(model: torch.nn.Module, evaluate: Callable[[torch.nn.Module], dict[str, float]], run: RunDir,
+              step: int) -> dict[str, float]:
+    """The validation scalars of the model in eval mode, logged."""
+    model.eval()
+    with torch.no_grad():
+        val = {k: float(v) for k, v in evaluate(model).items()}
+    run.log({"step": step, "val": val})
+    return val
+
+
+def _log_mean(acc: dict[str, list[float]], run: RunDir, step: int, t0: float, dist: Dist) -> dict[str, float]:
+    """The scalars gathered since the last log, averaged over the whole batch (every rank's
+    shard) and logged by rank 0; empties ``acc``."""
+    last = dist.mean({k: float(np.mean(v)) for k, v in acc.items()})
+    acc.clear()
+    if dist.main:
+        run.log({"step": step, **last, "elapsed_s": round(time.perf_counter() - t0, 3)})
+    return last
+
+
 def train_loop(
     model: torch.nn.Module,
     optimizer: torch.optim.Optimizer,
@@ -138,30 +173,14 @@ def train_loop(
     step = start
     for step in range(start + 1, steps + 1):
         net.train()
-        batch = next_batch(step)
-        with dist.autocast():
-            loss, scalars = loss_fn(net, batch)
-        if not torch.isfinite(loss):
-            raise FloatingPointError(f"loss became {loss.item()} at step {step}")
-        optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        if grad_clip:
-            torch.nn.utils.clip_grad_norm_(model.parameters(), grad_clip)
-        optimizer.step()
-        scalars = {"loss": float(loss.detach()), **{k: float(v) for k, v in scalars.items()}}
+        scalars = _optimiser_step(net, model, optimizer, loss_fn, next_batch(step), step, dist, grad_clip)
         for k, v in scalars.items():
             acc.setdefault(k, []).append(v)
         if step % log_every == 0 or step == steps:
-            last = dist.mean({k: float(np.mean(v)) for k, v in acc.items()})  # over the whole batch
-            acc.clear()
-            if dist.main:
-                run.log({"step": step, **last, "elapsed_s": round(time.perf_counter() - t0, 3)})
+            last = _log_mean(acc, run, step, t0, dist)
         validated = dist.main and evaluate is not None and eval_every > 0 and (step % eval_every == 0 or step == steps)
         if validated:
-            model.eval()
-            with torch.no_grad():
-                val = {k: float(v) for k, v in evaluate(model).items()}
-            run.log({"step": step, "val": val})
+            val = _validate(model, evaluate, run, step)
         if on_step is not None:
             on_step(step, scalars)
         saved = dist.main and (step % checkpoint_every == 0 or step == steps)
