@@ -40,17 +40,40 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from collector.mocap.importer import (
-        ImportOptions,
-        MocapImportError,
-        Take,
-        clean_options_from,
-        format_report,
-        import_takes,
-        load_manifest,
-        report_document,
-        write_dataset,
-    )
+    from collector.mocap.importer import import_takes, report_document, write_dataset
+
+    takes, opts = _takes_and_options(args)
+    _check_request(args, opts, takes)
+    if args.c3d_out:
+        c3d_out = Path(args.c3d_out)
+        if c3d_out.suffix.lower() != ".c3d":
+            c3d_out.mkdir(parents=True, exist_ok=True)
+        opts.c3d_out = c3d_out
+
+    results = import_takes(takes, opts)
+    for r in results:
+        if r.error:
+            print(f"touche import-mocap: error: {r.error}", file=sys.stderr)
+        elif not args.quiet:
+            _print_result(r)
+    if args.report:
+        write_text(args.report, json.dumps(report_document(results), indent=2) + "\n")
+    n_ok = sum(r.ok for r in results)
+    written = 0
+    if args.out and any(r.clip is not None for r in results):
+        written = write_dataset(results, args.out, overwrite=True)
+    tail = f"{n_ok} of {len(results)} files imported"
+    if args.out:
+        tail += f", {written} clips written to {args.out}"
+    if args.report:
+        tail += f", report in {args.report}"
+    print(tail)
+    return 0 if n_ok == len(results) else 2
+
+
+def _takes_and_options(args):
+    """The takes (FILES, then the manifest's) and the import options from the arguments."""
+    from collector.mocap.importer import ImportOptions, Take, clean_options_from, load_manifest
     from collector.mocap.mapping import load_mapping
 
     direction: int | str = int(args.direction) if str(args.direction).isdigit() else args.direction
@@ -68,6 +91,13 @@ def run(args) -> int:
     opts.clean_options.update(parse_key_values(args.clean, "--clean"))
     if args.mapping:
         opts.mapping = load_mapping(args.mapping)
+    return takes, opts
+
+
+def _check_request(args, opts, takes) -> None:
+    """Refuses, before anything is read, what cannot be done or would overwrite a file."""
+    from collector.mocap.importer import MocapImportError
+
     if not takes:
         raise MocapImportError("no files given (pass FILES or --manifest)")
     any_mapping = opts.mapping is not None or any(t.mapping is not None for t in takes)
@@ -80,44 +110,24 @@ def run(args) -> int:
     if args.c3d_out and len(takes) > 1 and Path(args.c3d_out).suffix.lower() == ".c3d":
         raise MocapImportError(f"--c3d-out {args.c3d_out}: give a folder when importing several files")
     refuse_overwriting_inputs(_outputs(args, takes), _inputs(args, opts, takes))
-    if args.c3d_out:
-        c3d_out = Path(args.c3d_out)
-        if c3d_out.suffix.lower() != ".c3d":
-            c3d_out.mkdir(parents=True, exist_ok=True)
-        opts.c3d_out = c3d_out
 
-    results = import_takes(takes, opts)
-    for r in results:
-        if r.error:
-            print(f"touche import-mocap: error: {r.error}", file=sys.stderr)
-            continue
-        if args.quiet:
-            continue
-        raw = r.raw
-        what = (
-            f"{raw.n_markers} markers, {raw.n_frames} frames at {raw.rate:g} Hz, {raw.units}, read by {raw.meta.get('reader', '?')}"
-            if hasattr(raw, "n_markers")
-            else f"BVH, {raw.n_joints} joints, {raw.n_frames} frames at {raw.rate:.4g} Hz"
-        )
-        print(f"{r.take.path}  ({what})")
-        print(format_report(r.report))
-        if r.clip is not None:
-            print(f"  -> clip {r.clip.name!r}: {r.clip.kind}, direction {r.clip.direction}, {r.clip.n_frames} frames at {r.clip.fps:g} fps")
-        if r.c3d_out:
-            print(f"  -> cleaned markers written to {r.c3d_out}")
-    if args.report:
-        write_text(args.report, json.dumps(report_document(results), indent=2) + "\n")
-    n_ok = sum(r.ok for r in results)
-    written = 0
-    if args.out and any(r.clip is not None for r in results):
-        written = write_dataset(results, args.out, overwrite=True)
-    tail = f"{n_ok} of {len(results)} files imported"
-    if args.out:
-        tail += f", {written} clips written to {args.out}"
-    if args.report:
-        tail += f", report in {args.report}"
-    print(tail)
-    return 0 if n_ok == len(results) else 2
+
+def _print_result(r) -> None:
+    """What one imported file held, its cleaning report and where its clip and markers went."""
+    from collector.mocap.importer import format_report
+
+    raw = r.raw
+    what = (
+        f"{raw.n_markers} markers, {raw.n_frames} frames at {raw.rate:g} Hz, {raw.units}, read by {raw.meta.get('reader', '?')}"
+        if hasattr(raw, "n_markers")
+        else f"BVH, {raw.n_joints} joints, {raw.n_frames} frames at {raw.rate:.4g} Hz"
+    )
+    print(f"{r.take.path}  ({what})")
+    print(format_report(r.report))
+    if r.clip is not None:
+        print(f"  -> clip {r.clip.name!r}: {r.clip.kind}, direction {r.clip.direction}, {r.clip.n_frames} frames at {r.clip.fps:g} fps")
+    if r.c3d_out:
+        print(f"  -> cleaned markers written to {r.c3d_out}")
 
 
 def _outputs(args, takes) -> list[tuple[str, Path | None]]:
