@@ -59,17 +59,55 @@ class LabelPage(SegmentCommands, Page):
         root.setContentsMargins(2, 2, 2, 2)
         self.sides = QtWidgets.QSplitter(QtCore.Qt.Orientation.Horizontal)
         root.addWidget(self.sides)
+        self.sides.addWidget(self._build_browser_holder())
+        self.sides.addWidget(self._build_centre(with_3d))
+        self.qa = QAPanel()
+        self.qa.jump.connect(self.jump_to)
+        self.qa.runRequested.connect(self.run_qa)
+        self.sides.addWidget(self.qa)
+        self.sides.setStretchFactor(1, 1)
+        self.sides.setSizes([300, 900, 260])
+        self.help = HelpOverlay(self)
+        self._build_actions()
+        self._build_timers()
+        document.subscribe(self._on_document)
+        if document.session is not None:
+            self._show_file()
+
+    @property
+    def session(self):
+        return self.document_model.session
+
+    # --- building ------------------------------------------------------------------------
+    def _build_browser_holder(self) -> QtWidgets.QWidget:
+        """Where each file's ``BrowserView`` goes; a "no file open" label until then."""
         self.browser_holder = QtWidgets.QWidget()
         QtWidgets.QVBoxLayout(self.browser_holder).setContentsMargins(0, 0, 0, 0)
         self.no_streams = QtWidgets.QLabel("no file open")
         self.no_streams.setAlignment(QtCore.Qt.AlignmentFlag.AlignTop | QtCore.Qt.AlignmentFlag.AlignHCenter)
         self.browser_holder.layout().addWidget(self.no_streams)
-        self.sides.addWidget(self.browser_holder)
+        return self.browser_holder
+
+    def _build_centre(self, with_3d: bool) -> QtWidgets.QWidget:
+        """The 3D view and the video side by side, the timeline below them, the transport last."""
         central = QtWidgets.QWidget()
         self._central_layout = QtWidgets.QVBoxLayout(central)
         self._central_layout.setContentsMargins(2, 2, 2, 2)
         self.splitter = QtWidgets.QSplitter(QtCore.Qt.Orientation.Vertical)
         self._central_layout.addWidget(self.splitter)
+        self.splitter.addWidget(self._build_views(with_3d))
+        self._timeline_holder = QtWidgets.QWidget()
+        QtWidgets.QVBoxLayout(self._timeline_holder).setContentsMargins(0, 0, 0, 0)
+        self.empty_hint = self._build_empty_hint()
+        self._timeline_holder.layout().addWidget(self.empty_hint)
+        self.splitter.addWidget(self._timeline_holder)
+        self.splitter.setSizes([380, 520])
+        self.transport = Transport()
+        self._central_layout.addWidget(self.transport)
+        self._connect_transport()
+        return central
+
+    def _build_views(self, with_3d: bool) -> QtWidgets.QSplitter:
         top = QtWidgets.QSplitter(QtCore.Qt.Orientation.Horizontal)
         if with_3d:
             from touche.ui.scene import SceneView
@@ -83,41 +121,17 @@ class LabelPage(SegmentCommands, Page):
         self.video = VideoPane()
         top.addWidget(self.video)
         top.setSizes([700, 300])
-        self.splitter.addWidget(top)
-        self._timeline_holder = QtWidgets.QWidget()
-        QtWidgets.QVBoxLayout(self._timeline_holder).setContentsMargins(0, 0, 0, 0)
-        self.empty_hint = self._build_empty_hint()
-        self._timeline_holder.layout().addWidget(self.empty_hint)
-        self.splitter.addWidget(self._timeline_holder)
-        self.splitter.setSizes([380, 520])
-        self.transport = Transport()
-        self._central_layout.addWidget(self.transport)
-        self._connect_transport()
-        self.sides.addWidget(central)
-        self.qa = QAPanel()
-        self.qa.jump.connect(self.jump_to)
-        self.qa.runRequested.connect(self.run_qa)
-        self.sides.addWidget(self.qa)
-        self.sides.setStretchFactor(1, 1)
-        self.sides.setSizes([300, 900, 260])
-        self.help = HelpOverlay(self)
-        self._build_actions()
+        return top
 
+    def _build_timers(self) -> None:
+        """Playback ticks every 15 ms; ``fill_timer`` summarises the timeline's overview when idle."""
         self.play_timer = QtCore.QTimer(self)
         self.play_timer.setInterval(15)
         self.play_timer.timeout.connect(self._tick)
         self.fill_timer = QtCore.QTimer(self)
         self.fill_timer.setInterval(0)
         self.fill_timer.timeout.connect(self._fill)
-        document.subscribe(self._on_document)
-        if document.session is not None:
-            self._show_file()
 
-    @property
-    def session(self):
-        return self.document_model.session
-
-    # --- building ------------------------------------------------------------------------
     def _build_empty_hint(self) -> QtWidgets.QWidget:
         box = QtWidgets.QWidget()
         v = QtWidgets.QVBoxLayout(box)
