@@ -289,7 +289,7 @@ def _outside_segments(st: _Stream, inside: np.ndarray, cfg: QAConfig) -> list[di
     return out
 
 
-def _read_stream(ds: FileSource | SessionSource, name: str, info: dict[str, Any], any_lost: np.ndarray,
+def _stream_arrays(ds: FileSource | SessionSource, name: str, info: dict[str, Any], any_lost: np.ndarray,
                  recognizer) -> tuple[_Stream, list[dict[str, Any]]]:
     """The stream's arrays, and the suspicious spans of its non-finite or bad-rotation frames."""
     fps = float(info["fps"])
@@ -371,7 +371,7 @@ def qa_gestures(ds: Dataset | FileSource | SessionSource, config: QAConfig = QAC
                               for i, d in enumerate(("head", "left", "right"))}
         streams.append({"name": name, "subject": info.get("subject", ""), "frames": n, "seconds": round(n / fps, 3),
                         "segments": len(seg), "flags": info.get("flags", []) or []})
-        st, bad_values = _read_stream(ds, name, info, any_lost, recognizer)
+        st, bad_values = _stream_arrays(ds, name, info, any_lost, recognizer)
         suspicious += bad_values
         inside = np.zeros(n, bool)
         for i, s in enumerate(seg):
