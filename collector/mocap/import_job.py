@@ -48,6 +48,29 @@ def _markers_meta(m: Markers) -> dict[str, Any]:
             "first_frame": int(m.first_frame), "source": m.source}
 
 
+def import_or_clean(take: Take, opts: ImportOptions) -> TakeResult:
+    """:func:`import_take`, falling back to cleaning only when the mapping does not fit the file.
+
+    A file that reads but that the mapping cannot map (markers the mapping names are missing,
+    a BVH mapping for markers, a figure of an impossible height...) is kept cleaned, not mapped,
+    with the mapping's one-line reason in ``report["mapping_error"]``; a file that cannot be
+    read or cleaned stays an error.
+    """
+    result = import_take(take, opts)
+    if not result.error or result.raw is None or (take.mapping or opts.mapping) is None:
+        return result
+    reason = result.error
+    if result.cleaned is None and result.report.get("summary", {}).get("source") != "bvh":
+        # refused before cleaning (a mapping for the other kind of source): clean it alone
+        alone = import_take(dataclasses.replace(take, mapping=None), dataclasses.replace(opts, mapping=None))
+        if alone.error:
+            return result
+        result = alone
+    result.error, result.mapped, result.clip = "", None, None
+    result.report["mapping_error"] = reason
+    return result
+
+
 def write_take(result: TakeResult, folder: Path, index: int) -> dict[str, Any]:
     """The files of one done take, and the event payload that names them."""
     out: dict[str, Any] = {"index": index, "error": result.error, "report": jsonable(result.report),
@@ -113,7 +136,7 @@ def import_files(ctx: JobContext, *, takes: list[dict], options: dict, folder: s
                     mapping=load_mapping(spec["mapping"]) if spec.get("mapping") else None,
                     start=spec.get("start"), stop=spec.get("stop"))
         ctx.emit("take_started", index=i, path=spec["path"])
-        result = import_take(take, opts)
+        result = import_or_clean(take, opts)
         if result.ok and result.mapped is not None and opts.skeleton is None:
             opts = dataclasses.replace(opts, skeleton=result.mapped.skeleton)  # one skeleton for the whole file
         ctx.emit("take_done", **write_take(result, out, i))

@@ -3,7 +3,8 @@
 It holds the files to import, the mapping and rate, the result of each import (cleaning report,
 cleaned markers, mapped clip) and what the user looks at (file, marker, frame). Views subscribe
 with :meth:`subscribe` and get an event name: ``"files"``, ``"result"``, ``"selection"``,
-``"frame"``, ``"error"``, ``"progress"`` and ``"running"``.
+``"frame"``, ``"error"``, ``"warning"`` (a take cleaned but not mapped: the mapping does not fit
+it), ``"progress"`` and ``"running"``.
 
 :meth:`start` imports in a background job (:mod:`collector.mocap.import_job`): the caller's
 timer calls :meth:`poll`, results arrive take by take, and :meth:`cancel` stops after the
@@ -13,6 +14,7 @@ take in hand. :meth:`run` and :meth:`run_all` import in the caller's process (sc
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import tempfile
 from collections.abc import Callable
@@ -21,9 +23,10 @@ from pathlib import Path
 import numpy as np
 
 from collector.mocap.bvh import BvhClip
-from collector.mocap.import_job import options_spec, read_take, take_spec
-from collector.mocap.importer import ImportOptions, Take, TakeResult, format_report, import_take
-from collector.mocap.mapping import Mapping, load_mapping, up_to_y
+from collector.mocap.import_display import TakeDisplay, crop_offset
+from collector.mocap.import_job import import_or_clean, options_spec, read_take, take_spec
+from collector.mocap.importer import ImportOptions, Take, TakeResult, format_report
+from collector.mocap.mapping import Mapping, load_mapping
 from collector.mocap.markers import Markers
 from touche import ToucheError
 from touche.data import Dataset
@@ -32,6 +35,24 @@ from touche.live import Job
 from touche.skeleton import PARENTS, Skeleton
 
 Listener = Callable[[str], None]
+
+# clip kinds named in file names: whole words (or camelCase parts) of the file's stem
+KIND_WORDS = (
+    ("attack", re.compile(r"attack\w*|strikes?|striking|slash\w*|thrust\w*")),
+    ("defence", re.compile(r"defen[cs]e\w*|defend\w*|block\w*|parr(?:y|ies|ied|ying)")),
+    ("walk", re.compile(r"walk\w*")),
+    ("idle", re.compile(r"idle\w*")),
+)
+
+
+def kind_from_name(path: str | os.PathLike) -> str | None:
+    """The clip kind a file's name names (``walk_02.c3d`` -> walk, ``BlockHigh.c3d`` ->
+    defence), the first one it names, or None."""
+    for word in re.findall(r"[A-Z]?[a-z]+|[A-Z]+(?![a-z])", Path(path).stem):
+        for kind, pattern in KIND_WORDS:
+            if pattern.fullmatch(word.lower()):
+                return kind
+    return None
 
 
 class ImportSession:
@@ -43,11 +64,13 @@ class ImportSession:
         self.marker: str | None = None
         self.frame = 0
         self.last_error = ""
+        self.last_warning = ""
         self.skeleton: Skeleton | None = None  # of the mapped clips: one for the whole file
         self.saved = True  # no imported clip waits to be saved
         self.progress = (0, 0, "")  # takes done, takes in the job, the file in hand
         self._report_texts: dict[int, str] = {}  # formatted by the import job
         self._landed: dict[int, dict] = {}  # take_done events whose files are not read yet
+        self._displays: dict[int, TakeDisplay | None] = {}  # what the 3D view and plot draw, per take
         self._job: Job | None = None
         self._job_takes: list[int] = []  # the job's take i is self.takes[self._job_takes[i]]
         self._folder: Path | None = None
@@ -65,11 +88,18 @@ class ImportSession:
         self.last_error = message
         self._emit("error")
 
+    def _warn_unfit(self, index: int, report: dict) -> None:
+        """A take landed cleaned but not mapped: say so (event ``"warning"``)."""
+        if report.get("mapping_error"):
+            self.last_warning = f"{self.takes[index].path.name}: cleaned only, the mapping does not fit it (its report says why)"
+            self._emit("warning")
+
     # --- files and options ---------------------------------------------------------------
     def add_files(self, paths: list[str | os.PathLike], kind: str = "defence", direction: int | str = 0) -> None:
+        """Add takes; each gets the kind its file name names (see :func:`kind_from_name`), else ``kind``."""
         for p in paths:
             try:
-                self.takes.append(Take(Path(p), kind=kind, direction=direction))
+                self.takes.append(Take(Path(p), kind=kind_from_name(p) or kind, direction=direction))
             except ToucheError as e:
                 self._fail(str(e))
         if self.current is None and self.takes:
@@ -78,14 +108,29 @@ class ImportSession:
         self._emit("selection")
 
     def remove(self, index: int) -> None:
+        """Take a file off the list (a running import skips it or drops its result)."""
+        if not 0 <= index < len(self.takes):
+            return
         del self.takes[index]
-        self.results = {(i if i < index else i - 1): r for i, r in self.results.items() if i != index}
-        self._report_texts = {(i if i < index else i - 1): t for i, t in self._report_texts.items() if i != index}
-        self._landed = {(i if i < index else i - 1): e for i, e in self._landed.items() if i != index}
+
+        def shift(d: dict) -> dict:
+            return {(i if i < index else i - 1): v for i, v in d.items() if i != index}
+
+        self.results, self._report_texts, self._landed = shift(self.results), shift(self._report_texts), shift(self._landed)
+        self._displays = shift(self._displays)
+        self._job_takes = [-1 if i == index else i - 1 if i > index else i for i in self._job_takes]
         if not self.takes:
             self.current = None
-        elif self.current is not None and self.current >= len(self.takes):
-            self.current = len(self.takes) - 1
+        elif self.current is not None and (self.current > index or self.current == len(self.takes)):
+            self.current -= 1
+        if self.skeleton is not None and not self.results and not self._landed:
+            self.skeleton = None
+        self.saved = self.saved or not self.has_clips()
+        self.frame = 0
+        if self.current is not None:
+            r = self._load(self.current)
+            if r is not None:
+                self._default_marker(r)
         self._emit("files")
         self._emit("selection")
 
@@ -108,6 +153,11 @@ class ImportSession:
         self._emit("files")
 
     def set_mapping(self, mapping: Mapping | str | os.PathLike | None) -> None:
+        """Use ``mapping`` (a Mapping, a file, or None: clean only) for the next import; the
+        results so far were made with the old one and are forgotten."""
+        if self.running:
+            self._fail("an import is running: cancel it before changing the mapping")
+            return
         try:
             self.options.mapping = load_mapping(mapping) if isinstance(mapping, (str, os.PathLike)) else mapping
         except ToucheError as e:
@@ -122,10 +172,14 @@ class ImportSession:
         self._forget_results()
         self._emit("result")
 
+    def clear_mapping(self) -> None:
+        self.set_mapping(None)
+
     def _forget_results(self) -> None:
         self.results.clear()
         self._report_texts.clear()
         self._landed.clear()
+        self._displays.clear()
         self.skeleton = None
         self.saved = True
 
@@ -135,7 +189,7 @@ class ImportSession:
         index = self.current if index is None else index
         if index is None:
             return None
-        r = import_take(self.takes[index], self.options)
+        r = import_or_clean(self.takes[index], self.options)
         self._land(index, r, r.mapped.skeleton if r.ok and r.mapped is not None else None)
         return r
 
@@ -149,6 +203,7 @@ class ImportSession:
         if skeleton is not None and self.skeleton is None:
             self.skeleton = skeleton
         self.results[index] = r
+        self._displays.pop(index, None)
         if r.clip is not None:
             self.saved = False
         self._emit("files")
@@ -158,6 +213,7 @@ class ImportSession:
             self._emit("result")
         if r.error:
             self._fail(r.error)
+        self._warn_unfit(index, r.report)
 
     # --- in the background ---------------------------------------------------------------
     @property
@@ -194,7 +250,12 @@ class ImportSession:
                 # the files are read when the take is looked at or saved, so that a batch
                 # landing costs the window next to nothing
                 index = self._job_takes[ev["index"]]
+                self.progress = (ev["index"] + 1, self.progress[1], "")
+                if index < 0:  # removed from the list while it was imported
+                    self._emit("progress")
+                    continue
                 self.results.pop(index, None)
+                self._displays.pop(index, None)
                 self._landed[index] = ev
                 self._report_texts[index] = ev.get("report_text") or ""
                 if ev.get("clip"):
@@ -204,7 +265,7 @@ class ImportSession:
                     self._emit("result")
                 if ev.get("error"):
                     self._fail(ev["error"])
-                self.progress = (ev["index"] + 1, self.progress[1], "")
+                self._warn_unfit(index, ev.get("report") or {})
                 self._emit("progress")
             elif kind == "error":
                 self._fail(ev["message"])
@@ -288,14 +349,23 @@ class ImportSession:
 
     def status(self, index: int) -> str:
         ev = self._landed.get(index)
-        if ev is not None:
-            return "error" if ev.get("error") else "mapped" if ev.get("clip") else "cleaned"
         r = self.results.get(index)
-        if r is None:
+        if ev is None and r is None:
             return "not imported"
-        if r.error:
+        error, clip, report = (ev.get("error"), ev.get("clip"), ev.get("report") or {}) if ev is not None else (r.error, r.clip, r.report)
+        if error:
             return "error"
-        return "mapped" if r.clip is not None else "cleaned"
+        if clip:
+            return "mapped"
+        return "cleaned, not mapped" if report.get("mapping_error") else "cleaned"
+
+    def mapping_problem(self, index: int | None = None) -> str:
+        """Why the mapping did not fit take ``index`` (the current one), or ''."""
+        index = self.current if index is None else index
+        ev = self._landed.get(index) if index is not None else None
+        r = self.results.get(index) if index is not None else None
+        report = (ev.get("report") or {}) if ev is not None else r.report if r is not None else {}
+        return str(report.get("mapping_error") or "")
 
     def marker_labels(self) -> list[str]:
         r = self.result()
@@ -320,27 +390,67 @@ class ImportSession:
         if r.error:
             return f"{r.take.path}\n\nerror: {r.error}"
         text = self._report_texts.get(self.current) or format_report(r.report)
-        return f"{r.take.path}\n\n{text}"
+        problem = r.report.get("mapping_error")
+        head = f"cleaned only, not mapped: the mapping does not fit\n  {problem}\n\n" if problem else ""
+        return f"{r.take.path}\n\n{head}{text}"
+
+    def display(self, index: int | None = None) -> TakeDisplay | None:
+        """What the views draw of take ``index`` (the current one): markers, gaps, frames;
+        None for a take without markers (BVH, an error, not imported)."""
+        index = self.current if index is None else index
+        r = self._load(index)
+        if r is None or r.error or not isinstance(r.raw, Markers) or r.cleaned is None or not r.raw.n_markers:
+            return None
+        if index not in self._displays:
+            rate = r.clip.fps if r.clip is not None else r.cleaned.rate
+            self._displays[index] = TakeDisplay(r.raw, r.cleaned, r.report, crop_offset(r.raw, r.take.start), rate)
+        return self._displays[index]
 
     def trajectory(self) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]] | None:
-        """((t, before (T, 3)), (t, after (T', 3))) of the selected marker, metres, Y up."""
-        r = self.result()
-        if r is None or not isinstance(r.raw, Markers) or r.cleaned is None or self.marker is None:
+        """((t, before (T, 3)), (t, after (T', 3))) of the selected marker, metres, Y up, on the
+        raw file's time axis."""
+        d = self.display()
+        if d is None or self.marker not in d.raw.labels:
             return None
-        raw = r.raw
-        i = raw.labels.index(self.marker)
-        up = r.report.get("units", {}).get("up_axis", "Z")
-        before = raw.in_metres().positions[:, i] @ up_to_y(up).T
-        renamed = r.report.get("labels", {}).get("renamed", {})
-        name = renamed.get(self.marker, self.marker)
-        if name not in r.cleaned.labels:
-            return (raw.time(), before), (np.zeros(0), np.zeros((0, 3)))
-        after = r.cleaned.positions[:, r.cleaned.labels.index(name)]
-        return (raw.time(), before), (r.cleaned.time(), after)
+        i = d.raw.labels.index(self.marker)
+        before = d.raw.positions[:, i] * d.scale @ d.up.T
+        j = d.column[i]
+        if j < 0:
+            return (d.raw.time(), before), (np.zeros(0), np.zeros((0, 3)))
+        return (d.raw.time(), before), (d.cleaned.time() + d.offset / d.raw.rate, d.cleaned.positions[:, j])
+
+    def gaps(self) -> list[tuple[float, float, str | None]]:
+        """(t0, t1, fill method or None for open) of each gap of the selected marker, seconds."""
+        d = self.display()
+        return d.gaps(self.marker) if d is not None and self.marker in d.raw.labels else []
+
+    def fill_summaries(self) -> dict[str, dict[str, int]]:
+        """Raw marker label -> frames per fill method (and "open") of the current take."""
+        d = self.display()
+        return {} if d is None else {lab: d.fill_summary(lab) for lab in d.raw.labels}
 
     def n_frames(self) -> int:
+        """Frames of the view: the mapped clip's, else the cleaned markers' (no mapping)."""
         r = self.result()
-        return 0 if r is None or r.clip is None else r.clip.n_frames
+        if r is None or r.error:
+            return 0
+        if r.clip is not None:
+            return r.clip.n_frames
+        return r.cleaned.n_frames if r.cleaned is not None else 0
+
+    def frame_rate(self) -> float:
+        r = self.result()
+        if r is None or r.error:
+            return 0.0
+        return r.clip.fps if r.clip is not None else r.cleaned.rate if r.cleaned is not None else 0.0
+
+    def markers_frame(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """(points (M, 3), states (M,)) of the raw markers at the frame, in the frame the
+        skeleton is drawn in (``import_display``: recorded, filled by a method, or missing)."""
+        d = self.display()
+        if d is None or not d.consistent or self.n_frames() == 0:
+            return None
+        return d.markers_at(self.frame)
 
     def skeleton_frame(self) -> tuple[np.ndarray, tuple[int, ...], np.ndarray | None, np.ndarray | None] | None:
         """(joint_pos (J, 3), parents, sword (2, 3) | None, opponent_sword | None) of the frame."""

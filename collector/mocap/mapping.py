@@ -518,6 +518,9 @@ def _solve(
         "derived_from_rest": [JOINTS[j] for j in range(1, n) if specs[JOINTS[j]].derive == "rest"],
         "absent": absent,
         "start_heading_rad": float(yaw[0]),
+        # the world point that became character space's origin: world -> character is
+        # (p - origin) @ Ry(start_heading), for views that show the source beside the clip
+        "origin_m": [float(x) for x in o0],
     }
     return Mapped(pos_c, Q, sword_c, opp_c, skeleton, info)
 
