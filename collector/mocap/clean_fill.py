@@ -52,6 +52,7 @@ TRUSTED_SPREAD_M = 0.01  # rigid donors whose distance to the marker varies less
 SURE_ERROR_M = 0.005  # a measured expected error this small fills in the first pass
 CLOSE_ENOUGH_M = 0.003  # a fill expected this close is kept even where a line would do as well
 UNKNOWN_ERROR_M = 0.02
+MIN_LINE_M = 0.03  # two donors this far apart, at least, fix a line to carry a marker by
 PATTERN_MARGIN = 0.7  # a pattern fill must expect under 0.7 x the best other error
 MUTUAL_FACTOR, MUTUAL_FLOOR_M = 1.5, 0.003  # rigid donors must be rigid with each other too  # what a fill without a measured error is assumed to be off by, as a donor
 
@@ -377,10 +378,14 @@ def _spline(opts: FillOptions):
 
 
 def _two_marker_candidate(P, m, seg, pool, opts: FillOptions) -> _Candidate | None:
-    best = pool[:3]
-    pairs = [(int(a), int(b)) for k, a in enumerate(best) for b in best[k + 1 :]]
+    """The two most rigid donors (the target's segment partners, when it has three markers),
+    or the most rigid and the third when the first two are too close to fix a line."""
     ref = seg[0] - 1 if seg[0] > 0 else seg[1]
-    pair = max(pairs, key=lambda ab: float(np.linalg.norm(P[ref, ab[0]] - P[ref, ab[1]])))
+    pairs = [(int(pool[0]), int(b)) for b in pool[1:3]]
+    pairs = [ab for ab in pairs if np.linalg.norm(P[ref, ab[0]] - P[ref, ab[1]]) > MIN_LINE_M]
+    if not pairs:
+        return None
+    pair = pairs[0]
     if two_marker_predict(P, m, pair, seg, opts.two_markers_max_offset) is None:
         return None
     return _Candidate(

@@ -235,14 +235,31 @@ def non_collinear(points: np.ndarray, min_spread_m: float = 0.01) -> bool:
 
 
 # --- two markers ---------------------------------------------------------------------------
+def _turn(u_from: np.ndarray, u_to: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """v (L, 3) or (3,) turned by the smallest rotation taking unit u_from to unit u_to (L, 3)."""
+    axis = np.cross(u_from, u_to)
+    sin = np.linalg.norm(axis, axis=-1, keepdims=True)
+    cos = np.sum(u_from * u_to, axis=-1, keepdims=True)
+    k = np.where(sin > 1e-12, axis / np.maximum(sin, 1e-12), 0.0)
+    return _rotate(v, k, cos, sin)
+
+
+def _rotate(v: np.ndarray, k: np.ndarray, cos: np.ndarray, sin: np.ndarray) -> np.ndarray:
+    """Rodrigues: v rotated about unit axes k by the angles of (cos, sin), each (L, 1)."""
+    return v * cos + np.cross(k, v) * sin + k * np.sum(k * v, axis=-1, keepdims=True) * (1 - cos)
+
+
 def two_marker_predict(P: np.ndarray, i: int, pair: tuple[int, int], seg: Segment, max_offset: float) -> np.ndarray | None:
     """(L, 3) marker ``i`` carried by the two markers ``pair`` (valid over the segment), or None.
 
-    Two markers fix a segment but for its roll about their line: the target is carried by the
-    smallest rotation turning their line from the reference frame (just before the segment,
-    else just after) to each frame. Exact when the segment does not roll about that line, off
-    by (distance from the line) x (roll) otherwise, so it is used only for targets within
-    ``max_offset`` of the line (a blade's markers lie along it).
+    Two markers fix a segment but for its roll about their line. The target is carried by the
+    smallest rotation turning their line from the frame before the segment to each frame. Where
+    the target is also recorded just after the segment, the roll it shows there (and any change
+    of its place along and away from the line) is shared out linearly across the segment, so
+    the fill meets the data at both ends: this is a fill of a three-marker segment with one
+    marker hidden. With one end only, the roll is unknown: the fill is then used only for
+    targets within ``max_offset`` of the line (a blade's markers lie along it), where the roll
+    moves them little.
     """
     s, e = seg
     a, b = pair
@@ -256,14 +273,26 @@ def two_marker_predict(P: np.ndarray, i: int, pair: tuple[int, int], seg: Segmen
         return None
     u_r /= length
     off = P[r, i] - P[r, a]
-    if np.linalg.norm(off - (off @ u_r) * u_r) > max_offset:
+    both = len(refs) == 2
+    if not both and np.linalg.norm(off - (off @ u_r) * u_r) > max_offset:
         return None
     u = P[s:e, b] - P[s:e, a]
     u /= np.maximum(np.linalg.norm(u, axis=-1, keepdims=True), 1e-12)
-    axis = np.cross(u_r, u)
-    sin = np.linalg.norm(axis, axis=-1)
-    cos = u @ u_r
-    k = np.where(sin[:, None] > 1e-12, axis / np.maximum(sin[:, None], 1e-12), 0.0)
-    # Rodrigues: rotate ``off`` about k by the angle between u_r and u
-    rot = off * cos[:, None] + np.cross(k, off) * sin[:, None] + k * (k @ off)[:, None] * (1 - cos[:, None])
-    return P[s:e, a] + rot
+    carried = _turn(u_r[None], u, off[None])
+    if not both:
+        return P[s:e, a] + carried
+    # at the far end: the roll about the line that the carried offset misses, and the rest
+    r1 = refs[1]
+    u1 = P[r1, b] - P[r1, a]
+    u1 /= max(np.linalg.norm(u1), 1e-12)
+    c1 = _turn(u_r, u1, off)
+    want = P[r1, i] - P[r1, a]
+    perp_c, perp_w = c1 - (c1 @ u1) * u1, want - (want @ u1) * u1
+    if np.linalg.norm(perp_c) < 1e-6 or np.linalg.norm(perp_w) < 1e-6:
+        phi = 0.0
+    else:
+        phi = float(np.arctan2(np.cross(perp_c, perp_w) @ u1, perp_c @ perp_w))
+    rest = want - _rotate(c1[None], u1[None], np.cos([[phi]]), np.sin([[phi]]))[0]
+    w = ((np.arange(s, e) - r) / (r1 - r))[:, None]
+    rolled = _rotate(carried, u, np.cos(w * phi), np.sin(w * phi))
+    return P[s:e, a] + rolled + w * rest
