@@ -50,7 +50,7 @@ from collector.synth.studio import write_studio
 from touche.data import Dataset
 from touche.geometry import closest_points_segments
 
-METHODS = ("rigid", "pattern", "spline", "two_markers")
+METHODS = ("rigid", "pattern", "spline", "two_markers", "low_rank")
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "data"
 
 

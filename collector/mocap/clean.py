@@ -12,13 +12,13 @@ Steps, in this order, each optional (``CleanConfig``) and each recorded in the r
    (``clusters``: lists of labels, one per segment) or found from rigid distances.
 4. ``spikes``: samples with implausible acceleration or speed removed (they become gaps and
    are filled by the next step when it can).
-5. ``gaps``: each gap filled by the first method of ``fill`` that accepts it: ``spline``
-   (up to ``spline_max_gap`` frames, Nexus's context rule, a GCV smoothing spline), ``rigid`` (Kabsch from >= 3
-   markers of the same cluster valid over the gap), ``pattern`` (a donor marker of the same
-   cluster, short gaps), ``two_markers`` (only two members left: carried by the smallest
-   rotation of their line, for markers near that line such as a blade's). What no method
-   accepts is tried once more by rigid-body fill from any markers that stayed rigid with it
-   over the take (``rigid_partners``); the rest stays NaN and is reported.
+5. ``gaps``: each gap filled by the candidate with the lowest expected error, measured by
+   cutting known stretches of the same marker (``clean_fill``): ``rigid`` (Kabsch from three
+   or more donors chosen for the gap), ``pattern`` (a correlated donor), ``spline`` (short
+   gaps, a GCV smoothing spline), ``two_markers`` (the two partners of a three-marker segment,
+   the roll read at both ends), ``low_rank`` (a regression on the markers around); the best is
+   averaged with the low-rank fill by their expected errors. A gap that nothing covers, or that
+   no method fills better than a straight line, stays NaN and is reported with the reason.
 6. ``filter``: zero-lag Butterworth low-pass (``scipy.signal.sosfiltfilt``) on each run of
    valid samples. ``filter_order`` is the **total** order of the zero-lag filter: it runs
    forwards and backwards at half that order per pass, and ``lowpass_hz`` is corrected so the
@@ -50,7 +50,7 @@ from collector.mocap.clean_gaps import runs_per_column
 from collector.mocap.markers import UNIT_SCALE_TO_M, Markers
 from touche import ToucheError
 
-FILL_METHODS = PREFERENCE  # rigid, pattern, spline, two_markers
+FILL_METHODS = PREFERENCE  # rigid, pattern, spline, two_markers, low_rank
 
 
 class CleaningError(ToucheError):
@@ -91,6 +91,8 @@ class CleanConfig:
     pattern_max_gap: int = 50  # translation-only: good for short gaps, poor once the segment turns
     donors: dict[str, str] = field(default_factory=dict)  # marker -> donor for pattern fill
     two_markers_max_offset: float = 0.06  # two-donor fill only for markers this close to the donors' line
+    low_rank_donors: int = 8  # markers a low-rank (regression) fill learns from
+    low_rank_alpha: float = 0.01  # its ridge weight, relative to the inputs' mean variance
     # 6. low-pass filter
     lowpass_hz: float | None = 10.0
     filter_order: int = 4  # total order of the zero-lag filter (2 per pass)
@@ -475,6 +477,8 @@ def _fill_options(cfg: CleanConfig, labels: list[str], rate: float, cluster_of: 
         rigid_max_gap=cfg.rigid_max_gap,
         pattern_max_gap=cfg.pattern_max_gap,
         two_markers_max_offset=cfg.two_markers_max_offset,
+        low_rank_donors=cfg.low_rank_donors,
+        low_rank_alpha=cfg.low_rank_alpha,
         max_size_m=cfg.cluster_max_size_m,
         clusters=cluster_of if cfg.clusters is not None else {},
         widen=cfg.rigid_partners,
@@ -500,6 +504,8 @@ def _summary(per, labels, T, rate_in, rate_out, T_out, swaps, dropped) -> dict[s
         "filled_rigid": filled["rigid"],
         "filled_pattern": filled["pattern"],
         "filled_two_markers": filled["two_markers"],
+        "filled_low_rank": filled["low_rank"],
+        "filled_blended": int(sum(g["stop"] - g["start"] for v in per.values() for g in v["gap_fills"] if g.get("blend"))),
         "spikes_found": spikes,
         "spikes_fixed": tot("spikes_fixed"),
         "swaps_found": len(swaps),
@@ -518,7 +524,8 @@ def format_report(report: dict[str, Any], max_markers: int = 12) -> str:
         f" -> {s['frames_out']:,} at {s['rate_out']:g} Hz",
         f"  gaps {s['gaps']} in {s['markers_with_gaps']} markers (longest {s['longest_gap']} fr, {s['missing_before']:,} samples missing)",
         f"  filled spline {s['filled_spline']:,}, rigid {s['filled_rigid']:,}, pattern {s['filled_pattern']:,}, "
-        f"two markers {s['filled_two_markers']:,}; "
+        f"two markers {s['filled_two_markers']:,}, low rank {s.get('filled_low_rank', 0):,} "
+        f"({s.get('filled_blended', 0):,} of them averaged with a second fill); "
         f"spikes {s['spikes_found']} found, {s['spikes_fixed']} fixed; swaps {s['swaps_found']} found and fixed",
         f"  left missing {s['missing_after']:,} samples in {s['gaps_left']} gaps",
     ]
@@ -529,7 +536,8 @@ def format_report(report: dict[str, Any], max_markers: int = 12) -> str:
         f = v["filled"]
         lines.append(
             f"    {lab:<20} gaps {v['gaps']:>3} (longest {v['longest_gap']:>4}) spline {f['spline']:>5} rigid {f['rigid']:>5} "
-            f"pattern {f['pattern']:>5} two {f['two_markers']:>5} spikes {len(v['spikes']):>2} swaps {len(v['swaps']):>2} "
+            f"pattern {f['pattern']:>5} two {f['two_markers']:>5} low rank {f.get('low_rank', 0):>5} "
+            f"spikes {len(v['spikes']):>2} swaps {len(v['swaps']):>2} "
             f"left {v['missing_after']:>5}"
         )
     return "\n".join(lines)

@@ -34,17 +34,19 @@ from collector.mocap.clean_gaps import (
     Segment,
     interior,
     linear_predict,
+    low_rank_predict,
     non_collinear,
     pattern_predict,
     rigid_predict,
     runs_per_column,
+    sample_inflation,
     spline_context,
     spline_predict,
     spread_rank,
     two_marker_predict,
 )
 
-PREFERENCE = ("rigid", "pattern", "spline", "two_markers")
+PREFERENCE = ("rigid", "pattern", "spline", "two_markers", "low_rank")
 MAX_TRIALS = 4
 MIN_TRIAL_FRAMES = 1
 TRIAL_SAMPLES = 48  # frames of the trial cuts a rigid fit is scored on
@@ -73,6 +75,7 @@ class GapFill:
     donors_filled: bool = False
     reason: str = ""
     candidates: dict[str, float | None] = field(default_factory=dict)
+    blend: tuple[str, float, list[int]] | None = None  # the second fill averaged in: method, weight, donors
 
     def to_report(self, labels: list[str]) -> dict[str, Any]:
         out: dict[str, Any] = {"start": self.start, "stop": self.stop, "method": self.method}
@@ -90,6 +93,9 @@ class GapFill:
             out["reason"] = self.reason
         if self.candidates:
             out["candidates"] = {k: None if v is None else round(float(v), 6) for k, v in self.candidates.items()}
+        if self.blend is not None:
+            method, weight, donors = self.blend
+            out["blend"] = {"method": method, "weight": round(float(weight), 3), "donors": [labels[j] for j in donors]}
         return out
 
 
@@ -109,6 +115,8 @@ class FillOptions:
     clusters: dict[int, list[int]] = field(default_factory=dict)  # marker -> its given cluster
     widen: bool = True  # rigid donors beyond a given cluster when it has too few
     pattern_donors: dict[int, int] = field(default_factory=dict)
+    low_rank_donors: int = 8
+    low_rank_alpha: float = 0.01
 
 
 @dataclass
@@ -122,6 +130,9 @@ class _Candidate:
     many: Callable[..., list[np.ndarray]] | None = None  # (P, i, segments, every) -> predictions
     trusted: bool = False  # good enough to use without a measured expected error
     gap_pred: np.ndarray | None = None  # the gap's prediction, when made with the trials
+    learns: bool = False  # predict returns (prediction, training frames): a trial's error is scaled
+    trial_frames: np.ndarray | None = None  # the trial frames it was scored on, and its residuals there
+    trial_resid: np.ndarray | None = None
 
 
 def fill_gaps(P: np.ndarray, opts: FillOptions) -> list[GapFill]:
@@ -183,6 +194,7 @@ class _Choice:
     cand: _Candidate
     err: float | None
     trials: list[Segment]
+    blend: tuple[_Candidate, float] | None = None  # (the other candidate, its weight)
 
 
 def _plan(tk: _Take, usable: np.ndarray, gap: GapFill) -> _Choice | None:
@@ -207,20 +219,52 @@ def _plan(tk: _Take, usable: np.ndarray, gap: GapFill) -> _Choice | None:
         err = _expected_error(P, m, truth[:, m], c, trials, seg) if trials else None
         gap.candidates[c.method] = err
         scored.append((err, c))
-    err, best = _choose(scored)
-    lin = gap.linear_error_m
+    choice = _blend(_choose([x for x in scored if x[1].method != "low_rank"] or scored), scored, trials)
+    err, best, lin = choice.err, choice.cand, gap.linear_error_m
     if err is not None and lin is not None and err >= max(lin, CLOSE_ENOUGH_M) and interior(seg, P.shape[0]):
         gap.reason = f"no method beats linear interpolation here (best {best.method} {err * 1e3:.1f} mm)"
         return None
-    return _Choice(best, err, trials)
+    return choice
+
+
+def _blend(best: tuple[float | None, _Candidate], scored: list[tuple[float | None, _Candidate]], trials) -> _Choice:
+    """The best candidate averaged with the low-rank one, each weighted by the inverse square of
+    its expected error (their errors are largely independent: one follows the segment, the
+    other the markers around); the blend's own expected error comes from its trial residuals."""
+    err, cand = best
+    other = next(((e, c) for e, c in scored if c.method == "low_rank" and c is not cand), None)
+    if err is None or other is None or other[0] is None or cand.trial_frames is None:
+        return _Choice(cand, err, trials)
+    e2, c2 = other
+    w2 = (1 / e2**2) / (1 / err**2 + 1 / e2**2)
+    common, i1, i2 = np.intersect1d(cand.trial_frames, c2.trial_frames, return_indices=True)
+    if not len(common):
+        return _Choice(cand, err, trials)
+    mix = (1 - w2) * cand.trial_resid[i1] + w2 * c2.trial_resid[i2]
+    blended = float(np.sqrt(np.mean(np.sum(mix**2, axis=-1))))
+    if w2 > 0.5:  # the report names the larger part first
+        cand, c2, w2 = c2, cand, 1 - w2
+    return _Choice(cand, blended, trials, (c2, w2))
+
+
+def _gap_prediction(P: np.ndarray, gap: GapFill, c: _Candidate) -> np.ndarray | None:
+    pred = c.gap_pred
+    if pred is None:
+        pred = c.predict(P, gap.marker, ~np.isnan(P[:, gap.marker, 0]), (gap.start, gap.stop))
+        pred = pred[0] if c.learns and pred is not None else pred
+    return None if pred is None or np.isnan(pred).any() else pred
 
 
 def _apply(tk: _Take, gap: GapFill, choice: _Choice) -> None:
     P, seg = tk.P, (gap.start, gap.stop)
-    pred = choice.cand.gap_pred
+    pred = _gap_prediction(P, gap, choice.cand)
+    if pred is not None and choice.blend is not None:
+        other, w = choice.blend
+        pred2 = _gap_prediction(P, gap, other)
+        if pred2 is not None:
+            pred = (1 - w) * pred + w * pred2
+            gap.blend = (other.method, w, other.donors)
     if pred is None:
-        pred = choice.cand.predict(P, gap.marker, ~np.isnan(P[:, gap.marker, 0]), seg)
-    if pred is None or np.isnan(pred).any():
         gap.reason = f"{choice.cand.method} fill failed on the gap itself"
         return
     P[seg[0] : seg[1], gap.marker] = pred
@@ -297,6 +341,8 @@ def _candidates(tk: _Take, valid: np.ndarray, m: int, seg: Segment) -> tuple[lis
                 c = None
         elif method == "two_markers" and len(pool) >= 2 and not any(c.method == "rigid" and c.trusted for c in out):
             c = _two_marker_candidate(P, m, seg, pool, opts)
+        elif method == "low_rank" and has_both:
+            c = _low_rank_candidate(tk, m, seg)
         else:
             c = None
         if c is not None:
@@ -393,6 +439,30 @@ def _two_marker_candidate(P, m, seg, pool, opts: FillOptions) -> _Candidate | No
     )
 
 
+def _low_rank_candidate(tk: _Take, m: int, seg: Segment) -> _Candidate | None:
+    """A regression on the ``low_rank_donors`` markers whose distance to this one varied least
+    over the take, among those valid all around the gap (``clean_gaps.low_rank_predict``)."""
+    P, opts = tk.P, tk.opts
+    half = _low_rank_window(seg, opts.rate)
+    lo, hi = max(0, seg[0] - half), min(P.shape[0], seg[1] + half)
+    around = ~np.isnan(P[lo:hi, :, 0]).any(axis=0)
+    around[m] = False
+    order = np.argsort(tk.take_spread(m), kind="stable")
+    donors = [int(j) for j in order if around[j]][: opts.low_rank_donors]
+    if len(donors) < 3:
+        return None
+
+    def predict(P_, i, valid_i, s_):
+        return low_rank_predict(P_, i, donors, s_, valid_i, _low_rank_window(s_, opts.rate), opts.low_rank_alpha)
+
+    return _Candidate("low_rank", donors, predict, learns=True)
+
+
+def _low_rank_window(seg: Segment, rate: float) -> int:
+    """Frames each side of a gap that a low-rank fit learns from: three gap lengths, at least a second."""
+    return max(3 * (seg[1] - seg[0]), int(round(rate)))
+
+
 # --- expected errors -----------------------------------------------------------------------
 def _trial_segments(
     P: np.ndarray, truth_i: np.ndarray, usable: np.ndarray, seg: Segment, cands: list[_Candidate], guide: int | None
@@ -407,7 +477,7 @@ def _trial_segments(
     gap, shorter ones (half, a quarter, ...) down to MIN_TRIAL_FRAMES."""
     s, e = seg
     T = len(truth_i)
-    need = sorted({j for c in cands for j in c.donors})
+    need = sorted({j for c in cands if not c.learns for j in c.donors})  # a learnt fit skips a trial it cannot make
     ok = truth_i & usable[:, need].all(axis=1) if need else truth_i.copy()
     csum = np.concatenate([[0], np.cumsum(ok)])
     length = e - s
@@ -448,17 +518,35 @@ def _expected_error(
         k = max(1, -(-sum(e - s for s, e in trials) // TRIAL_SAMPLES))
         preds = c.many(P, m, [*trials, seg], [k] * len(trials) + [1])
         c.gap_pred = preds.pop()
-        truth = np.concatenate([P[s:e:k, m] for s, e in trials])
-        return float(np.sqrt(np.mean(np.sum((np.concatenate(preds) - truth) ** 2, axis=-1))))
-    preds = []
+        c.trial_frames = np.concatenate([np.arange(s, e, k) for s, e in trials])
+        c.trial_resid = np.concatenate(preds) - P[c.trial_frames, m]
+        return _rms(c.trial_resid)
+    if c.learns:  # the gap's own fit first: its training frames scale the trials' errors
+        got = c.predict(P, m, ~np.isnan(P[:, m, 0]), seg)
+        if got is None:
+            return None
+        c.gap_pred, n_gap = got
+        p = 3 * len(c.donors)
+    preds, frames = [], []
     for t in trials:
         v = truth_i.copy()
         v[t[0] : t[1]] = False  # the cut, so a spline cannot seed itself from it
-        preds.append(c.predict(P, m, v, t))
-    keep = [(t, p) for t, p in zip(trials, preds) if p is not None]
-    if not keep:
+        pred = c.predict(P, m, v, t)
+        if pred is not None and c.learns:
+            pred, n = pred
+            pred = P[t[0] : t[1], m] + (pred - P[t[0] : t[1], m]) * np.sqrt(sample_inflation(n_gap, p) / sample_inflation(n, p))
+        if pred is not None:
+            preds.append(pred)
+            frames.append(np.arange(*t))
+    if not preds:
         return None
-    return _rmse(P, m, [t for t, _ in keep], [p for _, p in keep])
+    c.trial_frames = np.concatenate(frames)
+    c.trial_resid = np.concatenate(preds) - P[c.trial_frames, m]
+    return _rms(c.trial_resid)
+
+
+def _rms(resid: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.sum(resid**2, axis=-1))))
 
 
 def _rmse(P: np.ndarray, m: int, segs: list[Segment], preds: list[np.ndarray]) -> float:

@@ -15,6 +15,7 @@ import numpy as np
 from scipy.interpolate import CubicSpline, make_interp_spline
 
 Segment = tuple[int, int]
+MIN_LOW_RANK_FRAMES = 10  # a low-rank fit learns from at least this many frames
 
 
 def find_gaps(missing: np.ndarray) -> list[tuple[int, int]]:
@@ -296,3 +297,56 @@ def two_marker_predict(P: np.ndarray, i: int, pair: tuple[int, int], seg: Segmen
     w = ((np.arange(s, e) - r) / (r1 - r))[:, None]
     rolled = _rotate(carried, u, np.cos(w * phi), np.sin(w * phi))
     return P[s:e, a] + rolled + w * rest
+
+
+# --- low-rank: a regression on the markers around ----------------------------------------------
+def low_rank_predict(
+    P: np.ndarray, i: int, donors: list[int], seg: Segment, valid_i: np.ndarray, half_window: int, alpha: float
+) -> tuple[np.ndarray, int] | None:
+    """(prediction (L, 3), training frames) of marker ``i`` over the segment by a ridge regression
+    on ``donors`` (valid over it), or None.
+
+    Around the segment (``half_window`` frames each side), the frames where the marker and every
+    donor are valid teach a linear map from the donors' positions to the marker's, both about the
+    donors' centroid in each frame (so the walk of the whole body is not learnt): a low-rank
+    model of how the marker moves with the markers around it, whatever segment they are on
+    (after Gløersen and Federolf's PCA fill, local in time). The ridge weight ``alpha`` is
+    relative to the mean variance of the inputs. The fill is then shifted linearly so that it
+    meets the data at both ends of the segment, as the rigid fill does.
+    """
+    s, e = seg
+    T = P.shape[0]
+    lo, hi = max(0, s - half_window), min(T, e + half_window)
+    X = P[lo:hi][:, donors]  # (F, K, 3)
+    c = X.mean(axis=1)
+    y = P[lo:hi, i] - c
+    Xr = (X - c[:, None]).reshape(hi - lo, -1)
+    train = valid_i[lo:hi] & ~np.isnan(Xr).any(axis=1)
+    train[s - lo : e - lo] = False
+    n = int(train.sum())
+    if n < MIN_LOW_RANK_FRAMES or np.isnan(Xr[s - lo : e - lo]).any():
+        return None
+    mx, my = Xr[train].mean(axis=0), y[train].mean(axis=0)
+    A = Xr[train] - mx
+    sd = A.std(axis=0) + 1e-9
+    A /= sd
+    G = A.T @ A
+    B = np.linalg.solve(G + alpha * np.trace(G) / G.shape[0] * np.eye(G.shape[0]), A.T @ (y[train] - my))
+    rows = np.arange(s - 1, e + 1)
+    rows = rows[(rows >= lo) & (rows < hi)]
+    fit = ((Xr[rows - lo] - mx) / sd) @ B + my + c[rows - lo]
+    pred = fit[(np.arange(s, e) - rows[0])]
+    ends = [(r, fit[r - rows[0]]) for r in (s - 1, e) if lo <= r < hi and valid_i[r] and not np.isnan(fit[r - rows[0]]).any()]
+    if len(ends) == 2:
+        w = ((np.arange(s, e) - (s - 1)) / (e - (s - 1)))[:, None]
+        pred = pred + (1 - w) * (P[ends[0][0], i] - ends[0][1]) + w * (P[ends[1][0], i] - ends[1][1])
+    elif ends:
+        pred = pred + (P[ends[0][0], i] - ends[0][1])
+    return pred, n
+
+
+def sample_inflation(n: int, p: int) -> float:
+    """How much a least-squares fit from ``n`` samples of ``p`` inputs inflates the squared
+    prediction error (1 + p / (n - p)): a trial cut, taken out of the training frames, has fewer
+    of them than the gap's own fit, and its error is scaled back by the ratio."""
+    return 1.0 + p / max(n - p, 1)
