@@ -29,7 +29,7 @@ AXIS_COLORS = ((255, 110, 90), (110, 220, 120), (90, 150, 255))  # x y z, as tou
 BACKGROUND = (24, 26, 32)  # the plots' and the 3D view's background
 RECORDED_COLOR = (255, 191, 64)  # touche.ui.scene.MARKER_COLOR
 FILL_COLORS = {"rigid": (60, 200, 230), "pattern": (175, 115, 255), "spline": (255, 105, 180),
-               "two_markers": (120, 230, 120), "open": (230, 60, 60)}
+               "two_markers": (120, 230, 120), "low_rank": (255, 125, 45), "open": (230, 60, 60)}
 SELECTED_COLOR = (1.0, 1.0, 1.0, 0.9)
 ERROR_STYLE, WARNING_STYLE = "color: #e07060;", "color: #e0b050;"
 FILE_FILTER = "Motion capture (*.c3d *.C3D *.csv *.bvh);;All files (*)"

@@ -168,6 +168,10 @@ def test_page_widgets(qtbot, tmp_path):
     page.marker_box.setCurrentText("Actor:J_spine")
     assert page.bands.bands == [pytest.approx((0.395, 0.455, "spline"))] and "spline 1" in page.gap_label.text()
     assert page.bands.zValue() < page.after_curves[0].zValue()
+    from collector.mocap.clean import FILL_METHODS
+    from collector.ui.import_page import FILL_COLORS
+
+    assert {*FILL_METHODS, "open"} == set(FILL_COLORS)  # every method has its colour
     assert not page.marker_box.itemIcon(page.marker_box.currentIndex()).isNull()
     assert "spline 6 fr" in page.marker_box.itemData(page.marker_box.currentIndex(), QtCore.Qt.ItemDataRole.ToolTipRole)
     assert page.plot.backgroundBrush().color().getRgb()[:3] == (24, 26, 32)  # as the other plots
