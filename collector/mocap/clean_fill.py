@@ -42,6 +42,7 @@ from collector.mocap.clean_gaps import (
     sample_inflation,
     spline_context,
     spline_predict,
+    spread_matrix,
     spread_rank,
     two_marker_predict,
 )
@@ -53,10 +54,12 @@ TRIAL_SAMPLES = 48  # frames of the trial cuts a rigid fit is scored on
 TRUSTED_SPREAD_M = 0.01  # rigid donors whose distance to the marker varies less than this
 SURE_ERROR_M = 0.005  # a measured expected error this small fills in the first pass
 CLOSE_ENOUGH_M = 0.003  # a fill expected this close is kept even where a line would do as well
-UNKNOWN_ERROR_M = 0.02
+ERROR_FLOOR_M = 1e-6  # expected errors below a micrometre weigh as a micrometre
+UNKNOWN_ERROR_M = 0.02  # what a fill without a measured error is assumed to be off by, as a donor
 MIN_LINE_M = 0.03  # two donors this far apart, at least, fix a line to carry a marker by
 PATTERN_MARGIN = 0.7  # a pattern fill must expect under 0.7 x the best other error
-MUTUAL_FACTOR, MUTUAL_FLOOR_M = 1.5, 0.003  # rigid donors must be rigid with each other too  # what a fill without a measured error is assumed to be off by, as a donor
+MUTUAL_FACTOR, MUTUAL_FLOOR_M = 1.5, 0.003  # rigid donors must be rigid with each other too
+MATRIX_MAX_MARKERS = 1024  # above this, whole-take spreads are computed per marker, as asked
 
 
 @dataclass
@@ -179,13 +182,22 @@ class _Take:
         self.P, self.opts = P, opts
         self.recorded = ~np.isnan(P[..., 0])
         self.doubt = np.zeros(self.recorded.shape)
-        T = P.shape[0]
-        self.whole = np.arange(0, T, -(-T // 400))
-        self._spread: dict[int, np.ndarray] = {}
+        self._spread: np.ndarray | None = None
+        self._rows: dict[int, np.ndarray] = {}
 
     def take_spread(self, m: int) -> np.ndarray:
-        if m not in self._spread:
-            self._spread[m] = spread_rank(self.whole, self.P, m, np.arange(self.P.shape[1]))
+        """(M,) how much marker m's distance to each marker varied over the recorded take (at most
+        400 frames of it): all pairs at once the first time one is asked, or one marker at a
+        time for takes with more than MATRIX_MAX_MARKERS markers (the matrix would not fit)."""
+        T, M = self.P.shape[:2]
+        frames = np.arange(0, T, -(-T // 400))
+        if M > MATRIX_MAX_MARKERS:
+            if m not in self._rows:
+                rec = self.recorded[frames][..., None]
+                self._rows[m] = spread_rank(np.arange(len(frames)), np.where(rec, self.P[frames], np.nan), m, np.arange(M))
+            return self._rows[m]
+        if self._spread is None:
+            self._spread = spread_matrix(frames, np.where(self.recorded[..., None], self.P, np.nan))
         return self._spread[m]
 
 
@@ -236,7 +248,8 @@ def _blend(best: tuple[float | None, _Candidate], scored: list[tuple[float | Non
     if err is None or other is None or other[0] is None or cand.trial_frames is None:
         return _Choice(cand, err, trials)
     e2, c2 = other
-    w2 = (1 / e2**2) / (1 / err**2 + 1 / e2**2)
+    a, b = max(err, ERROR_FLOOR_M), max(e2, ERROR_FLOOR_M)  # a perfect trial fit must not divide by zero
+    w2 = a**2 / (a**2 + b**2)  # (1/b²) / (1/a² + 1/b²)
     common, i1, i2 = np.intersect1d(cand.trial_frames, c2.trial_frames, return_indices=True)
     if not len(common):
         return _Choice(cand, err, trials)

@@ -229,6 +229,35 @@ def spread_rank(rank_frames: np.ndarray, P: np.ndarray, i: int, candidates: np.n
     return np.where(n >= 5, np.sqrt(var), np.inf)
 
 
+def spread_matrix(rank_frames: np.ndarray, P: np.ndarray, chunk_elems: int = 1 << 21) -> np.ndarray:
+    """(M, M) :func:`spread_rank` of every marker against every other at once (0 on the diagonal).
+
+    Squared distances come from one batched product per frame (|a|² + |b|² - 2 a·b, exact
+    enough in float64 for markers metres from the origin and spreads of tenths of a
+    millimetre), and the variance from their sums, accumulated over chunks of frames so that
+    no temporary holds more than about ``chunk_elems`` numbers."""
+    M = P.shape[1]
+    n = np.zeros((M, M))
+    s1 = np.zeros((M, M))
+    s2 = np.zeros((M, M))
+    step = max(1, chunk_elems // max(M * M, 1))
+    for k in range(0, len(rank_frames), step):
+        X = P[rank_frames[k : k + step]]  # (F, M, 3)
+        ok = ~np.isnan(X[..., 0])
+        X = np.where(ok[..., None], X, 0.0)
+        sq = np.einsum("fmk,fmk->fm", X, X)
+        D2 = np.maximum(sq[:, :, None] + sq[:, None, :] - 2.0 * (X @ X.transpose(0, 2, 1)), 0.0)
+        both = ok[:, :, None] & ok[:, None, :]
+        D2 *= both
+        n += both.sum(axis=0)
+        s1 += np.sqrt(D2).sum(axis=0)
+        s2 += D2.sum(axis=0)
+    var = np.maximum(s2 - s1 * s1 / np.maximum(n, 1), 0.0) / np.maximum(n - 1, 1)
+    out = np.where(n >= 5, np.sqrt(var), np.inf)
+    np.fill_diagonal(out, np.where(np.diag(n) >= 5, 0.0, np.inf))  # rounding noise, not spread
+    return out
+
+
 def non_collinear(points: np.ndarray, min_spread_m: float = 0.01) -> bool:
     """Whether (K, 3) points fix a rotation: they do not lie (nearly) on one line."""
     c = points - points.mean(axis=0)
@@ -331,7 +360,8 @@ def low_rank_predict(
     sd = A.std(axis=0) + 1e-9
     A /= sd
     G = A.T @ A
-    B = np.linalg.solve(G + alpha * np.trace(G) / G.shape[0] * np.eye(G.shape[0]), A.T @ (y[train] - my))
+    ridge = max(alpha * np.trace(G) / G.shape[0], 1e-9)  # donors that never moved: G is 0, the map 0
+    B = np.linalg.solve(G + ridge * np.eye(G.shape[0]), A.T @ (y[train] - my))
     rows = np.arange(s - 1, e + 1)
     rows = rows[(rows >= lo) & (rows < hi)]
     fit = ((Xr[rows - lo] - mx) / sd) @ B + my + c[rows - lo]
