@@ -51,6 +51,7 @@ from collector.mocap.markers import UNIT_SCALE_TO_M, Markers
 from touche import ToucheError
 
 FILL_METHODS = PREFERENCE  # rigid, pattern, spline, two_markers, low_rank
+MAX_COORD_M = 1e4  # a coordinate beyond 10 km is a damaged sample, whatever the capture volume
 
 
 class CleaningError(ToucheError):
@@ -352,10 +353,17 @@ def _to_metres_y_up(markers: Markers, cfg: CleanConfig, report: dict, steps: lis
     """1. units and axes: positions in metres, Y up; a negative residual is a gap."""
     units = cfg.units or markers.units
     R_up = up_to_y(cfg.up_axis)
-    P = (np.array(markers.positions, dtype=np.float64) * UNIT_SCALE_TO_M[units]) @ R_up.T
+    with np.errstate(over="ignore", invalid="ignore"):
+        P = np.array(markers.positions, dtype=np.float64) * UNIT_SCALE_TO_M[units]
+        # a damaged file's infinities and 1e38s are no position: gaps, not overflows downstream
+        absurd = ~(np.abs(P) <= MAX_COORD_M).all(axis=-1) & ~np.isnan(P).any(axis=-1)
     res = np.array(markers.residuals, dtype=np.float64)
+    res[absurd] = -1.0
     P[res < 0] = np.nan  # a negative residual is a gap, whatever XYZ says
+    P = P @ R_up.T
     report["units"] = {"from": units, "to": "m", "up_axis": cfg.up_axis, "to_y_up": R_up.round(6).tolist()}
+    if absurd.any():
+        report["units"]["out_of_range"] = int(absurd.sum())  # samples dropped: not finite, or beyond MAX_COORD_M
     steps.append("units")
     return P, res
 

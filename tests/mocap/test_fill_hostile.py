@@ -1,5 +1,5 @@
 """Gap filling on hostile trajectories: NaN patterns, markers never seen, one frame, markers on
-top of each other or on one line, huge coordinates, very low rates. Cleaning must end with a
+top of each other or on one line, huge coordinates, infinities, very low rates. Cleaning must end with a
 report (or its one-line ``CleaningError``), fill only the gaps, never write NaN or infinity into
 a gap it reports filled, and leave every recorded sample as it was.
 
@@ -16,7 +16,7 @@ import pytest
 from collector.mocap.clean import CleaningError, clean
 from collector.mocap.markers import Markers
 
-CASES = int(os.environ.get("TOUCHE_FILL_FUZZ_CASES", "24"))
+CASES = int(os.environ.get("TOUCHE_FILL_FUZZ_CASES", "28"))
 RAW = {"lowpass_hz": None, "target_rate": None, "spikes": False, "swaps": False, "up_axis": "Y", "units": "m"}
 
 
@@ -58,8 +58,11 @@ def _hostile(rng: np.random.Generator, kind: int) -> tuple[np.ndarray, float]:
         P = P * float(rng.choice([1.0, 1e4])) + float(rng.choice([0.0, 1e5]))
         P[:, : M // 2] = P[:1, : M // 2]
         P[rng.random((T, M)) < 0.3] = np.nan
-    else:  # everything missing but a scatter of samples
+    elif kind == 5:  # everything missing but a scatter of samples
         P[rng.random((T, M)) < 0.97] = np.nan
+    else:  # a damaged file's infinities and 1e38s among the samples
+        P[rng.random((T, M)) < 0.2] = np.nan
+        P[rng.random((T, M)) < 0.1, int(rng.integers(0, 3))] = float(rng.choice([np.inf, -np.inf, 3.4e38]))
     P[np.isnan(P).any(axis=-1)] = np.nan
     return P, rate
 
@@ -74,9 +77,10 @@ def _check(P: np.ndarray, rate: float) -> None:
     json.dumps(report, allow_nan=False, default=str)
     F = out.positions
     assert F.shape == P.shape
-    rec = ~np.isnan(P[..., 0])
+    rec = np.isfinite(P).all(axis=-1) & (np.abs(P) < 1e4).all(axis=-1)
     np.testing.assert_array_equal(F[rec], P[rec])  # recorded samples untouched
-    assert np.isfinite(F[~np.isnan(F)]).all()
+    assert np.isfinite(F[~np.isnan(F)]).all() and (np.abs(F[~np.isnan(F)]) < 1e5).all()
+    assert report["units"].get("out_of_range", 0) == int((~rec & ~np.isnan(P).any(axis=-1)).sum())
     for i, label in enumerate(out.labels):
         for g in report["markers"][label].get("gap_fills", []):
             gap = F[g["start"] : g["stop"], i]
@@ -88,10 +92,10 @@ def _check(P: np.ndarray, rate: float) -> None:
                 assert e is None or np.isfinite(e)
 
 
-@pytest.mark.parametrize("kind", range(6))
+@pytest.mark.parametrize("kind", range(7))
 def test_hostile_trajectories_are_filled_or_left_open_cleanly(kind):
     rng = np.random.default_rng(1000 + kind)
-    for _ in range(CASES // 6 or 1):
+    for _ in range(CASES // 7 or 1):
         _check(*_hostile(rng, kind))
 
 
