@@ -74,11 +74,12 @@ def decode_floats(raw: bytes | memoryview, proc: str) -> np.ndarray:
     """float64 values of 4-byte floats in the processor's format (VAX F for DEC)."""
     b = np.frombuffer(raw, np.uint8)
     b = b[: b.size - b.size % 4].reshape(-1, 4)
-    if proc == "mips":
-        return b.view(">f4").reshape(-1).astype(np.float64)
-    if proc == "dec":  # VAX F: words swapped, exponent bias 2 more than IEEE's
-        return np.ascontiguousarray(b[:, [2, 3, 0, 1]]).view("<f4").reshape(-1).astype(np.float64) / 4.0
-    return b.view("<f4").reshape(-1).astype(np.float64)
+    with np.errstate(invalid="ignore"):  # a signalling NaN in a damaged file becomes a quiet one
+        if proc == "mips":
+            return b.view(">f4").reshape(-1).astype(np.float64)
+        if proc == "dec":  # VAX F: words swapped, exponent bias 2 more than IEEE's
+            return np.ascontiguousarray(b[:, [2, 3, 0, 1]]).view("<f4").reshape(-1).astype(np.float64) / 4.0
+        return b.view("<f4").reshape(-1).astype(np.float64)
 
 
 def _int16(raw: bytes | memoryview, proc: str) -> np.ndarray:
@@ -231,7 +232,7 @@ def residual_from_word(word: np.ndarray, scale: float) -> np.ndarray:
     path gives the same residuals; the ``c3d`` package decodes the other byte (its "cameras").
     """
     w = np.asarray(word, dtype=np.float64)
-    iw = np.where(np.isfinite(w), w, -1).astype(np.int64)
+    iw = np.where(np.isfinite(w) & (np.abs(w) < 2.0**31), w, -1).astype(np.int64)  # no word is larger
     return np.where(iw < 0, -1.0, ((iw >> 8) & 0xFF) * abs(scale))
 
 

@@ -3,6 +3,7 @@ the right data or fails with one clean line, and no library can take the caller 
 
 from __future__ import annotations
 
+import struct
 import warnings
 
 import numpy as np
@@ -237,3 +238,25 @@ def test_random_damage_never_escapes_as_a_traceback(tmp_path):
         except C3DFormatError:
             outcomes["refused"] += 1
     assert outcomes["read"] > 0 and outcomes["refused"] > 0
+
+
+def test_damaged_point_words_read_and_clean_without_warnings(tmp_path):
+    """A signalling NaN and a 1e38 in the coordinates, 1e38 and NaN in the fourth words: no
+    RuntimeWarning (warnings are errors here) and no overflow downstream; the 1e38 sample
+    becomes a gap that cleaning reports."""
+    P = _points(T=60)
+    data = bytearray(C3D(P, ["A", "B", "C"]).to_bytes())
+    at = (struct.unpack_from("<H", data, 16)[0] - 1) * 512
+    word = lambda t, m, k: at + 4 * (4 * (3 * t + m) + k)  # noqa: E731
+    data[word(10, 0, 0) : word(10, 0, 0) + 4] = b"\x00\x00\xa0\x7f"  # signalling NaN in X
+    struct.pack_into("<f", data, word(20, 1, 1), 3.4e38)  # a coordinate no room holds
+    struct.pack_into("<f", data, word(30, 2, 3), 3.4e38)  # a residual word beyond any integer
+    struct.pack_into("<f", data, word(31, 2, 3), float("nan"))
+    f = tmp_path / "damaged.c3d"
+    f.write_bytes(bytes(data))
+    m = read_c3d(f)
+    assert m.missing[30:32, 2].all() and not m.missing[20, 1]
+    cleaned, report = clean(m, {"target_rate": None, "lowpass_hz": None, "spikes": False})
+    assert report["units"]["out_of_range"] == 1
+    assert any(g["start"] == 20 for g in report["markers"]["B"]["gap_fills"])
+    assert np.nanmax(np.abs(cleaned.positions)) < 10.0
