@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from collector.mocap.c3d_format import (
+    MAX_RATE_HZ,
     C3DContent,
     C3DFormatError,
     frame_count,
@@ -181,6 +182,8 @@ def _markers_of(path: Path, c: C3DContent, errors: list[str]) -> Markers:
         if lab in types:
             name = lab if lab not in outputs else f"{lab}_{i}"  # duplicate labels keep both
             outputs[name], output_types[name] = xyz[:, i], types[lab]
+    if not (np.isfinite(c.rate) and 0 < c.rate <= MAX_RATE_HZ):  # what a fallback library read
+        raise MocapReadError(path, f"has no usable point rate ({c.rate:g} Hz in the header and POINT:RATE)")
     units = (_strings(params, "POINT", "UNITS") or ["mm"])[0].lower() or "mm"
     if units not in UNIT_SCALE_TO_M:
         raise MocapReadError(path, f"POINT:UNITS is {units!r}; expected one of {', '.join(UNIT_SCALE_TO_M)}")

@@ -260,3 +260,13 @@ def test_damaged_point_words_read_and_clean_without_warnings(tmp_path):
     assert report["units"]["out_of_range"] == 1
     assert any(g["start"] == 20 for g in report["markers"]["B"]["gap_fills"])
     assert np.nanmax(np.abs(cleaned.positions)) < 10.0
+
+
+@pytest.mark.parametrize("rate", [0.0, -5.0])
+def test_a_rate_of_zero_read_by_a_fallback_library_gives_one_line(tmp_path, rate):
+    """Our reader refuses the rate and hands over to ezc3d, which reads it as given."""
+    f = tmp_path / "rate.c3d"
+    C3D(_points(T=20), ["A", "B", "C"], rate=rate).write(f)
+    with pytest.raises(MocapReadError) as e:
+        read_c3d(f)
+    assert "point rate" in _one_line(e, f)
