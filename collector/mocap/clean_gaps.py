@@ -15,6 +15,7 @@ import numpy as np
 from scipy.interpolate import CubicSpline, make_interp_spline
 
 Segment = tuple[int, int]
+MIN_LOW_RANK_FRAMES = 10  # a low-rank fit learns from at least this many frames
 
 
 def find_gaps(missing: np.ndarray) -> list[tuple[int, int]]:
@@ -228,6 +229,35 @@ def spread_rank(rank_frames: np.ndarray, P: np.ndarray, i: int, candidates: np.n
     return np.where(n >= 5, np.sqrt(var), np.inf)
 
 
+def spread_matrix(rank_frames: np.ndarray, P: np.ndarray, chunk_elems: int = 1 << 21) -> np.ndarray:
+    """(M, M) :func:`spread_rank` of every marker against every other at once (0 on the diagonal).
+
+    Squared distances come from one batched product per frame (|a|² + |b|² - 2 a·b, exact
+    enough in float64 for markers metres from the origin and spreads of tenths of a
+    millimetre), and the variance from their sums, accumulated over chunks of frames so that
+    no temporary holds more than about ``chunk_elems`` numbers."""
+    M = P.shape[1]
+    n = np.zeros((M, M))
+    s1 = np.zeros((M, M))
+    s2 = np.zeros((M, M))
+    step = max(1, chunk_elems // max(M * M, 1))
+    for k in range(0, len(rank_frames), step):
+        X = P[rank_frames[k : k + step]]  # (F, M, 3)
+        ok = ~np.isnan(X[..., 0])
+        X = np.where(ok[..., None], X, 0.0)
+        sq = np.einsum("fmk,fmk->fm", X, X)
+        D2 = np.maximum(sq[:, :, None] + sq[:, None, :] - 2.0 * (X @ X.transpose(0, 2, 1)), 0.0)
+        both = ok[:, :, None] & ok[:, None, :]
+        D2 *= both
+        n += both.sum(axis=0)
+        s1 += np.sqrt(D2).sum(axis=0)
+        s2 += D2.sum(axis=0)
+    var = np.maximum(s2 - s1 * s1 / np.maximum(n, 1), 0.0) / np.maximum(n - 1, 1)
+    out = np.where(n >= 5, np.sqrt(var), np.inf)
+    np.fill_diagonal(out, np.where(np.diag(n) >= 5, 0.0, np.inf))  # rounding noise, not spread
+    return out
+
+
 def non_collinear(points: np.ndarray, min_spread_m: float = 0.01) -> bool:
     """Whether (K, 3) points fix a rotation: they do not lie (nearly) on one line."""
     c = points - points.mean(axis=0)
@@ -235,14 +265,31 @@ def non_collinear(points: np.ndarray, min_spread_m: float = 0.01) -> bool:
 
 
 # --- two markers ---------------------------------------------------------------------------
+def _turn(u_from: np.ndarray, u_to: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """v (L, 3) or (3,) turned by the smallest rotation taking unit u_from to unit u_to (L, 3)."""
+    axis = np.cross(u_from, u_to)
+    sin = np.linalg.norm(axis, axis=-1, keepdims=True)
+    cos = np.sum(u_from * u_to, axis=-1, keepdims=True)
+    k = np.where(sin > 1e-12, axis / np.maximum(sin, 1e-12), 0.0)
+    return _rotate(v, k, cos, sin)
+
+
+def _rotate(v: np.ndarray, k: np.ndarray, cos: np.ndarray, sin: np.ndarray) -> np.ndarray:
+    """Rodrigues: v rotated about unit axes k by the angles of (cos, sin), each (L, 1)."""
+    return v * cos + np.cross(k, v) * sin + k * np.sum(k * v, axis=-1, keepdims=True) * (1 - cos)
+
+
 def two_marker_predict(P: np.ndarray, i: int, pair: tuple[int, int], seg: Segment, max_offset: float) -> np.ndarray | None:
     """(L, 3) marker ``i`` carried by the two markers ``pair`` (valid over the segment), or None.
 
-    Two markers fix a segment but for its roll about their line: the target is carried by the
-    smallest rotation turning their line from the reference frame (just before the segment,
-    else just after) to each frame. Exact when the segment does not roll about that line, off
-    by (distance from the line) x (roll) otherwise, so it is used only for targets within
-    ``max_offset`` of the line (a blade's markers lie along it).
+    Two markers fix a segment but for its roll about their line. The target is carried by the
+    smallest rotation turning their line from the frame before the segment to each frame. Where
+    the target is also recorded just after the segment, the roll it shows there (and any change
+    of its place along and away from the line) is shared out linearly across the segment, so
+    the fill meets the data at both ends: this is a fill of a three-marker segment with one
+    marker hidden. With one end only, the roll is unknown: the fill is then used only for
+    targets within ``max_offset`` of the line (a blade's markers lie along it), where the roll
+    moves them little.
     """
     s, e = seg
     a, b = pair
@@ -256,14 +303,80 @@ def two_marker_predict(P: np.ndarray, i: int, pair: tuple[int, int], seg: Segmen
         return None
     u_r /= length
     off = P[r, i] - P[r, a]
-    if np.linalg.norm(off - (off @ u_r) * u_r) > max_offset:
+    both = len(refs) == 2
+    if not both and np.linalg.norm(off - (off @ u_r) * u_r) > max_offset:
         return None
     u = P[s:e, b] - P[s:e, a]
     u /= np.maximum(np.linalg.norm(u, axis=-1, keepdims=True), 1e-12)
-    axis = np.cross(u_r, u)
-    sin = np.linalg.norm(axis, axis=-1)
-    cos = u @ u_r
-    k = np.where(sin[:, None] > 1e-12, axis / np.maximum(sin[:, None], 1e-12), 0.0)
-    # Rodrigues: rotate ``off`` about k by the angle between u_r and u
-    rot = off * cos[:, None] + np.cross(k, off) * sin[:, None] + k * (k @ off)[:, None] * (1 - cos[:, None])
-    return P[s:e, a] + rot
+    carried = _turn(u_r[None], u, off[None])
+    if not both:
+        return P[s:e, a] + carried
+    # at the far end: the roll about the line that the carried offset misses, and the rest
+    r1 = refs[1]
+    u1 = P[r1, b] - P[r1, a]
+    u1 /= max(np.linalg.norm(u1), 1e-12)
+    c1 = _turn(u_r, u1, off)
+    want = P[r1, i] - P[r1, a]
+    perp_c, perp_w = c1 - (c1 @ u1) * u1, want - (want @ u1) * u1
+    if np.linalg.norm(perp_c) < 1e-6 or np.linalg.norm(perp_w) < 1e-6:
+        phi = 0.0
+    else:
+        phi = float(np.arctan2(np.cross(perp_c, perp_w) @ u1, perp_c @ perp_w))
+    rest = want - _rotate(c1[None], u1[None], np.cos([[phi]]), np.sin([[phi]]))[0]
+    w = ((np.arange(s, e) - r) / (r1 - r))[:, None]
+    rolled = _rotate(carried, u, np.cos(w * phi), np.sin(w * phi))
+    return P[s:e, a] + rolled + w * rest
+
+
+# --- low-rank: a regression on the markers around ----------------------------------------------
+def low_rank_predict(
+    P: np.ndarray, i: int, donors: list[int], seg: Segment, valid_i: np.ndarray, half_window: int, alpha: float
+) -> tuple[np.ndarray, int] | None:
+    """(prediction (L, 3), training frames) of marker ``i`` over the segment by a ridge regression
+    on ``donors`` (valid over it), or None.
+
+    Around the segment (``half_window`` frames each side), the frames where the marker and every
+    donor are valid teach a linear map from the donors' positions to the marker's, both about the
+    donors' centroid in each frame (so the walk of the whole body is not learnt): a low-rank
+    model of how the marker moves with the markers around it, whatever segment they are on
+    (after Gløersen and Federolf's PCA fill, local in time). The ridge weight ``alpha`` is
+    relative to the mean variance of the inputs. The fill is then shifted linearly so that it
+    meets the data at both ends of the segment, as the rigid fill does.
+    """
+    s, e = seg
+    T = P.shape[0]
+    lo, hi = max(0, s - half_window), min(T, e + half_window)
+    X = P[lo:hi][:, donors]  # (F, K, 3)
+    c = X.mean(axis=1)
+    y = P[lo:hi, i] - c
+    Xr = (X - c[:, None]).reshape(hi - lo, -1)
+    train = valid_i[lo:hi] & ~np.isnan(Xr).any(axis=1)
+    train[s - lo : e - lo] = False
+    n = int(train.sum())
+    if n < MIN_LOW_RANK_FRAMES or np.isnan(Xr[s - lo : e - lo]).any():
+        return None
+    mx, my = Xr[train].mean(axis=0), y[train].mean(axis=0)
+    A = Xr[train] - mx
+    sd = A.std(axis=0) + 1e-9
+    A /= sd
+    G = A.T @ A
+    ridge = max(alpha * np.trace(G) / G.shape[0], 1e-9)  # donors that never moved: G is 0, the map 0
+    B = np.linalg.solve(G + ridge * np.eye(G.shape[0]), A.T @ (y[train] - my))
+    rows = np.arange(s - 1, e + 1)
+    rows = rows[(rows >= lo) & (rows < hi)]
+    fit = ((Xr[rows - lo] - mx) / sd) @ B + my + c[rows - lo]
+    pred = fit[(np.arange(s, e) - rows[0])]
+    ends = [(r, fit[r - rows[0]]) for r in (s - 1, e) if lo <= r < hi and valid_i[r] and not np.isnan(fit[r - rows[0]]).any()]
+    if len(ends) == 2:
+        w = ((np.arange(s, e) - (s - 1)) / (e - (s - 1)))[:, None]
+        pred = pred + (1 - w) * (P[ends[0][0], i] - ends[0][1]) + w * (P[ends[1][0], i] - ends[1][1])
+    elif ends:
+        pred = pred + (P[ends[0][0], i] - ends[0][1])
+    return pred, n
+
+
+def sample_inflation(n: int, p: int) -> float:
+    """How much a least-squares fit from ``n`` samples of ``p`` inputs inflates the squared
+    prediction error (1 + p / (n - p)): a trial cut, taken out of the training frames, has fewer
+    of them than the gap's own fit, and its error is scaled back by the ratio."""
+    return 1.0 + p / max(n - p, 1)
