@@ -15,6 +15,13 @@ model, so the runtime applies exactly what training saw.
 
 Targets (:func:`frame_targets`): per-frame class (``IGNORE`` inside segments flagged BAD, REDO or
 INCOMPLETE: those frames are neither a gesture nor "none") and progress.
+
+Mirror (left <-> right, :func:`mirror_stream`, :func:`mirror_features`): a recording reflected
+through the player's vertical middle plane is a strike of the mirrored class (``right`` <->
+``left``, ``up_right`` <-> ``up_left``, ...) by a player of the other handedness. The head's
+yaw frame reflects with it, so the features of a mirrored recording are the mirrored features
+(the hands swapped, x negated, each rotation's axis reflected); the trainer mirrors windows
+this way (``trainers/gesture/data.py``).
 """
 
 from __future__ import annotations
@@ -25,7 +32,8 @@ from typing import Any
 import numpy as np
 
 from touche import ToucheError
-from touche.data import GestureStream, SegmentFlag
+from touche.data import CLASSES, GestureStream, SegmentFlag
+from touche.data.schema import CLASS_DIRECTIONS
 from touche.geometry import (
     HeadFrameSmoother,
     continuous_quaternions,
@@ -38,6 +46,19 @@ FEATURE_NAMES = tuple(f"{hand}.{c}" for hand in ("left", "right") for c in ("x",
 N_FEATURES = len(FEATURE_NAMES)
 IGNORE = -1  # target class of frames the losses and metrics skip
 DEFAULT_SKIP_FLAGS = int(SegmentFlag.BAD | SegmentFlag.REDO | SegmentFlag.INCOMPLETE)
+
+
+def _mirrored_classes() -> np.ndarray:
+    out = np.arange(len(CLASSES))  # "none" stays "none"
+    for c, (dx, dy) in CLASS_DIRECTIONS.items():
+        out[c] = next(k for k, d in CLASS_DIRECTIONS.items() if np.allclose(d, (-dx, dy)))
+    return out
+
+
+MIRRORED_CLASS = _mirrored_classes()  # class index -> the class of the mirrored strike
+# a pose (x y z qx qy qz qw) reflected through x = 0: x negated; a rotation's axis reflected
+# with it and, a reflection reversing the sense of turning, negated: (qx, -qy, -qz, qw)
+_POSE_MIRROR = np.array([-1.0, 1.0, 1.0, 1.0, -1.0, -1.0, 1.0])
 
 
 @dataclass(frozen=True)
@@ -120,6 +141,27 @@ class GestureFeatureStream:
             self._last_q[i] = q
             out[7 * i : 7 * i + 7] = (cos_t * dx - sin_t * dz, py - ry, sin_t * dx + cos_t * dz, *q)
         return out
+
+
+def mirror_features(x: np.ndarray) -> np.ndarray:
+    """(..., 14) features of the mirrored recording: the hands swapped, each pose reflected."""
+    x = np.asarray(x)
+    out = np.concatenate([x[..., 7:], x[..., :7]], axis=-1) * np.tile(_POSE_MIRROR, 2)
+    return out.astype(x.dtype, copy=False)
+
+
+def mirror_stream(stream: GestureStream) -> GestureStream:
+    """The recording reflected through the world's x = 0 plane: every pose reflected, the
+    hands swapped, the handedness and every class mirrored (progress unchanged)."""
+    m = _POSE_MIRROR.astype(np.float32)
+    seg = stream.segments.copy()
+    seg["label"] = MIRRORED_CLASS[seg["label"].astype(np.int64)]
+    other = {"left": "right", "right": "left"}
+    return stream.replace(
+        head=stream.head * m, left=stream.right * m, right=stream.left * m, tracked=stream.tracked[:, [0, 2, 1]],
+        label=MIRRORED_CLASS[stream.label.astype(np.int64)], segments=seg,
+        handedness=other.get(stream.handedness, stream.handedness),
+    )
 
 
 @dataclass(frozen=True)

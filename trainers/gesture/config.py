@@ -45,13 +45,22 @@ class GestureConfig(Config):
     checkpoint_every: int = 200
     threads: int = 1
     tune_events: bool = True  # choose the event debounce / confidence on the validation split
+    # early detection (issue 15): what the loss rewards and the windows it sees (data.training_batch)
+    mirror: float = 0.5  # share of training windows mirrored left <-> right, their classes with them
+    early_weight: float = 0.0  # extra cross-entropy weight of a strike's first frames: 1 + this at its onset ...
+    early_span: float = 0.5  # ... falling linearly to 1 at this true progress
+    onset_guard_s: float = 0.0  # "none" frames up to this long before a strike's onset ...
+    onset_guard_weight: float = 0.0  # ... get this extra weight (a begin there comes too early: a false begin)
     splits: dict[str, float] = field(default_factory=lambda: {"train": 0.7, "val": 0.15, "test": 0.15})
 
     def check(self) -> None:
         self.require(bool(self.dilations) and all(d >= 1 for d in self.dilations), "dilations", "positive integers")
         self.at_least(1, "channels", "kernel_size", "n_classes", "steps", "batch_size", "window", "threads",
                       "eval_every", "checkpoint_every")
-        self.at_least(0, "weight_decay", "progress_weight", "grad_clip", "head_time_constant_s")
+        self.at_least(0, "weight_decay", "progress_weight", "grad_clip", "head_time_constant_s", "early_weight",
+                      "onset_guard_s", "onset_guard_weight")
+        self.require(0.0 <= self.mirror <= 1.0, "mirror", "in [0, 1]")
+        self.require(0.0 < self.early_span <= 1.0, "early_span", "in (0, 1]")
         self.require(0.0 <= self.dropout < 1.0, "dropout", "in [0, 1)")
         self.require(self.lr > 0, "lr", "positive")
         self.require(self.fps > 0, "fps", "positive")

@@ -3,6 +3,11 @@
 Frames of skipped segments (BAD / REDO / INCOMPLETE) get the target ``IGNORE`` and count for
 neither loss nor any metric; the first frames of a window that lack their receptive field of
 context are not scored either. No torch here: the window sampler returns numpy arrays.
+
+:func:`training_batch` turns the sampler's windows into what the loss sees: a share of them
+mirrored left <-> right with their classes (``mirror``), and per-frame weights
+(:func:`frame_weights`) that reward early correct frames (``early_weight``) and punish a class
+called just before a strike's onset (``onset_guard_*``), where a begin event is a false one.
 """
 
 from __future__ import annotations
@@ -14,7 +19,15 @@ import numpy as np
 
 from touche import ToucheError
 from touche.data import N_CLASSES, Dataset, GestureStream
-from touche.features.gesture import IGNORE, N_FEATURES, frame_targets, kept_segments, stream_features
+from touche.features.gesture import (
+    IGNORE,
+    MIRRORED_CLASS,
+    N_FEATURES,
+    frame_targets,
+    kept_segments,
+    mirror_features,
+    stream_features,
+)
 from trainers.gesture.config import GestureConfig
 
 
@@ -103,3 +116,47 @@ class WindowSampler:
             if start > 0:  # no full receptive field here: do not score
                 y[b, : cfg.receptive_field - 1] = IGNORE
         return x, y, p, y > 0
+
+
+MIRROR_DRAW = 1  # the mirror's generator: (seed, step, MIRROR_DRAW), apart from the sampler's
+
+
+def normalizer_frames(streams: list[StreamData], cfg: GestureConfig) -> list[np.ndarray]:
+    """The frames the normalisation is fitted on: the training features, and their mirror
+    images when windows are mirrored (so that both sides normalise alike)."""
+    frames = [s.x for s in streams]
+    return frames + [mirror_features(x) for x in frames] if cfg.mirror > 0 else frames
+
+
+def frame_weights(y: np.ndarray, p: np.ndarray, cfg: GestureConfig) -> np.ndarray:
+    """(B, W) float32 weights of the frames of windows with classes ``y`` and progress ``p``.
+
+    A strike's frames weigh ``1 + early_weight * (1 - p / early_span)`` up to ``early_span``
+    of its progress, 1 after; "none" frames up to ``onset_guard_s`` before an onset (a strike's
+    first frame: class > 0, progress 0) weigh ``1 + onset_guard_weight``; all others 1.
+    """
+    y, p = np.asarray(y), np.asarray(p, dtype=np.float32)
+    w = np.ones(y.shape, dtype=np.float32)
+    gesture = y > 0
+    if cfg.early_weight > 0:
+        w += np.where(gesture, cfg.early_weight * np.clip(1.0 - p / cfg.early_span, 0.0, 1.0), 0.0).astype(np.float32)
+    guard = int(round(cfg.onset_guard_s * cfg.fps))
+    if cfg.onset_guard_weight > 0 and guard > 0:
+        onset = (gesture & (p == 0.0)).astype(np.int64)
+        ahead = np.cumsum(onset[:, ::-1], axis=1)[:, ::-1]  # onsets at or after each frame
+        later = np.concatenate([ahead[:, guard + 1 :], np.zeros((y.shape[0], guard + 1), np.int64)], axis=1)
+        soon = (ahead - onset) > later  # an onset in the next `guard` frames
+        w += np.where((y == 0) & soon, cfg.onset_guard_weight, 0.0).astype(np.float32)
+    return w
+
+
+def training_batch(batch: tuple[np.ndarray, ...], step: int, cfg: GestureConfig) -> tuple[np.ndarray, ...]:
+    """The sampler's (x, y, p, gesture) for ``step`` with a share of windows mirrored, and
+    the frame weights appended: (x, y, p, gesture, weights). Depends only on (seed, step)."""
+    x, y, p, gesture = batch
+    if cfg.mirror > 0:
+        flip = np.random.default_rng([cfg.seed, step, MIRROR_DRAW]).random(len(x)) < cfg.mirror
+        x = x.copy()
+        x[flip] = mirror_features(x[flip])
+        y = np.where(flip[:, None] & (y > 0), MIRRORED_CLASS[np.maximum(y, 0)], y)
+    return x, y, p, gesture, frame_weights(y, p, cfg)

@@ -20,11 +20,18 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from touche.features.gesture import IGNORE, FeatureNormalizer
+from touche.features.gesture import FeatureNormalizer
 from touche.runtime.bundle import save_model, write_json
 from touche.runtime.recognizer import MODEL_NAME, EventConfig, detect_events
 from trainers.gesture.config import GestureConfig
-from trainers.gesture.data import StreamData, WindowSampler, class_weights, load_split_streams
+from trainers.gesture.data import (
+    StreamData,
+    WindowSampler,
+    class_weights,
+    load_split_streams,
+    normalizer_frames,
+    training_batch,
+)
 from trainers.gesture.evaluate import event_metrics
 from trainers.gesture.model import GestureNet, bundle_meta, bundle_tensors, predict
 from trainers.loop import train_loop
@@ -38,9 +45,9 @@ def make_loss(weights: np.ndarray, cfg: GestureConfig):
     w = torch.as_tensor(weights, dtype=torch.float32)
 
     def loss_fn(model: GestureNet, batch) -> tuple[torch.Tensor, dict[str, float]]:
-        x, y, p, gesture = batch
+        x, y, p, gesture, frame_w = batch
         logits, prog = model(x)
-        ce = F.cross_entropy(logits.reshape(-1, logits.shape[-1]), y.reshape(-1), weight=w, ignore_index=IGNORE)
+        ce = weighted_cross_entropy(logits, y, w, frame_w)
         pl = ((prog - p) ** 2)[gesture].mean() if bool(gesture.any()) else prog.sum() * 0.0
         with torch.no_grad():
             valid = y >= 0
@@ -48,6 +55,18 @@ def make_loss(weights: np.ndarray, cfg: GestureConfig):
         return ce + cfg.progress_weight * pl, {"ce": ce.item(), "progress_mse": pl.item(), "acc": acc.item()}
 
     return loss_fn
+
+
+def weighted_cross_entropy(logits: torch.Tensor, y: torch.Tensor, class_w: torch.Tensor, frame_w: torch.Tensor) -> torch.Tensor:
+    """Cross entropy weighted by class and by frame (``data.frame_weights``), over the scored
+    frames: sum(w_class * w_frame * nll) / sum(w_class * w_frame); with frame weights of 1
+    this is torch's class-weighted mean."""
+    valid = y >= 0
+    if not bool(valid.any()):
+        return logits.sum() * 0.0
+    nll = F.cross_entropy(logits[valid], y[valid], reduction="none")
+    wt = class_w[y[valid]] * frame_w[valid]
+    return (wt * nll).sum() / wt.sum().clamp_min(1e-12)
 
 
 def quick_metrics(model: GestureNet, streams: list[StreamData]) -> dict[str, float]:
@@ -134,7 +153,7 @@ def train(
     splits = load_split_streams(data, cfg)
     train_streams, val = splits["train"], splits["val"] or splits["train"][:1]
     model = GestureNet(cfg)
-    model.set_normalizer(FeatureNormalizer.fit([s.x for s in train_streams]))
+    model.set_normalizer(FeatureNormalizer.fit(normalizer_frames(train_streams, cfg)))
     weights = class_weights(train_streams, cfg.class_balance)
     optimizer = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     write_json(run.path / "config.json", {"data": str(data.resolve()), **cfg.to_dict()})
@@ -143,7 +162,7 @@ def train(
         model,
         optimizer,
         steps=cfg.steps,
-        next_batch=lambda step: tuple(torch.from_numpy(a) for a in sampler(step)),
+        next_batch=lambda step: tuple(torch.from_numpy(a) for a in training_batch(sampler(step), step, cfg)),
         loss_fn=make_loss(weights, cfg),
         run=run,
         config=cfg.to_dict(),
