@@ -6,7 +6,9 @@ demo is also a worked example. Results land in ``--out`` (default ``out/demo``):
   sample (virtual players) -> info -> qa -> augment 6x -> train the recogniser (with and
   without augmentation) -> evaluate it on held-out virtual players ->
   synthetic mocap studio (C3D + BVH files, imported and cleaned) -> info ->
-  train the defence model -> evaluate it -> summary.json
+  train the defence model -> evaluate it -> real motion: the CMU swordplay (checked strikes,
+  datasets/cmu_swordplay_strikes.json) and punches through mocap-to-stream, the recogniser
+  evaluated on them (skipped when ../shared/data is absent) -> summary.json
 """
 
 from __future__ import annotations
@@ -21,6 +23,9 @@ from pathlib import Path
 from studio.cli import main as touche
 
 MARKER = ".touche-demo"
+SHARED_DATA = Path("../shared/data")  # the third-party files, beside the project (never copied in)
+CMU = Path("real-strikes") / "cmu-swordplay"
+CHECKED_STRIKES = Path("datasets") / "cmu_swordplay_strikes.json"
 
 
 def steps(out: Path, sample_dir: Path, minutes: float) -> list[tuple[str, list[str]]]:
@@ -54,6 +59,46 @@ def steps(out: Path, sample_dir: Path, minutes: float) -> list[tuple[str, list[s
     ]
 
 
+def real_motion_steps(out: Path, shared: Path) -> list[tuple[str, list[str]]]:
+    """The recogniser on real human motion (issue 15): CMU subject 02's swordplay with the
+    strikes a curator checked, and its punches (no strike), as gesture streams; none when the
+    third-party data are not there."""
+    cmu = shared / CMU
+    clips = [str(cmu / f"002_0{i}.bvh") for i in (7, 8, 9)]
+    if not all(Path(c).is_file() for c in clips + [str(cmu / "002_05.bvh")]):
+        return []
+    real, run = out / "real", out / "runs" / "gesture"
+    return [
+        ("Real motion: CMU swordplay as gesture streams, with the checked strikes",
+         ["mocap-to-stream", *clips, "--mapping", "character_creator", "--segments", str(CHECKED_STRIKES),
+          "--out", str(real / "cmu_swordplay.h5")]),
+        ("Real motion without strikes: CMU punches",
+         ["mocap-to-stream", str(cmu / "002_05.bvh"), "--mapping", "character_creator", "--segment", "none",
+          "--out", str(real / "cmu_punches.h5")]),
+        ("Evaluate the recogniser on the real swordplay",
+         ["evaluate", "gesture", str(run), str(real / "cmu_swordplay.h5"), "--out", str(out / "real_swordplay_report.json"),
+          "--plots", str(out / "plots" / "real_swordplay")]),
+        ("... and on the punches",
+         ["evaluate", "gesture", str(run), str(real / "cmu_punches.h5"), "--out", str(out / "real_punches_report.json")]),
+    ]
+
+
+def summarise_real(out: Path) -> dict:
+    """The real-motion figures (issue 15's bar), or why there are none."""
+    sword, punch = out / "real_swordplay_report.json", out / "real_punches_report.json"
+    if not sword.exists():
+        return {"skipped": f"not evaluated: no CMU swordplay in the third-party data (--shared-data, default {SHARED_DATA})"}
+    r = json.loads(sword.read_text())
+    events = r.get("events") or {}
+    res = {"swordplay": {"strikes": events.get("segments"), "begins_before_half": events.get("before_half"),
+                         "recall_before_half": events.get("recall_before_half"), "none_kept": r.get("none_kept"),
+                         **_headline(r)}}
+    if punch.exists():
+        p = json.loads(punch.read_text())
+        res["punches"] = {"none_kept": p.get("none_kept"), "false_per_minute": (p.get("events") or {}).get("false_per_minute")}
+    return res
+
+
 def _headline(report: dict) -> dict:
     events = report.get("events") or {}
     out = {k: report.get(k) for k in ("frame_accuracy", "mid_accuracy", "progress_mae")}
@@ -73,6 +118,7 @@ def summarise(out: Path) -> dict:
     if d.exists():
         r = json.loads(d.read_text())
         summary["defence"] = {k: r.get(k) for k in ("pose_difference", "mpjpe_m", "blade_contact_rate")}
+    summary["real_motion"] = summarise_real(out)
     return summary
 
 
@@ -82,6 +128,7 @@ def run(argv: list[str] | None = None) -> int:
     p.add_argument("--out", default="out/demo", help="results folder (replaced on each run)")
     p.add_argument("--sample", default="datasets/sample", help="where the embedded sample is generated")
     p.add_argument("--minutes", type=float, default=15.0, help="minutes of synthetic mocap")
+    p.add_argument("--shared-data", default=str(SHARED_DATA), help="the third-party data folder (real motion; skipped if absent)")
     args = p.parse_args(argv)
     out = Path(args.out)
     if out.exists():
@@ -92,6 +139,10 @@ def run(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True)
     (out / MARKER).write_text("made by `make demo`; replaced on the next run\n")
     plan = steps(out, Path(args.sample), args.minutes)
+    real = real_motion_steps(out, Path(args.shared_data))
+    if not real:
+        print(f"demo: no CMU swordplay under {args.shared_data}: the real-motion evaluation is skipped", flush=True)
+    plan += real
     t_all = time.perf_counter()
     timings = []
     for i, (title, cmd) in enumerate(plan, 1):

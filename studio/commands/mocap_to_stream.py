@@ -5,7 +5,9 @@ does) or each clip of a mocap dataset (.h5) becomes one gestures stream at 90 Hz
 from the head joint (plus --eye-offset), the controllers from the hands (plus --grip), the
 blade from the mapping's sword. --segment auto (the default) proposes the strikes found from
 the blade's motion, labelled with its direction as the player sees it, each flagged PROPOSED
-for a curator to check in the Labeler. See docs/collector.md ("Mocap as a gesture stream").
+for a curator to check in the Labeler. --segments CHECKED.json gives a curator's checked
+strikes instead (kept as a small JSON file, e.g. datasets/cmu_swordplay_strikes.json; the
+stream names and lengths must match). See docs/collector.md ("Mocap as a gesture stream").
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ def register(sub) -> None:
     p.add_argument("--mapping", metavar="MAP", help="mapping file or shipped name (needed for .bvh/.c3d/.csv)")
     p.add_argument("--out", required=True, metavar="OUT.h5", help="the gestures dataset to write")
     p.add_argument("--segment", choices=["auto", "none"], default="auto", help="propose strike segments (default auto)")
+    p.add_argument("--segments", metavar="CHECKED.json", help="a curator's checked strikes for these streams (replaces --segment)")
     p.add_argument("--eye-offset", nargs=3, type=float, metavar=("X", "Y", "Z"), default=[0.0, 0.08, 0.10],
                    help="eyes from the head joint in its frame, metres (+Y up, +Z forward; default 0 0.08 0.10)")
     p.add_argument("--grip", type=float, default=0.08, metavar="M", help="controller origin this far along the hand from the wrist (default 0.08)")
@@ -27,6 +30,7 @@ def register(sub) -> None:
 def run(args) -> int:
     import sys
 
+    from collector.checked_segments import apply_checked, read_checked
     from collector.mocap.mapping import load_mapping
     from collector.mocap.to_stream import StreamRig, convert_file, write_streams
     from touche import ToucheError
@@ -34,13 +38,17 @@ def run(args) -> int:
 
     mapping = load_mapping(args.mapping) if args.mapping else None
     rig = StreamRig(eye_offset=tuple(args.eye_offset), grip_m=args.grip)
-    converted = [convert_file(f, mapping, rig, segment=args.segment) for f in args.files]
+    checked = read_checked(args.segments) if args.segments else None
+    converted = [convert_file(f, mapping, rig, segment="none" if checked else args.segment) for f in args.files]
     for c in converted:
+        if checked is not None:
+            c.streams = [apply_checked(s, checked, args.segments) for s in c.streams]
         if c.error:
             print(f"touche mocap-to-stream: error: {c.error}", file=sys.stderr)
         for s in c.streams:
             counts = ", ".join(f"{CLASSES[k]} {n}" for k, n in enumerate(s.class_counts()) if k and n)
-            found = f"{len(s.segments)} proposed strikes ({counts})" if args.segment == "auto" else "no segments"
+            kind = "checked" if checked else "proposed"
+            found = f"{len(s.segments)} {kind} strikes ({counts})" if checked or args.segment == "auto" else "no segments"
             print(f"{c.path}: {s.name}: {s.n_frames} frames ({s.duration:.1f} s), {s.handedness}-handed, "
                   f"blade {s.attrs['blade_m']:.2f} m, {found}")
     if not any(c.streams for c in converted):

@@ -84,15 +84,18 @@ def test_figures_of_perfect_and_of_wrong_predictions(toy_file):
     with Dataset.open(toy_file) as ds:
         data = prepare_stream(ds.read_stream("toy2"), cfg)
     m = frame_metrics([(data, _perfect(data), data.p)])
-    assert m["frame_accuracy"] == 1.0 and m["mid_accuracy"] == 1.0 and m["progress_mae"] == 0.0
+    assert m["frame_accuracy"] == 1.0 and m["mid_accuracy"] == 1.0 and m["progress_mae"] == 0.0 and m["none_kept"] == 1.0
     assert m["accuracy_by_progress"]["accuracy"] == [1.0] * 10
     conf = np.array(m["confusion"]["matrix"])
     assert conf.trace() == conf.sum() == int((data.y >= 0).sum())
     wrong = np.zeros_like(_perfect(data))
     wrong[:, 0] = 1.0  # always "none"
     m = frame_metrics([(data, wrong, np.full(len(data.y), 0.5))])
-    assert m["mid_accuracy"] == 0.0
+    assert m["mid_accuracy"] == 0.0 and m["none_kept"] == 1.0
     assert m["frame_accuracy"] == pytest.approx(np.mean(data.y[data.y >= 0] == 0))
+    never = np.zeros_like(wrong)
+    never[:, 1] = 1.0  # always "up": no "none" kept
+    assert frame_metrics([(data, never, data.p)])["none_kept"] == 0.0
     assert m["progress_envelopes"]["abs_error_95"][0] == pytest.approx(0.5, abs=0.06)
 
 
@@ -117,6 +120,11 @@ def test_event_matching(toy_file):
     assert m["f1"] == pytest.approx(2 * (4 / 7) * (4 / 5) / (4 / 7 + 4 / 5))
     assert m["median_latency_ms"] == pytest.approx(100.0)
     assert m["false_per_minute"] == pytest.approx(2 / (len(data.y) / 90.0 / 60.0))
+    assert m["before_half"] == 4 and m["recall_before_half"] == pytest.approx(4 / 5)  # 9 frames in: early in each
+    late = [GestureEvent("begin", int(s["label"]), int(s["start"]) + int(0.7 * (s["stop"] - s["start"])), 0.4, 1.0) for s in seg]
+    m = event_metrics([(data, late)])
+    assert m["matched"] == 5 and m["before_half"] == 0 and m["recall_before_half"] == 0.0
+    assert m["median_progress_at_begin"] == pytest.approx(0.7, abs=0.05)
 
 
 def test_cli_train_evaluate_export(toy_file, tmp_path, capsys):

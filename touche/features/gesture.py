@@ -155,7 +155,8 @@ def mirror_stream(stream: GestureStream) -> GestureStream:
     hands swapped, the handedness and every class mirrored (progress unchanged)."""
     m = _POSE_MIRROR.astype(np.float32)
     seg = stream.segments.copy()
-    seg["label"] = MIRRORED_CLASS[seg["label"].astype(np.int64)]
+    for key in ("label", "prompted"):
+        seg[key] = MIRRORED_CLASS[seg[key].astype(np.int64)]
     other = {"left": "right", "right": "left"}
     return stream.replace(
         head=stream.head * m, left=stream.right * m, right=stream.left * m, tracked=stream.tracked[:, [0, 2, 1]],

@@ -44,7 +44,8 @@ class GestureConfig(Config):
     eval_every: int = 100
     checkpoint_every: int = 200
     threads: int = 1
-    tune_events: bool = True  # choose the event debounce / confidence on the validation split
+    tune_events: bool = True  # choose the event debounce / confidence on the validation split ...
+    event_latency_cost: float = 0.0  # ... by begin-event F1 less this per second of median latency
     # early detection (issue 15): what the loss rewards and the windows it sees (data.training_batch)
     mirror: float = 0.5  # share of training windows mirrored left <-> right, their classes with them
     early_weight: float = 0.0  # extra cross-entropy weight of a strike's first frames: 1 + this at its onset ...
@@ -58,7 +59,7 @@ class GestureConfig(Config):
         self.at_least(1, "channels", "kernel_size", "n_classes", "steps", "batch_size", "window", "threads",
                       "eval_every", "checkpoint_every")
         self.at_least(0, "weight_decay", "progress_weight", "grad_clip", "head_time_constant_s", "early_weight",
-                      "onset_guard_s", "onset_guard_weight")
+                      "onset_guard_s", "onset_guard_weight", "event_latency_cost")
         self.require(0.0 <= self.mirror <= 1.0, "mirror", "in [0, 1]")
         self.require(0.0 < self.early_span <= 1.0, "early_span", "in (0, 1]")
         self.require(0.0 <= self.dropout < 1.0, "dropout", "in [0, 1)")

@@ -4,6 +4,7 @@ Predictions come from the numpy runtime (``touche.runtime.recognizer``), the cod
 so what is measured is what ships. ``report.json`` holds these top-level keys:
 
 - ``frame_accuracy``: class accuracy over all scored frames ("none" included);
+- ``none_kept``: the share of scored "none" frames (no strike) predicted "none";
 - ``mid_accuracy``: over gesture frames at 25-75 % true progress;
 - ``accuracy_by_progress``: class accuracy of gesture frames in 10 bins of true progress;
 - ``progress_mae``: mean absolute progress error over gesture frames;
@@ -13,7 +14,9 @@ so what is measured is what ships. ``report.json`` holds these top-level keys:
 - ``events``: the paper's events (begin under 50 % progress, end over 50 %): ``precision``,
   ``recall``, ``f1`` (a begin matches a true segment of its class that it falls inside, each
   segment at most once), ``median_latency_ms`` (true onset to begin), ``false_per_minute``
-  (begins inside no segment of their class, per minute of stream);
+  (begins inside no segment of their class, per minute of stream), ``before_half`` (matched
+  begins that came before 50 % of their strike's true progress) and ``recall_before_half``
+  (their share of the segments: strikes announced in time), ``median_progress_at_begin``;
 - added: ``data`` (what was evaluated), ``model`` (which run), ``by_stream`` (frame figures of
   each stream, with its player's height and handedness), ``compare`` (the same figures of
   other runs on the same streams, e.g. a model trained without augmentation).
@@ -41,7 +44,7 @@ from trainers.rundir import finite
 N_BINS = 10
 MID = (0.25, 0.75)
 EARLY_S = 0.15
-HEADLINE = ("frame_accuracy", "mid_accuracy", "accuracy_by_progress", "progress_mae", "progress_envelopes", "confusion", "events")
+HEADLINE = ("frame_accuracy", "none_kept", "mid_accuracy", "accuracy_by_progress", "progress_mae", "progress_envelopes", "confusion", "events")
 
 
 def _safe(num: float, den: float) -> float:
@@ -81,8 +84,10 @@ def frame_metrics(items: list[tuple[StreamData, np.ndarray, np.ndarray]]) -> dic
     confusion = np.zeros((N_CLASSES, N_CLASSES), dtype=np.int64)
     np.add.at(confusion, (y[scored], pred[scored]), 1)
     bin_pairs = [[float(edges[i]), float(edges[i + 1])] for i in range(N_BINS)]
+    none = y == 0
     return {
         "frame_accuracy": _safe(np.sum(pred[scored] == y[scored]), scored.sum()),
+        "none_kept": _safe(np.sum(pred[none] == 0), none.sum()),
         "mid_accuracy": _safe(np.sum(pred[mid] == y[mid]), mid.sum()),
         "accuracy_by_progress": {"bins": bin_pairs, "accuracy": acc_bins, "frames": n_bins},
         "progress_mae": float(err[gesture].mean()) if gesture.any() else float("nan"),
@@ -101,6 +106,7 @@ def event_metrics(items: list[tuple[StreamData, list[GestureEvent]]]) -> dict[st
     """The paper's begin events scored against the true segments."""
     n_begin = tp = false = early = duplicates = n_seg = ends = ends_complete = 0
     latencies: list[float] = []
+    begin_progress: list[float] = []
     end_progress: list[float] = []
     minutes = 0.0
     for s, events in items:
@@ -132,6 +138,7 @@ def event_metrics(items: list[tuple[StreamData, list[GestureEvent]]]) -> dict[st
                 matched[i[0]] = True
                 tp += 1
                 latencies.append(float(s.t[ev.frame] - s.t[starts[i[0]]]) * 1000.0)
+                begin_progress.append(float(s.p[ev.frame]))
     precision, recall = _safe(tp, n_begin), _safe(tp, n_seg)
     f1 = _safe(2 * precision * recall, precision + recall) if n_begin and n_seg else float("nan")
     return {
@@ -146,6 +153,9 @@ def event_metrics(items: list[tuple[StreamData, list[GestureEvent]]]) -> dict[st
         "duplicates": duplicates,
         "false": false,
         "false_early": early,  # of the false: begins up to EARLY_S before the onset of their class
+        "before_half": int(np.sum(np.array(begin_progress) < 0.5)),
+        "recall_before_half": _safe(int(np.sum(np.array(begin_progress) < 0.5)), n_seg),
+        "median_progress_at_begin": float(np.median(begin_progress)) if begin_progress else float("nan"),
         "ends": ends,
         "ends_complete": ends_complete,
         "median_true_progress_at_end": float(np.median(end_progress)) if end_progress else float("nan"),
@@ -167,7 +177,7 @@ def run_metrics(recognizer: GestureRecognizer, streams: list[StreamData], raw) -
         by_stream.append({
             "name": stream.name, "subject": stream.subject, "height_m": stream.height_m,
             "handedness": stream.handedness, "augmented_from": stream.augmented_from,
-            **{k: fm[k] for k in ("frame_accuracy", "mid_accuracy", "progress_mae")},
+            **{k: fm[k] for k in ("frame_accuracy", "none_kept", "mid_accuracy", "progress_mae")},
         })
     return {**frame_metrics(frames), "events": event_metrics(events), "by_stream": by_stream}
 

@@ -91,11 +91,20 @@ def quick_metrics(model: GestureNet, streams: list[StreamData]) -> dict[str, flo
     }
 
 
-EVENT_GRID = {"hold_frames": (1, 2, 4, 6, 8, 10, 12), "min_confidence": (0.0, 0.5, 0.7, 0.8, 0.9, 0.95)}
+EVENT_GRID = {"hold_frames": (1, 2, 3, 4, 5, 6, 8, 10, 12), "min_confidence": (0.0, 0.5, 0.7, 0.8, 0.9, 0.95, 0.98)}
 
 
-def tune_events(model: GestureNet, streams: list[StreamData]) -> dict[str, Any]:
-    """The event settings with the best begin-event F1 on ``streams`` (ties: lower latency).
+def event_score(metrics: dict[str, Any], cfg: GestureConfig) -> tuple[float, float]:
+    """How the tuning ranks event settings: begin-event F1 less ``event_latency_cost`` per
+    second of median latency (a begin is worth most when it comes early enough to react to),
+    then the lower latency."""
+    f1 = metrics["f1"] if np.isfinite(metrics["f1"]) else -1.0
+    lat = metrics["median_latency_ms"] / 1000.0 if np.isfinite(metrics["median_latency_ms"]) else 1e6
+    return f1 - cfg.event_latency_cost * lat, -lat
+
+
+def tune_events(model: GestureNet, streams: list[StreamData], cfg: GestureConfig) -> dict[str, Any]:
+    """The event settings of :data:`EVENT_GRID` that score best on ``streams`` (:func:`event_score`).
 
     Virtual players (and people) show the direction in the wind-up, a few frames before the
     button marks the onset; an undebounced detector then begins just before the segment, which
@@ -107,9 +116,7 @@ def tune_events(model: GestureNet, streams: list[StreamData]) -> dict[str, Any]:
         for conf in EVENT_GRID["min_confidence"]:
             ec = EventConfig(hold_frames=hold, min_confidence=conf)
             m = event_metrics([(s, detect_events(pr, pg, ec)) for s, (pr, pg) in zip(streams, preds)])
-            f1 = m["f1"] if np.isfinite(m["f1"]) else -1.0
-            lat = m["median_latency_ms"] if np.isfinite(m["median_latency_ms"]) else 1e9
-            key = (f1, -lat)
+            key = event_score(m, cfg)
             if best is None or key > best[0]:
                 best = (key, asdict(ec), {k: m[k] for k in ("precision", "recall", "f1", "median_latency_ms", "false_per_minute")})
     assert best is not None
@@ -175,7 +182,7 @@ def train(
     )
     if not result["val"]:  # nothing left to train (the run had finished): report where it stands
         result["val"] = quick_metrics(model, val)
-    events = tune_events(model, val) if cfg.tune_events else {"config": asdict(EventConfig())}
+    events = tune_events(model, val, cfg) if cfg.tune_events else {"config": asdict(EventConfig())}
     summary = {
         "stage": STAGE,
         "data": str(data.resolve()),
