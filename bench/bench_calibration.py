@@ -26,13 +26,15 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from collector.calibration import REAL_CLIPS, agreement, real_streams, table_of, virtual_streams
 from collector.mocap.bvh import read_bvh
 from collector.mocap.mapping import load_mapping, map_bvh
-from collector.strike_stats import MEASURES, STREAM_MEASURES, compare, speed_profiles
+from collector.strike_stats import MEASURES, REST_MEASURES, STREAM_MEASURES, compare, speed_profiles
 from touche.data.schema import CLASSES
 from touche.skeleton import JOINTS, PARENTS
 
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "data"
 UNITS = {"duration_s": "s", "peak_speed": "m/s", "mean_speed": "m/s", "peak_hand_speed": "m/s", "peak_at": "",
-         "path_m": "m", "curvature": "", "windup_s": "s", "windup_height_m": "m", "hands_together": ""}
+         "path_m": "m", "curvature": "", "windup_s": "s", "windup_height_m": "m", "hands_together": "",
+         "fast_s": "s", "hand_below_m": "m", "hand_ahead_m": "m", "blade_elevation": "rad", "rest_below_m": "m",
+         "rest_ahead_m": "m", "rest_across_m": "m", "rest_elevation": "rad", "rest_azimuth": "rad"}
 
 
 def print_table(result: dict) -> None:
@@ -76,19 +78,6 @@ def print_segments(streams) -> None:
         print(f"  {s.name}: {len(rows)}: " + ", ".join(rows))
 
 
-def print_hand_places(virt_s, real_s) -> None:
-    """Not fitted: where the hands are, seen from the eyes (the recogniser's features see this)."""
-    from touche.features.gesture import FeatureSpec, stream_features
-
-    def places(streams):
-        f = np.concatenate([stream_features(s, FeatureSpec()) for s in streams])
-        return np.median(f[:, [8, 9]], axis=0)  # the right hand: y (up), z (back) in the head frame
-
-    (vy, vz), (ry, rz) = places(virt_s), places(real_s)
-    print(f"\nnot fitted: the right hand from the eyes, median: virtual {-vy:.2f} m below, {-vz:.2f} m ahead; "
-          f"real {-ry:.2f} m below, {-rz:.2f} m ahead")
-
-
 def print_agreement(streams) -> None:
     tot = np.zeros(5, int)
     for s in streams:
@@ -106,8 +95,8 @@ def plot(result: dict, virt, real, out: Path) -> None:
     import matplotlib.pyplot as plt
 
     out.mkdir(parents=True, exist_ok=True)
-    names = list(MEASURES) + list(STREAM_MEASURES)
-    fig, axs = plt.subplots(3, 4, figsize=(11, 7.5))
+    names = list(MEASURES) + list(REST_MEASURES) + list(STREAM_MEASURES)
+    fig, axs = plt.subplots(4, 5, figsize=(13, 9.5))
     for ax, m in zip(axs.flat, names):
         data = [virt.values(m), real.values(m)]
         ax.boxplot(data, whis=(5, 95), widths=0.6, showfliers=False)
@@ -128,7 +117,6 @@ def plot(result: dict, virt, real, out: Path) -> None:
     ax.set_xlabel("progress", fontsize=8)
     ax.legend(fontsize=7)
     ax.tick_params(labelsize=8)
-    axs.flat[-1].axis("off")
     fig.suptitle("virtual player (sample recipe) vs real strikes (CMU swordplay + Bandai Namco slash): boxes 25-75 %, whiskers 5-95 %", fontsize=9)
     fig.tight_layout()
     path = out / "virtual-player-calibration.png"
@@ -188,7 +176,6 @@ def main() -> int:
     print_mapping_checks(shared)
     print_segments(real_s)
     print_agreement(virt_s)
-    print_hand_places(virt_s, real_s)
     if args.plots:
         plot(result, virt, real, Path(args.plots))
         plot_segments(real_s, Path(args.plots))

@@ -18,6 +18,18 @@ Per strike (``MEASURES``):
 | ``curvature`` | how far the path bulges from its chord, per metre of chord |
 | ``windup_s`` | how long the wind-up lasted: the run, just before the strike (through a turn of at most ``WINDUP_DIP_S``), in which the tip moved against the strike's direction faster than ``WINDUP_FRAC`` of the strike's peak, at most ``WINDUP_MAX_S``; NaN when there is none (the strike starts from rest) |
 | ``windup_height_m`` | how far that wind-up raised the blade's tip, for strikes that go down (classes with a downward part); NaN otherwise |
+| ``fast_s`` | how long the carrying hand is faster than ``FAST_SPEED`` around its peak within the strike (the fast phase) |
+| ``hand_below_m``, ``hand_ahead_m`` | where the carrying hand is during the strike, from the eyes (mean over the strike) |
+| ``blade_elevation`` | the blade's mean elevation over the strike (rad, up positive) |
+
+Where the hands are and how the blade points is measured in the player's view (the yaw-only
+frame that follows the head, the recogniser's frame, ``touche.features.gesture``); across and
+azimuth are mirrored for left-handers, so that positive is towards the carrying hand's side.
+
+Per rest (``REST_MEASURES``): a run of at least ``REST_MIN_S`` outside every strike with the
+carrying hand slower than ``REST_SPEED``: ``rest_below_m``, ``rest_ahead_m``,
+``rest_across_m`` (the carrying hand from the eyes), ``rest_elevation`` and ``rest_azimuth``
+(the blade's, rad; azimuth 0 is ahead). Means over the run.
 
 Per stream: ``hands_together``, the share of frames with the two controllers less than
 ``TOGETHER_M`` apart. :func:`speed_profiles` gives each strike's tip speed over its progress,
@@ -29,19 +41,33 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
-from collector.strike_segments import SegmentConfig, carrier_pose, find_strikes, speed, tip_in_view, velocity
+from collector.strike_segments import (
+    HEAD_TIME_CONSTANT_S,
+    SegmentConfig,
+    carrier_pose,
+    find_strikes,
+    speed,
+    tip_in_view,
+    velocity,
+)
 from touche.data import GestureStream
 from touche.data.schema import CLASS_DIRECTIONS
+from touche.geometry import head_reference_frames, relative_pose, smoothing_alpha
 
 MEASURES = ("duration_s", "peak_speed", "mean_speed", "peak_hand_speed", "peak_at", "path_m", "curvature",
-            "windup_s", "windup_height_m")
+            "windup_s", "windup_height_m", "fast_s", "hand_below_m", "hand_ahead_m", "blade_elevation")
+REST_MEASURES = ("rest_below_m", "rest_ahead_m", "rest_across_m", "rest_elevation", "rest_azimuth")
 STREAM_MEASURES = ("hands_together",)
 TOGETHER_M = 0.25
 WINDUP_FRAC = 0.15
 WINDUP_MAX_S = 1.5
 WINDUP_DIP_S = 0.2  # the blade slows down while it turns from the wind-up into the strike
 PROFILE_POINTS = 21
+FAST_SPEED = 1.5  # m/s: the hand's fast phase (the founders' brief: real strikes ~0.35 s at ~4 m/s)
+REST_SPEED = 0.3  # m/s
+REST_MIN_S = 0.2
 
 
 @dataclass
@@ -49,6 +75,7 @@ class StrikeTable:
     """Per-strike measures (arrays of one length) and per-stream measures of some streams."""
 
     strikes: dict[str, list[float]] = field(default_factory=lambda: {m: [] for m in MEASURES})
+    rests: dict[str, list[float]] = field(default_factory=lambda: {m: [] for m in REST_MEASURES})
     streams: dict[str, list[float]] = field(default_factory=lambda: {m: [] for m in STREAM_MEASURES})
     profiles: list[np.ndarray] = field(default_factory=list)
     labels: list[int] = field(default_factory=list)
@@ -62,20 +89,28 @@ class StrikeTable:
         sp = np.linalg.norm(v, axis=1)
         hand = carrier_pose(stream)[:, :3]
         hand_sp = speed(hand, stream.fps, cfg.smooth_s)
+        place, blade = hand_in_view(stream)
+        in_strike = np.zeros(len(tip), dtype=bool)
         for row in seg:
             a, b = int(row["start"]), int(row["stop"])
+            in_strike[a:b] = True
             if b - a < 3:
                 continue
             m = _strike(tip, v, hand, hand_sp, a, b, int(row["label"]), stream.fps)
+            m.update(_place(place[a:b], blade[a:b]), fast_s=_fast_phase(hand_sp[a:b]) / stream.fps)
             for k in MEASURES:
                 self.strikes[k].append(m[k])
             self.profiles.append(np.interp(np.linspace(0, 1, PROFILE_POINTS), np.linspace(0, 1, b - a), sp[a:b] / sp[a:b].max()))
             self.labels.append(int(row["label"]))
+        for a, b in _runs(~in_strike & (hand_sp < REST_SPEED), int(round(REST_MIN_S * stream.fps))):
+            for k, x in _rest(place[a:b], blade[a:b]).items():
+                self.rests[k].append(x)
         gap = np.linalg.norm(stream.left[:, :3].astype(np.float64) - stream.right[:, :3], axis=1)
         self.streams["hands_together"].append(float(np.mean(gap < TOGETHER_M)))
 
     def values(self, measure: str) -> np.ndarray:
-        v = np.asarray(self.strikes[measure] if measure in self.strikes else self.streams[measure], dtype=np.float64)
+        group = next(g for g in (self.strikes, self.rests, self.streams) if measure in g)
+        v = np.asarray(group[measure], dtype=np.float64)
         return v[np.isfinite(v)]
 
     @property
@@ -106,6 +141,48 @@ def _strike(tip, v, hand, hand_sp, a: int, b: int, label: int, fps: float) -> di
         "windup_s": (a - windup) / fps if windup is not None else np.nan,
         "windup_height_m": float(tip[a, 1] - tip[windup, 1]) if windup is not None and goes_down else np.nan,
     }
+
+
+def hand_in_view(stream: GestureStream) -> tuple[np.ndarray, np.ndarray]:
+    """(N, 3) the carrying hand and (N, 3) the blade's direction in the player's view (the
+    smoothed head yaw frame: +x right, +y up, -z ahead), x mirrored for left-handers."""
+    ref = head_reference_frames(stream.head.astype(np.float64), smoothing_alpha(HEAD_TIME_CONSTANT_S, stream.fps))
+    rel = relative_pose(ref, carrier_pose(stream)).reshape(-1, 7)
+    mirror = np.array([-1.0 if stream.handedness == "left" else 1.0, 1.0, 1.0])
+    blade = Rotation.from_quat(rel[:, 3:]).apply([0.0, 0.0, -1.0]) if len(rel) else np.zeros((0, 3))
+    return rel[:, :3] * mirror, blade * mirror
+
+
+def _elevation(blade: np.ndarray) -> np.ndarray:
+    return np.arcsin(np.clip(blade[:, 1], -1.0, 1.0))
+
+
+def _place(place: np.ndarray, blade: np.ndarray) -> dict[str, float]:
+    return {"hand_below_m": float(-place[:, 1].mean()), "hand_ahead_m": float(-place[:, 2].mean()),
+            "blade_elevation": float(_elevation(blade).mean())}
+
+
+def _rest(place: np.ndarray, blade: np.ndarray) -> dict[str, float]:
+    d = blade.mean(axis=0)
+    return {"rest_below_m": float(-place[:, 1].mean()), "rest_ahead_m": float(-place[:, 2].mean()),
+            "rest_across_m": float(place[:, 0].mean()), "rest_elevation": float(_elevation(blade).mean()),
+            "rest_azimuth": float(np.arctan2(d[0], -d[2]))}
+
+
+def _fast_phase(hand_sp: np.ndarray) -> int:
+    """Frames of the run around the hand's peak speed in which it is faster than ``FAST_SPEED``."""
+    i = int(np.argmax(hand_sp))
+    if hand_sp[i] <= FAST_SPEED:
+        return 0
+    slow = np.flatnonzero(hand_sp <= FAST_SPEED)
+    before, after = slow[slow < i], slow[slow > i]
+    return int((after[0] if after.size else len(hand_sp)) - (before[-1] + 1 if before.size else 0))
+
+
+def _runs(mask: np.ndarray, min_len: int) -> list[tuple[int, int]]:
+    """[start, stop) of the runs of True at least ``min_len`` long."""
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], mask.astype(np.int8), [0]])))
+    return [(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2]) if b - a >= min_len]
 
 
 def _windup_start(along: np.ndarray, a: int, peak: float, fps: float) -> int | None:
@@ -151,7 +228,7 @@ def overlap(a: dict[str, float], b: dict[str, float]) -> bool:
 def compare(virtual: StrikeTable, real: StrikeTable) -> dict[str, dict]:
     """Per measure: both summaries and whether they overlap."""
     out = {}
-    for m in MEASURES + STREAM_MEASURES:
+    for m in MEASURES + REST_MEASURES + STREAM_MEASURES:
         v, r = summary(virtual.values(m)), summary(real.values(m))
         out[m] = {"virtual": v, "real": r, "overlap": overlap(v, r)}
     return out

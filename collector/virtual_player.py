@@ -60,20 +60,29 @@ class StrikeRanges:
     """
 
     tempo: tuple[float, float] = (0.8, 1.25)  # per player: > 1 slower
-    wind_tempo: tuple[float, float] = (0.45, 1.1)  # per player, on top of the tempo for wind-ups
-    guard_pitch: tuple[float, float] = (0.81, 0.81)  # per player: the blade's elevation in guard (rad)
+    wind_tempo: tuple[float, float] = (0.2, 1.0)  # per player, on top of the tempo for wind-ups
+    # per player, the guard, from the eyes: the hands' centre below (x height), ahead (x reach)
+    # and out to the upper hand's side (m); the blade's elevation and azimuth (rad, towards that side)
+    guard_below: tuple[float, float] = (0.29, 0.39)
+    guard_ahead: tuple[float, float] = (-0.1, 0.22)
+    guard_across: tuple[float, float] = (-0.05, 0.45)
+    guard_pitch: tuple[float, float] = (0.58, 1.42)
+    guard_azimuth: tuple[float, float] = (-0.8, 0.9)
     jitter: tuple[float, float] = (0.85, 1.15)  # per strike, times the tempo
     wind_s: tuple[float, float] = (0.18, 0.38)  # per metre of the tip's way from the guard (0.25..2.5 m)
     strike_s: tuple[float, float] = (0.75, 1.2)
     follow_s: tuple[float, float] = (0.12, 0.28)
     recover_s: tuple[float, float] = (0.55, 0.85)  # per metre of the tip's way back to the guard
-    centre_h: float = 0.62  # the hands' centre during a strike, x body height
+    centre_below: tuple[float, float] = (0.19, 0.29)  # per player: the hands' centre in a strike below the eyes, x height ...
+    centre_ahead: tuple[float, float] = (-0.1, 0.1)  # ... and ahead of them, x reach
     hand_travel: tuple[float, float] = (0.6, 1.0)  # the hands' travel along the class direction, x reach
-    hand_bulge_m: tuple[float, float] = (0.45, 0.65)  # ... bowing forward mid-strike
-    sweep: tuple[float, float] = (2.1, 3.0)  # the blade's turn about the hands (rad) ...
-    lead: tuple[float, float] = (0.35, 0.45)  # ... this share of it before pointing at the target
+    hand_bulge_m: tuple[float, float] = (0.25, 0.45)  # ... bowing forward mid-strike
+    sweep: tuple[float, float] = (2.4, 3.6)  # the blade's turn about the hands (rad) ...
+    lead: tuple[float, float] = (0.32, 0.53)  # ... this share of it before pointing ahead ...
+    lead_down: tuple[float, float] = (0.35, 0.65)  # ... and this much more for a cut straight down (it starts over the top)
+    lift: tuple[float, float] = (0.125, 0.825)  # ... raised by this share of the blade (square to the class direction)
     curvature: float = 0.4  # sideways bend of the turn, |share of the blade| below this
-    skew: tuple[float, float] = (0.65, 1.15)  # time warp of the strike (u ** skew): < 1 peaks early
+    skew: tuple[float, float] = (0.75, 1.45)  # time warp of the strike (u ** skew): < 1 peaks early
     one_hand: tuple[float, float] = (0.3, 1.0)  # per player: share of strikes struck one-handed ...
     two_handed_players: float = 0.35  # ... except this share of players, who never let go
     free_hand_m: tuple[float, float] = (0.35, 0.6)  # the free hand's distance out to its side
@@ -92,6 +101,7 @@ class Strike:
     PS: np.ndarray  # hand centre at S and at E
     PE: np.ndarray
     sweep: float  # the blade's turn about the hands (rad)
+    lift: float  # the turn tilted up by this share of the blade
     hand_bulge: float  # the hands' forward bow mid-strike (m)
     lead: float  # the share of the turn before the blade points at the target
     skew: float  # the strike's time warp: its speed peaks early (< 1) or late (> 1)
@@ -184,11 +194,10 @@ class VirtualPlayer:
         self.stance = np.array([rng.normal(0, 0.12), 0.0, rng.normal(0, 0.12)])
         self.yaw0 = float(rng.normal(0.0, 0.08))
         self.eye_h = 0.936 * self.height_m
-        h = self.height_m
-        s = self.side
-        self.guard_P = np.array([s * 0.07, 0.58 * h, -0.30 * self.reach])
-        pitch = float(rng.uniform(*self.ranges.guard_pitch))
-        self.guard_T = self.guard_P + np.array([-s * 0.12, math.sin(pitch), -math.cos(pitch)])
+        self.eyes = np.array([0.01 * self.side, self.eye_h, -0.03])  # body frame, standing upright
+        self.guard_P, self.guard_T = self._guard()
+        self.centre = self.eyes + np.array([0.03 * self.side, -float(rng.uniform(*r.centre_below)) * self.height_m,
+                                            -float(rng.uniform(*r.centre_ahead)) * self.reach])
         # slow yaw drift, sway, breathing, hand jitter, head look-around
         self._yaw = _Wobble(rng, 1, 0.14, (0.004, 0.03))
         self._sway = _Wobble(rng, 3, (0.015, 0.0, 0.012), (0.08, 0.35))
@@ -201,6 +210,15 @@ class VirtualPlayer:
         self.wind_tempo = float(rng.uniform(*r.wind_tempo))
         self.strikes: list[Strike] = []
         self._ends: list[float] = []  # last_event of each strike, for bisect
+
+    def _guard(self) -> tuple[np.ndarray, np.ndarray]:
+        """The player's guard: the hands' centre and the tip target (body frame)."""
+        rng, r, s = self.rng, self.ranges, self.side
+        below, ahead, across = (float(rng.uniform(*span)) for span in (r.guard_below, r.guard_ahead, r.guard_across))
+        pitch, azimuth = float(rng.uniform(*r.guard_pitch)), float(rng.uniform(*r.guard_azimuth))
+        P = self.eyes + np.array([s * across, -below * self.height_m, -ahead * self.reach])
+        ahead_dir = np.array([s * math.sin(azimuth) * math.cos(pitch), math.sin(pitch), -math.cos(azimuth) * math.cos(pitch)])
+        return P, P + ahead_dir
 
     # --- answering prompts -----------------------------------------------------------------
     def prompt(self, label: int, t: float) -> Strike | None:
@@ -263,16 +281,17 @@ class VirtualPlayer:
 
     def _arc_of(self, label: int) -> dict:
         """The geometry of a strike of class ``label`` (body frame), as Strike fields."""
-        rng, r, h, s = self.rng, self.ranges, self.height_m, self.side
+        rng, r = self.rng, self.ranges
         dx, dy = CLASS_DIRECTIONS[label]
         d = np.array([dx, dy, 0.0])
-        Pc = np.array([s * 0.04 + rng.normal(0, 0.03), r.centre_h * h + rng.normal(0, 0.03), -0.40 * self.reach])
+        Pc = self.centre + np.array([rng.normal(0, 0.03), rng.normal(0, 0.03), 0.0])
         travel = 0.5 * self.reach * float(rng.uniform(*r.hand_travel)) * d
-        arc = {"PS": Pc - travel, "PE": Pc + travel, "sweep": float(rng.uniform(*r.sweep)), "lead": float(rng.uniform(*r.lead)),
+        sweep = float(rng.uniform(*r.sweep))
+        lead = float(rng.uniform(*r.lead)) + max(-dy, 0.0) * float(rng.uniform(*r.lead_down))
+        arc = {"PS": Pc - travel, "PE": Pc + travel, "sweep": sweep, "lead": min(lead, 1.0 - MIN_END_RAD / sweep, MAX_BACK_RAD / sweep),
                "curvature": float(rng.uniform(-r.curvature, r.curvature)), "hand_bulge": float(rng.uniform(*r.hand_bulge_m)),
-               "skew": float(rng.uniform(*r.skew))}
-        (arc["S"], arc["E"]), _ = _blade_arc(d, arc["sweep"], arc["lead"], arc["curvature"], arc["hand_bulge"],
-                                             arc["PS"], arc["PE"], np.array([0.0, 1.0]))
+               "skew": float(rng.uniform(*r.skew)), "lift": float(rng.uniform(*r.lift))}
+        (arc["S"], arc["E"]), _ = _blade_arc(d, arc, np.array([0.0, 1.0]))
         return arc
 
     def _durations(self, arc: dict) -> tuple[float, float, float, float]:
@@ -393,11 +412,12 @@ class VirtualPlayer:
     @staticmethod
     def _let_go(k: Strike, t: np.ndarray, w: np.ndarray, p: np.ndarray) -> None:
         """A one-handed strike: the lower hand leaves the hilt over the wind-up, swings out to
-        ``k.free`` and comes back over the recovery."""
+        ``k.free`` and comes back over the first ``FREE_HAND_BACK`` of the recovery."""
         m = (t >= k.t0) & (t < k.t_end)
         if m.any():
             x = t[m]
-            a = np.minimum(_min_jerk((x - k.t0) / k.durations[0]), 1.0 - _min_jerk((x - k.t_recover) / k.durations[3]))
+            back = FREE_HAND_BACK * k.durations[3]  # it is on the hilt again before the blade is back in guard
+            a = np.minimum(_min_jerk((x - k.t0) / k.durations[0]), 1.0 - _min_jerk((x - k.t_recover) / back))
             w[m] = np.maximum(w[m], a)
             p[m] = k.free
 
@@ -420,23 +440,32 @@ class VirtualPlayer:
     @staticmethod
     def _arc(k: Strike, sp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         dx, dy = CLASS_DIRECTIONS[k.label]
-        return _blade_arc(np.array([dx, dy, 0.0]), k.sweep, k.lead, k.curvature, k.hand_bulge, k.PS, k.PE, sp)
+        arc = {f: getattr(k, f) for f in ("sweep", "lead", "curvature", "hand_bulge", "lift", "PS", "PE")}
+        return _blade_arc(np.array([dx, dy, 0.0]), arc, sp)
 
 
+FREE_HAND_BACK = 0.5  # share of the recovery in which the free hand of a one-handed strike comes back
 TIP_TARGET_M = 0.9  # the tip target's distance from the hands during a strike
+MIN_END_RAD = 0.3  # a cut ends with its blade at least this far past ahead, along its direction ...
+MAX_BACK_RAD = 2.4  # ... and starts at most this far from ahead (short of straight back, where "ahead" turns over)
+HAND_WHIP = 0.5  # the hands' travel: this share on a min-jerk of the strike's progress, the rest along it
 
 
-def _blade_arc(d, sweep, lead, curvature, hand_bulge, PS, PE, sp) -> tuple[np.ndarray, np.ndarray]:
-    """Tip target T and hand centre P at strike progress ``sp`` (N,): the hands travel from PS
-    to PE while the blade turns through ``sweep`` about them in the plane of the class
-    direction ``d`` and ahead (-Z): from pointing against ``d`` (``lead`` of the turn), through
-    the target, on along ``d``, bent sideways by ``curvature``; the hands bow forward by
-    ``hand_bulge``. Body frame."""
+def _blade_arc(d: np.ndarray, arc: dict, sp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Tip target T and hand centre P at strike progress ``sp`` (N,): the hands travel from
+    ``PS`` to ``PE`` while the blade turns through ``sweep`` about them in the plane of the
+    class direction ``d`` and ahead (-Z): from pointing against ``d`` (``lead`` of the turn),
+    through ahead, on along ``d``,
+    raised by ``lift`` square to ``d`` and bent sideways by ``curvature``; the hands bow
+    forward by ``hand_bulge``. Body frame; ``arc`` holds the Strike's fields of those names."""
     n = np.array([-d[1], d[0], 0.0])
-    bump = np.sin(math.pi * sp)[:, None]
-    phi = (sweep * (sp - lead))[:, None]
-    D = np.cos(phi) * np.array([0.0, 0.0, -1.0]) + np.sin(phi) * d + curvature * bump * n
-    P = PS + sp[:, None] * (PE - PS) + bump * (0.3 * curvature * n + np.array([0.0, 0.0, -hand_bulge]))
+    h = (1.0 - HAND_WHIP) * sp + HAND_WHIP * _min_jerk(sp)  # the hands lead in the middle, the blade whips at the ends
+    bump = np.sin(math.pi * h)[:, None]
+    phi = (arc["sweep"] * (sp - arc["lead"]))[:, None]
+    up = np.array([0.0, 1.0, 0.0]) - d[1] * d  # up, square to d: a cut across keeps its blade up, one down or up not
+    D = np.cos(phi) * np.array([0.0, 0.0, -1.0]) + np.sin(phi) * d + arc["lift"] * up + arc["curvature"] * bump * n
+    PS, PE = arc["PS"], arc["PE"]
+    P = PS + h[:, None] * (PE - PS) + bump * (0.3 * arc["curvature"] * n + np.array([0.0, 0.0, -arc["hand_bulge"]]))
     return P + TIP_TARGET_M * D / np.linalg.norm(D, axis=1, keepdims=True), P
 
 

@@ -157,7 +157,7 @@ def test_a_name_clash_with_a_copy_is_refused(tmp_path):
 # --- config ------------------------------------------------------------------------------
 def test_defaults_are_small(tmp_path):
     cfg = default_config()
-    assert cfg["speed"]["factor"] == [0.85, 1.15]
+    assert cfg["speed"]["factor"] == [0.625, 1.667]  # strikes 0.6-1.6 times as long (issue 15)
     assert max(abs(v) for v in cfg["height"]["offset_m"]) <= 0.1
     assert max(abs(v) for v in cfg["orientation"]["yaw_deg"]) <= 30
 

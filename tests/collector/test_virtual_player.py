@@ -82,7 +82,8 @@ def test_one_handed_strikes_follow_the_players_habit(two_handed, apart):
 
 def test_idle_motion_between_strikes_and_yaw_drift(stream):
     idle = stream.label == 0
-    speed = np.linalg.norm(np.diff(stream.right[:, :3], axis=0), axis=1) * stream.fps
+    upper = stream.right if stream.handedness == "right" else stream.left  # the hand that strikes (the other may let go)
+    speed = np.linalg.norm(np.diff(upper[:, :3], axis=0), axis=1) * stream.fps
     assert np.median(speed[idle[1:]]) > 0.005  # never frozen
     assert np.percentile(speed[~idle[1:]], 90) > 1.0  # strikes are fast
     presses = (stream.segments["stop"] - stream.segments["start"]) / stream.fps
