@@ -121,6 +121,25 @@ def test_events_debounce_lost_gestures_and_late_detections():
     assert _feed(det, frames) == [("begin", 1, 1, True), ("end", 1, 3, False), ("begin", 5, 3, True), ("end", 5, 4, True)]
 
 
+def test_the_swing_back_after_a_strike_does_not_begin_within_the_rebound():
+    strike = [(3, 0.1 * i) for i in range(8)]  # right
+    back = [(7, 0.1), (7, 0.2), (7, 0.3)]  # left, the opposite: the blade swinging back
+    frames = strike + [(0, 0.0)] * 5 + back
+    det = EventDetector(EventConfig(hold_frames=1, rebound_frames=10))
+    assert _feed(det, frames) == [("begin", 3, 0, True), ("end", 3, 6, True)]
+    det = EventDetector(EventConfig(hold_frames=1, rebound_frames=4))  # lost at frame 8, back at 13: too late to be a rebound
+    assert _feed(det, frames)[-1] == ("begin", 7, 13, True)
+    det = EventDetector(EventConfig(hold_frames=1))  # no rebound: the paper's events
+    assert _feed(det, frames)[-1] == ("begin", 7, 13, True)
+    # another direction (not the same, not the opposite) begins at once
+    det = EventDetector(EventConfig(hold_frames=1, rebound_frames=10))
+    assert _feed(det, strike + [(0, 0.0)] * 5 + [(5, 0.1)])[-1] == ("begin", 5, 13, True)
+    # nor does the same class again, and once it has passed, a real new strike begins
+    det = EventDetector(EventConfig(hold_frames=1, rebound_frames=10))
+    late = strike + [(0, 0.0)] * 2 + [(3, 0.1)] + [(0, 0.0)] * 15 + [(7, 0.1)]
+    assert _feed(det, late) == [("begin", 3, 0, True), ("end", 3, 6, True), ("begin", 7, 26, True)]
+
+
 def test_low_confidence_counts_as_none():
     det = EventDetector(EventConfig(hold_frames=1, min_confidence=0.6))
     assert det.update(3, 0.5, 0.1) == []

@@ -77,7 +77,7 @@ def _batch(seed=0):
 def test_training_batches_mirror_a_share_of_windows_with_their_classes():
     cfg = GestureConfig(mirror=0.5, seed=3)
     x, y, p, g = _batch()
-    xm, ym, pm, gm, w = training_batch((x.copy(), y.copy(), p, g), 7, cfg)
+    xm, ym, *_ = training_batch((x.copy(), y.copy(), p, g), 7, cfg)
     flipped = np.array([not np.array_equal(a, b) for a, b in zip(xm, x)])
     assert 0 < flipped.sum() < len(x)
     np.testing.assert_array_equal(xm[flipped], mirror_features(x[flipped]))
@@ -86,17 +86,19 @@ def test_training_batches_mirror_a_share_of_windows_with_their_classes():
     assert (ym == -1).sum() == (y == -1).sum()
     again = training_batch((x.copy(), y.copy(), p, g), 7, cfg)
     assert np.array_equal(again[0], xm)  # the same step gives the same batch (resume repeats it)
-    none = training_batch((x.copy(), y.copy(), p, g), 7, GestureConfig(mirror=0.0))
+    none = training_batch((x.copy(), y.copy(), p, g), 7, GestureConfig(mirror=0.0, early_weight=0.0, guard_weight=0.0))
     assert np.array_equal(none[0], x) and np.array_equal(none[1], y) and np.all(none[4] == 1.0)
 
 
-def test_frame_weights_reward_early_frames_and_guard_the_onset():
-    cfg = GestureConfig(early_weight=2.0, early_span=0.5, onset_guard_s=3 / 90, onset_guard_weight=4.0)
+def test_frame_weights_reward_early_frames_and_guard_the_strike():
+    cfg = GestureConfig(early_weight=2.0, early_span=0.5, guard_s=3 / 90, guard_weight=4.0)
     _, y, p, _ = _batch()
     w = frame_weights(y, p, cfg)
     row = w[0]
     assert row[20] == pytest.approx(3.0)  # onset: 1 + early_weight
     assert row[22] == pytest.approx(1.0 + 2.0 * (1.0 - (2 / 9) / 0.5))
     assert np.all(row[25:30] == 1.0)  # past half of the strike
-    assert np.all(row[17:20] == 5.0) and row[16] == 1.0  # the three "none" frames before the onset
-    assert np.all(row[30:] == 1.0) and np.all(row[:16] == 1.0)
+    assert np.all(row[17:20] == 5.0) and row[16] == 1.0  # the three "none" frames before the onset ...
+    assert np.all(row[30:33] == 5.0) and row[33] == 1.0  # ... and after the end
+    assert np.all(row[34:] == 1.0) and np.all(row[:16] == 1.0)
+    assert np.all(row[:3] == 1.0)  # IGNORE frames are no "none" frames

@@ -1,10 +1,13 @@
 """The issue's bar, end to end (slow, ~3-4 min on 2 cores): sample -> augment x6 -> quick ->
-mid accuracy >= 0.90 on virtual players the training never saw (other seeds and heights)."""
+mid accuracy >= 0.90 on virtual players the training never saw (other seeds and heights), and
+the same players mirrored (left <-> right) recognised as the mirrored classes."""
 
 import pytest
 import torch
 
 from studio.cli import main
+from touche.data import Dataset
+from touche.features.gesture import MIRRORED_CLASS, mirror_stream
 from trainers.gesture.config import preset_config
 from trainers.gesture.evaluate import evaluate_run
 from trainers.gesture.train import train
@@ -33,3 +36,13 @@ def test_quick_preset_reaches_the_bar_on_unseen_players(tmp_path):
     assert report["data"]["split"] == "all" and report["data"]["heights_m"] == [1.5, 1.71, 2.02]
     assert report["mid_accuracy"] >= 0.90
     assert report["events"]["f1"] >= 0.8
+    # a mirrored recording gives the mirrored class: the players mirrored, their classes with them
+    mirrored = tmp_path / "mirrored.h5"
+    with Dataset.open(held, kind="gestures") as src, Dataset.create(mirrored, "gestures") as dst:
+        for name in src.names():
+            dst.write_stream(mirror_stream(src.read_stream(name)))
+    m = evaluate_run(tmp_path / "run", mirrored)
+    assert m["mid_accuracy"] >= 0.90 and m["events"]["f1"] >= 0.8
+    confusion = m["confusion"]["matrix"]
+    for c in range(1, 9):  # the frames of each class (a strike of MIRRORED_CLASS[c] mirrored) are mostly taken for c
+        assert max(range(9), key=lambda k: confusion[c][k]) == c, (c, MIRRORED_CLASS[c], confusion[c])

@@ -224,6 +224,7 @@ class EventConfig:
     split: float = 0.5  # progress below: a gesture may begin; above: it ends (the paper's 50 %)
     min_confidence: float = 0.0  # class probability needed to count as detected
     hold_frames: int = 2  # frames a class must persist before it counts (debounce)
+    rebound_frames: int = 0  # fewer frames than this after a gesture is lost, its own class or the opposite one does not begin
 
     @classmethod
     def from_dict(cls, d: dict[str, Any] | None) -> EventConfig:
@@ -252,7 +253,10 @@ class EventDetector:
     - c active and detected with progress > split: **end** c (complete);
     - c active, then "none" or another class detected before its end: **end** c, incomplete
       (and another class under split begins at once);
-    - a class first detected already past the split is taken as seen: no begin, no end.
+    - a class first detected already past the split is taken as seen: no begin, no end;
+    - so is, less than ``rebound_frames`` after a gesture was lost (to "none" or another class),
+      its own class or the opposite one (``opposite_class``): the blade swinging back through
+      the follow-through and the recovery is no new strike.
     """
 
     def __init__(self, config: EventConfig | None = None) -> None:
@@ -265,6 +269,7 @@ class EventDetector:
         self.ended = True
         self._cand = 0
         self._count = 0
+        self._lost = (0, -(10**9))  # the last gesture followed and the frame it was lost
 
     def update(self, label: int, confidence: float, progress: float) -> list[GestureEvent]:
         cfg = self.config
@@ -278,26 +283,30 @@ class EventDetector:
         if self._count < cfg.hold_frames:
             return []
         events: list[GestureEvent] = []
-        if label == 0:
-            if self.active and not self.ended:
-                events.append(GestureEvent("end", self.active, self.frame, progress, confidence, complete=False))
-            self.active, self.ended = 0, True
-            return events
         if label == self.active:
-            if not self.ended and progress > cfg.split:
+            if label and not self.ended and progress > cfg.split:
                 events.append(GestureEvent("end", label, self.frame, progress, confidence))
                 self.ended = True
             return events
-        # a new class
-        if self.active and not self.ended:
-            events.append(GestureEvent("end", self.active, self.frame, progress, confidence, complete=False))
-        self.active = label
-        if progress < cfg.split:
+        # "none" or a new class: the gesture followed is lost
+        if self.active:
+            if not self.ended:
+                events.append(GestureEvent("end", self.active, self.frame, progress, confidence, complete=False))
+            self._lost = (self.active, self.frame)
+        self.active, self.ended = label, True
+        if label and progress < cfg.split and not self._rebound(label):
             events.append(GestureEvent("begin", label, self.frame, progress, confidence))
             self.ended = False
-        else:
-            self.ended = True
         return events
+
+    def _rebound(self, label: int) -> bool:
+        last, frame = self._lost
+        return bool(last) and self.frame - frame < self.config.rebound_frames and label in (last, opposite_class(last))
+
+
+def opposite_class(label: int) -> int:
+    """The class striking the other way (``up`` <-> ``down``, ``right`` <-> ``left``, ...)."""
+    return (int(label) + 3) % 8 + 1 if label else 0
 
 
 def detect_events(probs: np.ndarray, progress: np.ndarray, config: EventConfig | None = None) -> list[GestureEvent]:

@@ -37,7 +37,7 @@ class GestureConfig(Config):
     lr_min_frac: float = 0.1  # cosine decay to this fraction of lr
     weight_decay: float = 0.0
     progress_weight: float = 2.0
-    class_balance: str = "sqrt"  # "inverse", "sqrt" or "none": class weights from train frequencies
+    class_balance: str = "none"  # "inverse", "sqrt" or "none": class weights from train frequencies (none: calibrated)
     skip_flags: int = DEFAULT_SKIP_FLAGS
     grad_clip: float = 1.0
     seed: int = 0
@@ -45,13 +45,13 @@ class GestureConfig(Config):
     checkpoint_every: int = 200
     threads: int = 1
     tune_events: bool = True  # choose the event debounce / confidence on the validation split ...
-    event_latency_cost: float = 0.0  # ... by begin-event F1 less this per second of median latency
+    event_latency_cost: float = 0.5  # ... by begin-event F1 less this per second of median latency
     # early detection (issue 15): what the loss rewards and the windows it sees (data.training_batch)
     mirror: float = 0.5  # share of training windows mirrored left <-> right, their classes with them
-    early_weight: float = 0.0  # extra cross-entropy weight of a strike's first frames: 1 + this at its onset ...
+    early_weight: float = 3.0  # extra cross-entropy weight of a strike's first frames: 1 + this at its onset ...
     early_span: float = 0.5  # ... falling linearly to 1 at this true progress
-    onset_guard_s: float = 0.0  # "none" frames up to this long before a strike's onset ...
-    onset_guard_weight: float = 0.0  # ... get this extra weight (a begin there comes too early: a false begin)
+    guard_s: float = 0.1  # "none" frames up to this long before a strike's onset or after its end ...
+    guard_weight: float = 3.0  # ... get this extra weight (a begin there is a false begin)
     splits: dict[str, float] = field(default_factory=lambda: {"train": 0.7, "val": 0.15, "test": 0.15})
 
     def check(self) -> None:
@@ -59,7 +59,7 @@ class GestureConfig(Config):
         self.at_least(1, "channels", "kernel_size", "n_classes", "steps", "batch_size", "window", "threads",
                       "eval_every", "checkpoint_every")
         self.at_least(0, "weight_decay", "progress_weight", "grad_clip", "head_time_constant_s", "early_weight",
-                      "onset_guard_s", "onset_guard_weight", "event_latency_cost")
+                      "guard_s", "guard_weight", "event_latency_cost")
         self.require(0.0 <= self.mirror <= 1.0, "mirror", "in [0, 1]")
         self.require(0.0 < self.early_span <= 1.0, "early_span", "in (0, 1]")
         self.require(0.0 <= self.dropout < 1.0, "dropout", "in [0, 1)")
@@ -78,9 +78,10 @@ class GestureConfig(Config):
 
 
 PRESETS: dict[str, dict[str, Any]] = {
-    # reaches the issue's quality on the embedded sample (x6 augmented) in minutes on 2 cores
+    # reaches the issue's quality on the embedded sample (x6 augmented) in minutes on 2 cores;
+    # 1600 steps: the calibrated player's strikes and early detection need twice the 800 steps of before
     # (one thread: on a shared 2-core machine two torch threads contend and run ~5x slower)
-    "quick": {"preset": "quick", "steps": 800, "batch_size": 16, "window": 256, "lr": 3e-3, "eval_every": 100, "threads": 1},
+    "quick": {"preset": "quick", "steps": 1600, "batch_size": 16, "window": 256, "lr": 3e-3, "eval_every": 100, "threads": 1},
     # the paper: batches of 175 sequences of 2000 frames, 6200 epochs (~one batch per epoch
     # on the paper's 7x augmented 11 minutes)
     "paper": {"preset": "paper", "steps": 6200, "batch_size": 175, "window": 2000, "lr": 1e-3, "eval_every": 200, "checkpoint_every": 100},

@@ -132,22 +132,29 @@ def frame_weights(y: np.ndarray, p: np.ndarray, cfg: GestureConfig) -> np.ndarra
     """(B, W) float32 weights of the frames of windows with classes ``y`` and progress ``p``.
 
     A strike's frames weigh ``1 + early_weight * (1 - p / early_span)`` up to ``early_span``
-    of its progress, 1 after; "none" frames up to ``onset_guard_s`` before an onset (a strike's
-    first frame: class > 0, progress 0) weigh ``1 + onset_guard_weight``; all others 1.
+    of its progress, 1 after; "none" frames up to ``guard_s`` before an onset (a strike's first
+    frame: class > 0, progress 0) or after an end (its last: progress 1) weigh
+    ``1 + guard_weight``; all others 1.
     """
     y, p = np.asarray(y), np.asarray(p, dtype=np.float32)
     w = np.ones(y.shape, dtype=np.float32)
     gesture = y > 0
     if cfg.early_weight > 0:
         w += np.where(gesture, cfg.early_weight * np.clip(1.0 - p / cfg.early_span, 0.0, 1.0), 0.0).astype(np.float32)
-    guard = int(round(cfg.onset_guard_s * cfg.fps))
-    if cfg.onset_guard_weight > 0 and guard > 0:
-        onset = (gesture & (p == 0.0)).astype(np.int64)
-        ahead = np.cumsum(onset[:, ::-1], axis=1)[:, ::-1]  # onsets at or after each frame
-        later = np.concatenate([ahead[:, guard + 1 :], np.zeros((y.shape[0], guard + 1), np.int64)], axis=1)
-        soon = (ahead - onset) > later  # an onset in the next `guard` frames
-        w += np.where((y == 0) & soon, cfg.onset_guard_weight, 0.0).astype(np.float32)
+    guard = int(round(cfg.guard_s * cfg.fps))
+    if cfg.guard_weight > 0 and guard > 0:
+        near = _within(gesture & (p == 0.0), guard, ahead=True) | _within(gesture & (p == 1.0), guard, ahead=False)
+        w += np.where((y == 0) & near, cfg.guard_weight, 0.0).astype(np.float32)
     return w
+
+
+def _within(marks: np.ndarray, frames: int, *, ahead: bool) -> np.ndarray:
+    """(B, W) bool: a mark in the next ``frames`` frames (``ahead``) or the last ``frames``."""
+    m = marks[:, ::-1] if not ahead else marks
+    count = np.cumsum(m[:, ::-1].astype(np.int64), axis=1)[:, ::-1]  # marks at or after each frame
+    later = np.concatenate([count[:, frames + 1 :], np.zeros((m.shape[0], frames + 1), np.int64)], axis=1)
+    out = (count - m) > later
+    return out[:, ::-1] if not ahead else out
 
 
 def training_batch(batch: tuple[np.ndarray, ...], step: int, cfg: GestureConfig) -> tuple[np.ndarray, ...]:

@@ -9,6 +9,7 @@ export is a separate step (``trainers/gesture/export.py``), run by the command a
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 import time
@@ -91,7 +92,8 @@ def quick_metrics(model: GestureNet, streams: list[StreamData]) -> dict[str, flo
     }
 
 
-EVENT_GRID = {"hold_frames": (1, 2, 3, 4, 5, 6, 8, 10, 12), "min_confidence": (0.0, 0.5, 0.7, 0.8, 0.9, 0.95, 0.98)}
+EVENT_GRID = {"hold_frames": (1, 2, 3, 4, 6, 8, 10, 12), "min_confidence": (0.0, 0.5, 0.7, 0.8, 0.9, 0.95, 0.98),
+              "rebound_frames": (0, 45, 90)}
 
 
 def event_score(metrics: dict[str, Any], cfg: GestureConfig) -> tuple[float, float]:
@@ -108,17 +110,17 @@ def tune_events(model: GestureNet, streams: list[StreamData], cfg: GestureConfig
 
     Virtual players (and people) show the direction in the wind-up, a few frames before the
     button marks the onset; an undebounced detector then begins just before the segment, which
-    the paper's matching rule (a begin inside its segment) counts as false.
+    the paper's matching rule (a begin inside its segment) counts as false. After a strike the
+    blade swings back (the recovery), which looks like a strike the other way: the rebound.
     """
     preds = [predict(model, s.x) for s in streams]
     best: tuple[tuple[float, float], dict[str, Any], dict[str, Any]] | None = None
-    for hold in EVENT_GRID["hold_frames"]:
-        for conf in EVENT_GRID["min_confidence"]:
-            ec = EventConfig(hold_frames=hold, min_confidence=conf)
-            m = event_metrics([(s, detect_events(pr, pg, ec)) for s, (pr, pg) in zip(streams, preds)])
-            key = event_score(m, cfg)
-            if best is None or key > best[0]:
-                best = (key, asdict(ec), {k: m[k] for k in ("precision", "recall", "f1", "median_latency_ms", "false_per_minute")})
+    for values in itertools.product(*EVENT_GRID.values()):
+        ec = EventConfig(**dict(zip(EVENT_GRID, values)))
+        m = event_metrics([(s, detect_events(pr, pg, ec)) for s, (pr, pg) in zip(streams, preds)])
+        key = event_score(m, cfg)
+        if best is None or key > best[0]:
+            best = (key, asdict(ec), {k: m[k] for k in ("precision", "recall", "f1", "median_latency_ms", "false_per_minute")})
     assert best is not None
     return {"config": best[1], "metrics": best[2]}
 
