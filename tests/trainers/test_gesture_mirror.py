@@ -86,6 +86,10 @@ def test_training_batches_mirror_a_share_of_windows_with_their_classes():
     assert (ym == -1).sum() == (y == -1).sum()
     again = training_batch((x.copy(), y.copy(), p, g), 7, cfg)
     assert np.array_equal(again[0], xm)  # the same step gives the same batch (resume repeats it)
+    shard = training_batch((x[4:].copy(), y[4:].copy(), p[4:], g[4:]), 7, GestureConfig(mirror=0.5, seed=3, batch_size=8),
+                           rows=np.arange(4, 8))
+    np.testing.assert_array_equal(shard[0], xm[4:])  # one rank's rows mirror as in the whole batch
+    np.testing.assert_array_equal(shard[1], ym[4:])
     none = training_batch((x.copy(), y.copy(), p, g), 7, GestureConfig(mirror=0.0, early_weight=0.0, guard_weight=0.0))
     assert np.array_equal(none[0], x) and np.array_equal(none[1], y) and np.all(none[4] == 1.0)
 

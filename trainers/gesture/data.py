@@ -157,12 +157,17 @@ def _within(marks: np.ndarray, frames: int, *, ahead: bool) -> np.ndarray:
     return out[:, ::-1] if not ahead else out
 
 
-def training_batch(batch: tuple[np.ndarray, ...], step: int, cfg: GestureConfig) -> tuple[np.ndarray, ...]:
+def training_batch(batch: tuple[np.ndarray, ...], step: int, cfg: GestureConfig,
+                   rows: np.ndarray | None = None) -> tuple[np.ndarray, ...]:
     """The sampler's (x, y, p, gesture) for ``step`` with a share of windows mirrored, and
-    the frame weights appended: (x, y, p, gesture, weights). Depends only on (seed, step)."""
+    the frame weights appended: (x, y, p, gesture, weights). Depends only on (seed, step).
+
+    ``rows``: which rows of the step's global batch of ``batch_size`` these are (one rank's
+    shard, as the sampler's); a row is mirrored or not alike in any shard."""
     x, y, p, gesture = batch
     if cfg.mirror > 0:
-        flip = np.random.default_rng([cfg.seed, step, MIRROR_DRAW]).random(len(x)) < cfg.mirror
+        draw = np.random.default_rng([cfg.seed, step, MIRROR_DRAW]).random(len(x) if rows is None else cfg.batch_size)
+        flip = (draw if rows is None else draw[np.asarray(rows)]) < cfg.mirror
         x = x.copy()
         x[flip] = mirror_features(x[flip])
         y = np.where(flip[:, None] & (y > 0), MIRRORED_CLASS[np.maximum(y, 0)], y)
