@@ -42,6 +42,29 @@ def plot_figure3(report: dict[str, Any], path: str | os.PathLike) -> None:
     fig.savefig(path)
 
 
+def plot_accuracy_by_progress(reports: dict[str, dict[str, Any]], path: str | os.PathLike) -> None:
+    """Class accuracy across true progress (Figure 3's green line) of one recogniser on several
+    data sets side by side (``reports``: label -> report), the frames per bin in the legend."""
+    fig = figure(7, 4.2, dpi=DPI)
+    ax = fig.add_subplot(1, 1, 1)
+    for label, report in reports.items():
+        by = report["accuracy_by_progress"]
+        centres = [(a + b) / 2 for a, b in report["progress_envelopes"]["bins"]]
+        acc = [np.nan if a is None else a for a in by["accuracy"]]
+        mid = report.get("mid_accuracy")
+        ax.plot(centres, acc, marker="o", lw=2,
+                label=f"{label} (mid {mid:.2f}, {int(np.sum(by['frames']))} gesture frames)" if mid is not None else label)
+    ax.set_xlim(0, 1)
+    ax.set_ylim(0, 1.02)
+    ax.set_xlabel("true gesture progress")
+    ax.set_ylabel("class accuracy")
+    ax.set_title("Class accuracy by progress (Figure 3's green line)")
+    ax.legend(loc="lower right", fontsize=7)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path)
+
+
 def plot_confusion(report: dict[str, Any], path: str | os.PathLike) -> None:
     m = np.array(report["confusion"]["matrix"], dtype=float)
     rows = m / np.maximum(m.sum(axis=1, keepdims=True), 1)
