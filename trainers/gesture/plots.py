@@ -45,7 +45,7 @@ def plot_figure3(report: dict[str, Any], path: str | os.PathLike) -> None:
 def plot_accuracy_by_progress(reports: dict[str, dict[str, Any]], path: str | os.PathLike) -> None:
     """Class accuracy across true progress (Figure 3's green line) of one recogniser on several
     data sets side by side (``reports``: label -> report), the frames per bin in the legend."""
-    fig = figure(7, 4.2, dpi=DPI)
+    fig = figure(7, 5.0, dpi=DPI)
     ax = fig.add_subplot(1, 1, 1)
     for label, report in reports.items():
         by = report["accuracy_by_progress"]
@@ -59,7 +59,7 @@ def plot_accuracy_by_progress(reports: dict[str, dict[str, Any]], path: str | os
     ax.set_xlabel("true gesture progress")
     ax.set_ylabel("class accuracy")
     ax.set_title("Class accuracy by progress (Figure 3's green line)")
-    ax.legend(loc="lower right", fontsize=7)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.14), fontsize=7)  # below: the lines fill the axes
     ax.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(path)
