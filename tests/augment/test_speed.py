@@ -6,6 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from augment import apply_speed, speed
+from augment._common import section
 from augment.speed import warp_segments
 from augment.testing import random_segments, random_stream
 from tests.augment.strategies import floats, snapshot, streams, unchanged, wobbles
@@ -128,7 +129,8 @@ def test_too_few_frames_for_the_gestures_is_an_error():
 @given(streams(), st.integers(0, 2**32 - 1))
 def test_drawn_speed_parameters_reproduce_the_copy(s, seed):
     out, params = speed(s, np.random.default_rng(seed))
-    assert 0.85 <= params["factor"] <= 1.15 and len(params["wobble"]) == 2
+    lo, hi = section("speed", None)["factor"]  # the defaults' range (0.625-1.667 since issue 15)
+    assert lo <= params["factor"] <= hi and len(params["wobble"]) == 2
     again = apply_speed(s, **params)
     assert np.array_equal(again.right, out.right) and np.array_equal(again.segments, out.segments)
 
