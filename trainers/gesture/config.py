@@ -80,8 +80,8 @@ class GestureConfig(Config):
 PRESETS: dict[str, dict[str, Any]] = {
     # reaches the quality on the embedded sample (x6 augmented) in minutes on 2 cores;
     # 1600 steps of 128-frame windows: early detection needs twice the 800 steps of before, and
-    # half-length windows (8x the receptive field) keep a step at ~0.55x, so the preset costs
-    # ~1.1x the old 800 x 256 (held-out players: the same figures as 1600 x 256)
+    # half-length windows (8x the receptive field) make a step ~0.55x, so the preset costs what
+    # 800 x 256 did (55 s vs 62 s quiet; held-out players: the figures of 1600 x 256)
     # (one thread: on a shared 2-core machine two torch threads contend and run ~5x slower)
     "quick": {"preset": "quick", "steps": 1600, "batch_size": 16, "window": 128, "lr": 3e-3, "eval_every": 100, "threads": 1},
     # the paper: batches of 175 sequences of 2000 frames, 6200 epochs (~one batch per epoch
