@@ -9,6 +9,7 @@ export is a separate step (``trainers/gesture/export.py``), run by the command a
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 import time
@@ -20,12 +21,19 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from touche.features.gesture import IGNORE, FeatureNormalizer
+from touche.features.gesture import FeatureNormalizer
 from touche.runtime.bundle import save_model, write_json
 from touche.runtime.recognizer import MODEL_NAME, EventConfig, detect_events
 from trainers.distributed import Dist
 from trainers.gesture.config import GestureConfig
-from trainers.gesture.data import StreamData, WindowSampler, class_weights, load_split_streams
+from trainers.gesture.data import (
+    StreamData,
+    WindowSampler,
+    class_weights,
+    load_split_streams,
+    normalizer_frames,
+    training_batch,
+)
 from trainers.gesture.evaluate import event_metrics
 from trainers.gesture.model import GestureNet, bundle_meta, bundle_tensors, predict
 from trainers.loop import adam, resume_run, train_loop
@@ -40,10 +48,10 @@ def make_loss(weights: np.ndarray, cfg: GestureConfig, device: torch.device | No
     w = torch.as_tensor(weights, dtype=torch.float32, device=device)
 
     def loss_fn(model: GestureNet, batch) -> tuple[torch.Tensor, dict[str, float]]:
-        x, y, p, gesture = batch
+        x, y, p, gesture, frame_w = batch
         logits, prog = model(x)
         logits, prog = logits.float(), prog.float()  # the loss in fp32 under mixed precision
-        ce = F.cross_entropy(logits.reshape(-1, logits.shape[-1]), y.reshape(-1), weight=w, ignore_index=IGNORE)
+        ce = weighted_cross_entropy(logits, y, w, frame_w)
         pl = ((prog - p) ** 2)[gesture].mean() if bool(gesture.any()) else prog.sum() * 0.0
         with torch.no_grad():
             valid = y >= 0
@@ -51,6 +59,18 @@ def make_loss(weights: np.ndarray, cfg: GestureConfig, device: torch.device | No
         return ce + cfg.progress_weight * pl, {"ce": ce.item(), "progress_mse": pl.item(), "acc": acc.item()}
 
     return loss_fn
+
+
+def weighted_cross_entropy(logits: torch.Tensor, y: torch.Tensor, class_w: torch.Tensor, frame_w: torch.Tensor) -> torch.Tensor:
+    """Cross entropy weighted by class and by frame (``data.frame_weights``), over the scored
+    frames: sum(w_class * w_frame * nll) / sum(w_class * w_frame); with frame weights of 1
+    this is torch's class-weighted mean."""
+    valid = y >= 0
+    if not bool(valid.any()):
+        return logits.sum() * 0.0
+    nll = F.cross_entropy(logits[valid], y[valid], reduction="none")
+    wt = class_w[y[valid]] * frame_w[valid]
+    return (wt * nll).sum() / wt.sum().clamp_min(1e-12)
 
 
 def quick_metrics(model: GestureNet, streams: list[StreamData]) -> dict[str, float]:
@@ -75,27 +95,35 @@ def quick_metrics(model: GestureNet, streams: list[StreamData]) -> dict[str, flo
     }
 
 
-EVENT_GRID = {"hold_frames": (1, 2, 4, 6, 8, 10, 12), "min_confidence": (0.0, 0.5, 0.7, 0.8, 0.9, 0.95)}
+EVENT_GRID = {"hold_frames": (1, 2, 3, 4, 6, 8, 10, 12), "min_confidence": (0.0, 0.5, 0.7, 0.8, 0.9, 0.95, 0.98),
+              "rebound_frames": (0, 45, 90)}
 
 
-def tune_events(model: GestureNet, streams: list[StreamData]) -> dict[str, Any]:
-    """The event settings with the best begin-event F1 on ``streams`` (ties: lower latency).
+def event_score(metrics: dict[str, Any], cfg: GestureConfig) -> tuple[float, float]:
+    """How the tuning ranks event settings: begin-event F1 less ``event_latency_cost`` per
+    second of median latency (a begin is worth most when it comes early enough to react to),
+    then the lower latency."""
+    f1 = metrics["f1"] if np.isfinite(metrics["f1"]) else -1.0
+    lat = metrics["median_latency_ms"] / 1000.0 if np.isfinite(metrics["median_latency_ms"]) else 1e6
+    return f1 - cfg.event_latency_cost * lat, -lat
+
+
+def tune_events(model: GestureNet, streams: list[StreamData], cfg: GestureConfig) -> dict[str, Any]:
+    """The event settings of :data:`EVENT_GRID` that score best on ``streams`` (:func:`event_score`).
 
     Virtual players (and people) show the direction in the wind-up, a few frames before the
     button marks the onset; an undebounced detector then begins just before the segment, which
-    the paper's matching rule (a begin inside its segment) counts as false.
+    the paper's matching rule (a begin inside its segment) counts as false. After a strike the
+    blade swings back (the recovery), which looks like a strike the other way: the rebound.
     """
     preds = [predict(model, s.x) for s in streams]
     best: tuple[tuple[float, float], dict[str, Any], dict[str, Any]] | None = None
-    for hold in EVENT_GRID["hold_frames"]:
-        for conf in EVENT_GRID["min_confidence"]:
-            ec = EventConfig(hold_frames=hold, min_confidence=conf)
-            m = event_metrics([(s, detect_events(pr, pg, ec)) for s, (pr, pg) in zip(streams, preds)])
-            f1 = m["f1"] if np.isfinite(m["f1"]) else -1.0
-            lat = m["median_latency_ms"] if np.isfinite(m["median_latency_ms"]) else 1e9
-            key = (f1, -lat)
-            if best is None or key > best[0]:
-                best = (key, asdict(ec), {k: m[k] for k in ("precision", "recall", "f1", "median_latency_ms", "false_per_minute")})
+    for values in itertools.product(*EVENT_GRID.values()):
+        ec = EventConfig(**dict(zip(EVENT_GRID, values)))
+        m = event_metrics([(s, detect_events(pr, pg, ec)) for s, (pr, pg) in zip(streams, preds)])
+        key = event_score(m, cfg)
+        if best is None or key > best[0]:
+            best = (key, asdict(ec), {k: m[k] for k in ("precision", "recall", "f1", "median_latency_ms", "false_per_minute")})
     assert best is not None
     return {"config": best[1], "metrics": best[2]}
 
@@ -143,7 +171,7 @@ def _train(cfg: GestureConfig, data: Path, run: RunDir, on_progress, resume: boo
     splits = load_split_streams(data, cfg)
     train_streams, val = splits["train"], splits["val"] or splits["train"][:1]
     model = GestureNet(cfg)
-    model.set_normalizer(FeatureNormalizer.fit([s.x for s in train_streams]))
+    model.set_normalizer(FeatureNormalizer.fit(normalizer_frames(train_streams, cfg)))
     model.to(dist.device)
     weights = class_weights(train_streams, cfg.class_balance)
     optimizer = adam(model.parameters(), cfg.lr, cfg.weight_decay)
@@ -155,7 +183,7 @@ def _train(cfg: GestureConfig, data: Path, run: RunDir, on_progress, resume: boo
         model,
         optimizer,
         steps=cfg.steps,
-        next_batch=lambda step: tuple(torch.from_numpy(a).to(dist.device) for a in sampler(step, rows)),
+        next_batch=lambda step: tuple(torch.from_numpy(a).to(dist.device) for a in training_batch(sampler(step, rows), step, cfg, rows)),
         loss_fn=make_loss(weights, cfg, dist.device),
         run=run,
         config=cfg.to_dict(),
@@ -171,7 +199,7 @@ def _train(cfg: GestureConfig, data: Path, run: RunDir, on_progress, resume: boo
         return {"stage": STAGE, "steps": int(result["step"]), "resumed": resumed, "val": {}, "last": result["last"]}
     if not result["val"]:  # nothing left to train (the run had finished): report where it stands
         result["val"] = quick_metrics(model, val)
-    events = tune_events(model, val) if cfg.tune_events else {"config": asdict(EventConfig())}
+    events = tune_events(model, val, cfg) if cfg.tune_events else {"config": asdict(EventConfig())}
     summary = {
         "stage": STAGE,
         "data": str(data.resolve()),
