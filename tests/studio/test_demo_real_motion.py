@@ -17,7 +17,7 @@ def test_with_the_data_it_converts_with_the_checked_strikes_and_evaluates(shared
     commands = [cmd for _, cmd in plan]
     assert [c[0] for c in commands] == ["mocap-to-stream", "mocap-to-stream", "evaluate", "evaluate"]
     assert "--segments" in commands[0] and str(CHECKED_STRIKES) in commands[0] and CHECKED_STRIKES.is_file()
-    assert commands[2][2] == str(tmp_path / "runs" / "gesture") and commands[2][3] == str(tmp_path / "real" / "cmu_swordplay.h5")
+    assert commands[2][2] == str(tmp_path / "runs" / "all" / "gesture") and commands[2][3] == str(tmp_path / "real" / "cmu_swordplay.h5")
 
 
 def test_the_summary_reads_the_real_reports(tmp_path):
