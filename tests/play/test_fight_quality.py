@@ -33,12 +33,13 @@ def _play(runs, out, preset: str, seed: int = 0):
 
 
 def test_sixty_seconds_of_d_and_of_a_against_the_sparring_player(quick_runs, tmp_path):
-    """Two seeds each (a minute holds only ~15 strikes): D blocks more, of more strikes, and attacks less."""
+    """Two seeds each (a minute holds only ~15 strikes): D blocks more, a larger share of the player's strikes, and attacks less."""
     d = [_play(quick_runs, tmp_path, "D", seed) for seed in (0, 1)]
     a = [_play(quick_runs, tmp_path, "A", seed) for seed in (0, 1)]
     total = lambda runs, key: sum(r[key] for r in runs)  # noqa: E731
     assert total(d, "blocked") > total(a, "blocked")
-    assert total(d, "blocked") / total(d, "reached") > total(a, "blocked") / total(a, "reached")
+    # of all the player's strikes (against A few reach it at all: they meet its attacks or hit it)
+    assert total(d, "blocked") / total(d, "player_strikes") > total(a, "blocked") / total(a, "player_strikes")
     assert all(x["attacks"] < y["attacks"] for x, y in zip(d, a))
     assert total(d, "counters") > 0 and total(a, "counters") == 0
     assert all(x["counter_same_direction"] == 1.0 for x in d)
