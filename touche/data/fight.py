@@ -24,7 +24,8 @@ import numpy as np
 
 from touche.data import atomic
 from touche.data.gestures import quat_problem
-from touche.data.schema import FORMAT, MAX_FRAMES, MAX_JOINTS, SCHEMA_VERSION
+from touche.data.limits import limit
+from touche.data.schema import FORMAT, SCHEMA_VERSION
 from touche.data.store import DatasetError, default_writer, now_iso
 from touche.skeleton import Skeleton
 
@@ -189,7 +190,7 @@ def _skeleton(h5: h5py.File, path: Path) -> Skeleton:
     except KeyError as e:
         raise DatasetError(path, f"/skeleton lacks dataset {e.args[0]}") from None
     j = shapes["joints"][0] if shapes["joints"] else 0
-    if not 0 < j <= MAX_JOINTS or shapes["parents"] != (j,) or shapes["offsets"] != (j, 3):
+    if not 0 < j <= limit("max_joints") or shapes["parents"] != (j,) or shapes["offsets"] != (j, 3):
         raise DatasetError(path, f"/skeleton datasets disagree: {shapes}")
     joints = [x.decode() if isinstance(x, bytes) else str(x) for x in sk["joints"][()]]
     try:
@@ -209,7 +210,7 @@ def _check_layout(h5: h5py.File, path: Path, n_joints: int) -> int:
         want = tuple(n_joints if d == "J" else d for d in tail)
         if ds.ndim != 1 + len(want) or tuple(ds.shape[1:]) != want:
             raise DatasetError(path, f"/{name} has shape {ds.shape}, expected {('N',) + want}".replace("'", ""))
-        if ds.shape[0] > MAX_FRAMES:
+        if ds.shape[0] > limit("max_frames"):
             raise DatasetError(path, f"/{name} claims {ds.shape[0]:,} frames: corrupt or absurd size")
         if ds.dtype.kind != np.dtype(dtype).kind:
             raise DatasetError(path, f"/{name} has dtype {ds.dtype}, expected {np.dtype(dtype)}")
@@ -223,7 +224,7 @@ def _check_layout(h5: h5py.File, path: Path, n_joints: int) -> int:
     ev = h5.get("events")
     if not isinstance(ev, h5py.Dataset) or ev.ndim != 1 or ev.dtype.kind not in "OSU":
         raise DatasetError(path, "has no /events list of JSON strings")
-    if ev.shape[0] > MAX_FRAMES or ev.id.get_storage_size() > file_size:
+    if ev.shape[0] > limit("max_frames") or ev.id.get_storage_size() > file_size:
         raise DatasetError(path, f"/events claims {ev.shape[0]:,} events: corrupt or truncated")
     return int(n or 0)
 
