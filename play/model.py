@@ -86,6 +86,7 @@ class Play:
         self.realtime = is_live(source) if realtime is None else bool(realtime)
         self.events: list[dict[str, Any]] = []
         self.last: FrameResult | None = None
+        self.last_input: tuple[np.ndarray, np.ndarray, bool] | None = None  # its poses (3, 7), tracked (3,), button
         self.finished = False
         self._subscribers: list[Callable[[str, Any], None]] = []
         self._recorder = FightRecorder(fight.library.skeleton) if record else None
@@ -175,6 +176,7 @@ class Play:
             self.finish("source finished")
             return None
         r = self.fight.step(poses[0], poses[1], poses[2])
+        self.last_input = (poses, tracked, button)
         if self._recorder is not None:
             self._recorder.add(r, poses, tracked, button)
         for e in r.events:

@@ -19,12 +19,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
 
 import cv2
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from play.hud import CONTACT_RGB, HUD_TYPES, STATE_RGB, describe_event
 from play.replay import player_blades
 from touche.data.fight import STATES, FightRecording
 from touche.data.schema import CLASSES
@@ -33,8 +33,8 @@ from touche.runtime.placement import CharacterFrame
 VIEWS = ("player", "side")
 NEAR = 0.05  # m: segments are clipped at this depth in front of the camera
 FLASH_S = 0.25
-STATE_COLOURS = {"approach": (170, 170, 170), "defend": (230, 160, 60), "attack": (60, 60, 230)}  # BGR
-FLASH_COLOURS = {"block": (80, 220, 80), "clash": (60, 220, 240), "hit": (60, 60, 255)}
+STATE_COLOURS = {k: rgb[::-1] for k, rgb in STATE_RGB.items()}  # BGR, as opencv draws
+FLASH_COLOURS = {k: rgb[::-1] for k, rgb in CONTACT_RGB.items()}
 CHAR_BLADE, PLAYER_BLADE = (235, 235, 235), (60, 200, 255)
 
 
@@ -197,24 +197,7 @@ class FrameDrawer:
         cv2.rectangle(img, (x0, y0), (x0 + w, y0 + 10), (90, 90, 90), 1)
         cv2.rectangle(img, (x0, y0), (x0 + int(w * min(max(progress, 0.0), 1.0)), y0 + 10), (235, 235, 235), -1)
         hi = int(np.searchsorted(self._event_t, t + 1e-9))
-        shown = [e for e in self._events[:hi] if e.get("type") in _HUD_TYPES][-4:]
+        shown = [e for e in self._events[:hi] if e.get("type") in HUD_TYPES][-4:]
         for k, e in enumerate(shown):
-            put(f"{float(e['t']):6.2f} {_describe(e)}", 100 + 22 * k, (200, 200, 200))
+            put(f"{float(e['t']):6.2f} {describe_event(e)}", 100 + 22 * k, (200, 200, 200))
 
-
-_HUD_TYPES = ("block", "clash", "hit", "attack", "abort", "state")
-
-
-def _describe(e: dict[str, Any]) -> str:
-    kind = e.get("type")
-    if kind == "attack":
-        return f"attack {CLASSES[int(e.get('direction', 0))]} ({e.get('reason')})"
-    if kind == "state":
-        return f"{e.get('from')} -> {e.get('to')} ({e.get('reason')})"
-    if kind == "block":
-        return "blocked the player's strike" if e.get("attacker") == "player" else "parried the character's attack"
-    if kind == "hit":
-        return f"hit by the {e.get('attacker')} on {e.get('target')}"
-    if kind == "abort":
-        return f"attack aborted ({e.get('reason')})"
-    return str(kind)

@@ -21,15 +21,19 @@ from typing import Any
 import h5py
 import numpy as np
 
-from collector.devices import open_device
-from collector.devices.base import DeviceUnavailable, Sample
+from collector.devices import backend_info, open_device
+from collector.devices.base import BackendInfo, DeviceUnavailable, Sample
 from play.sparring import SparringPlayer, SparringStyle
 from touche import ToucheError
 from touche.data import Dataset, DatasetError
-from touche.data.fight import KIND as FIGHT_KIND
-from touche.data.fight import read_fight
+from touche.data.fight import is_fight, read_fight
 
 LIVE = ("udp", "openvr")
+# the player picker's choices, in its order: (kind, what it is)
+PLAYERS = (("sparring", "the sparring virtual player: strikes at random, parries the character's attacks"),
+           ("replay", "a recorded gestures stream (or the player of a fight file), replayed"),
+           ("udp", "poses streamed by a game engine over UDP, live"),
+           ("openvr", "a SteamVR headset and controllers, live"))
 
 
 def parse_spec(spec: str) -> dict[str, Any]:
@@ -51,6 +55,16 @@ def parse_spec(spec: str) -> dict[str, Any]:
     raise ToucheError(f"--player {spec!r}: expected simulated, sparring, replay:FILE.h5[:STREAM], udp:PORT or openvr")
 
 
+def player_choices() -> list[BackendInfo]:
+    """Every kind of player with its availability and, when it cannot be used, why (the device
+    backends' own reasons: ``collector.devices.backend_info``)."""
+    out = []
+    for kind, text in PLAYERS:
+        info = BackendInfo(kind, True) if kind == "sparring" else backend_info(kind)
+        out.append(BackendInfo(kind, info.available, info.reason, text))
+    return out
+
+
 def open_source(spec: str | dict[str, Any], *, seed: int = 0, height_m: float = 1.75, handedness: str = "right",
                 blade_m: float = 1.0, sparring: dict[str, Any] | None = None):
     """An opened device for ``spec`` (a string or :func:`parse_spec`'s dict)."""
@@ -60,7 +74,7 @@ def open_source(spec: str | dict[str, Any], *, seed: int = 0, height_m: float = 
         dev = SparringPlayer(SparringStyle.from_dict(sparring or {}), seed=seed, height_m=height_m,
                              handedness=handedness, blade_m=blade_m)
     elif kind == "replay":
-        dev = FightPlayerReplay(d["path"]) if _is_fight(d["path"]) else open_device("replay", path=d["path"], stream=d["stream"])
+        dev = FightPlayerReplay(d["path"]) if is_fight(d["path"]) else open_device("replay", path=d["path"], stream=d["stream"])
     elif kind == "udp":
         dev = open_device("udp", host=d["host"], port=d["port"])
     else:
@@ -78,7 +92,7 @@ def player_of(spec: str | dict[str, Any]) -> dict[str, Any]:
     d = parse_spec(spec) if isinstance(spec, str) else dict(spec)
     if d["kind"] != "replay" or not Path(d["path"]).is_file():
         return {}
-    if _is_fight(d["path"]):
+    if is_fight(d["path"]):
         with h5py.File(d["path"], "r") as h5:
             config = json.loads(_text(h5.attrs.get("config", "{}")) or "{}")
         return {k: config[k] for k in ("handedness",) if k in config}
@@ -93,14 +107,6 @@ def player_of(spec: str | dict[str, Any]) -> dict[str, Any]:
 
 def is_live(device) -> bool:
     return getattr(device, "name", "") in LIVE
-
-
-def _is_fight(path: str) -> bool:
-    p = Path(path)
-    if not p.is_file() or not h5py.is_hdf5(p):
-        return False
-    with h5py.File(p, "r") as h5:
-        return _text(h5.attrs.get("kind", "")) == FIGHT_KIND
 
 
 def _text(v: Any) -> str:

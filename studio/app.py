@@ -35,8 +35,13 @@ def open_filter() -> str:
 
 
 def dataset_kind(path: str | os.PathLike) -> str:
-    """The kind of a dataset file ("gestures", "mocap"); a bad file raises its one-line error."""
+    """The kind of a dataset file ("gestures", "mocap", "fight"); a bad file raises its one-line
+    error (a fight file's, when its page opens it)."""
     from touche.data import Dataset
+    from touche.data.fight import KIND, is_fight
+
+    if is_fight(path):
+        return KIND
 
     with Dataset.open(path) as ds:
         return ds.kind
@@ -325,5 +330,8 @@ class StudioWindow(QtWidgets.QMainWindow):
             pos = scene.mapTo(self, QtCore.QPoint(0, 0))
             p = QtGui.QPainter(img)
             p.drawImage(QtCore.QRect(pos, scene.size()), gl_img)
+            for child in scene.findChildren(QtWidgets.QWidget, options=QtCore.Qt.FindChildOption.FindDirectChildrenOnly):
+                if child is not scene.view and child.isVisible():  # the overlays: legend, Layers button
+                    p.drawPixmap(pos + child.pos(), child.grab())
             p.end()
         return img

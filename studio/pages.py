@@ -93,3 +93,11 @@ def _train(ctx: PageContext) -> Page:
     from trainers.ui.train_page import TrainPage
 
     return TrainPage(TrainSession())
+
+
+@register("Play", "Ctrl+5", opens=("fight",), tip="fight the character live: presets, live parameters, record and replay")
+def _play(ctx: PageContext) -> Page:
+    from play.session import PlaySession
+    from play.ui.play_page import PlayPage
+
+    return PlayPage(PlaySession(), with_3d=ctx.with_3d)

@@ -3,7 +3,7 @@
     touche play --gesture-run RUN --defence-run RUN --mocap MOCAP.h5 --player simulated --preset D \\
                 --seconds 60 --seed 0 --log events.jsonl --stats stats.json [--record fight.h5] \\
                 [--video fight.mp4 --view player|side]
-    touche play --run RUN --mocap MOCAP.h5 ...      # RUN holds both bundles (touche train all)
+    touche play --run RUN ...      # RUN holds both bundles (touche train all) and names its mocap file
     touche play --replay fight.h5 [--video fight.mp4] [--stats stats.json] [--log events.jsonl]
 
 Players: ``simulated`` (or ``sparring``: the virtual player striking at random and parrying),
@@ -37,7 +37,7 @@ def register(sub) -> None:
     models.add_argument("--run", help="a run folder holding both the gesture and the defence bundle")
     models.add_argument("--gesture-run", help="run folder of the gesture recogniser")
     models.add_argument("--defence-run", help="run folder of the defence model")
-    models.add_argument("--mocap", help="mocap .h5 with the attack (and walk, idle) clips")
+    models.add_argument("--mocap", help="mocap .h5 with the attack (and walk, idle) clips (default with --run: the mocap a train-all run trained on)")
     fight = p.add_argument_group("the fight")
     fight.add_argument("--player", default="simulated", help="simulated | sparring | replay:FILE.h5[:STREAM] | udp:PORT | openvr")
     fight.add_argument("--preset", default="D", help="A, D, C or a preset JSON file (default D)")
@@ -65,8 +65,12 @@ def run(args) -> int:
     if args.replay:
         return _replay(args)
     from play.model import Play, PlaySpec
+    from play.runs import find_runs, run_mocap
 
     gesture, defence = find_runs(args.run, args.gesture_run, args.defence_run)
+    if not args.mocap and args.run:
+        found = run_mocap(args.run)  # a train-all run remembers the mocap file it trained on
+        args.mocap = str(found) if found else None
     if not args.mocap:
         raise ToucheError("--mocap MOCAP.h5 is needed (the character's attack, walk and idle clips)")
     inputs = _inputs(gesture, defence, args.mocap, args.player)
@@ -87,29 +91,6 @@ def run(args) -> int:
         _say(args, f"fight recorded to {args.record}")
     _outputs(args, stats, play.recording if args.video else None)
     return 0
-
-
-def find_runs(run, gesture_run, defence_run) -> tuple[Path, Path | None]:
-    """The gesture and defence run folders from ``--run`` or the two separate options.
-
-    ``--run RUN`` takes RUN itself when it holds ``gesture.json`` / ``defence.json``, else its
-    ``gesture/`` and ``defence/`` sub-folders (both layouts a ``train all`` may write)."""
-    if run:
-        if gesture_run or defence_run:
-            raise ToucheError("give --run, or --gesture-run and --defence-run, not both")
-        return _bundle_in(Path(run), "gesture"), _bundle_in(Path(run), "defence")
-    if not gesture_run:
-        raise ToucheError("--gesture-run RUN (or --run RUN holding both bundles) is needed")
-    return Path(gesture_run), Path(defence_run) if defence_run else None
-
-
-def _bundle_in(run: Path, name: str) -> Path:
-    for folder in (run, run / name):
-        if (folder / f"{name}.json").is_file():
-            return folder
-    if not run.is_dir():
-        raise ToucheError(f"{run}: no such run folder")
-    raise ToucheError(f"{run}: holds no {name} bundle ({name}.json here or in {name}/)")
 
 
 def _inputs(gesture: Path, defence: Path | None, mocap: str, player: str) -> list[Path]:

@@ -4,7 +4,8 @@
 a short recorded session and a 2-minute synthetic mocap studio: enough to run every part of a
 fight. ``quick_runs`` (for ``slow`` tests): the quick presets (400 and 1,500 steps) on the
 embedded sample and a 6-minute studio, well enough trained for the fight's quality to mean
-something (about 2 minutes on two free cores).
+something (about 2 minutes on two free cores). ``train_all_run``: one ``touche train all`` run
+folder (smoke preset), as the Train page hands to the Play page.
 
 The trainers are reached only through ``touche`` (a subprocess), as a user would.
 """
@@ -70,3 +71,15 @@ def quick_runs(tmp_path_factory) -> dict[str, Path]:
            "--no-progress")
     return {"gesture": d / "gesture", "defence": d / "defence", "mocap": d / "studio" / "mocap.h5",
             "sample": d / "sample" / "gestures.h5"}
+
+
+@pytest.fixture(scope="session")
+def train_all_run(tmp_path_factory) -> dict[str, Path]:
+    """A ``touche train all`` run folder (smoke preset) as the Train page makes: RUN/gesture,
+    RUN/defence and RUN/run.json naming its mocap file (about a minute on a loaded machine)."""
+    d = tmp_path_factory.mktemp("fight_all")
+    touche("sample", "--out", d / "sample")
+    touche("synth-mocap", "--out", d / "studio", "--minutes", "4", "--seed", "0", "--no-bvh")
+    touche("train", "all", "--gestures", d / "sample" / "gestures.h5", "--mocap", d / "studio" / "mocap.h5",
+           "--out", d / "run", "--preset", "smoke", "--augment", "0", "--no-progress")
+    return {"run": d / "run", "mocap": d / "studio" / "mocap.h5", "sample": d / "sample" / "gestures.h5"}

@@ -126,6 +126,19 @@ def _write(h5: h5py.File, rec: FightRecording, writer: str | None) -> None:
 
 
 # --- reading --------------------------------------------------------------------------------
+def is_fight(path: str | os.PathLike) -> bool:
+    """Whether ``path`` is an HDF5 file whose root says it is a fight (its root attributes only:
+    :func:`read_fight` checks the rest)."""
+    p = Path(path)
+    if not p.is_file() or not h5py.is_hdf5(p):
+        return False
+    try:
+        with h5py.File(p, "r") as h5:
+            return _text(h5.attrs.get("kind", "")) == KIND
+    except OSError:
+        return False
+
+
 def read_fight(path: str | os.PathLike) -> FightRecording:
     """Read and validate a fight file; :class:`DatasetError` (one line) when it is not usable."""
     path = Path(path)

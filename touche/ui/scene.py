@@ -198,8 +198,11 @@ class SceneView(QtWidgets.QWidget):
         elevation: float | None = None,
         azimuth: float | None = None,
         center: tuple[float, float, float] | None = None,
+        fov_deg: float | None = None,
     ) -> None:
-        """Orbit camera; angles in degrees, ``center`` in Y-up coordinates."""
+        """Orbit camera; angles in degrees (``fov_deg`` horizontal), ``center`` in Y-up coordinates."""
+        if fov_deg is not None:
+            self.view.opts["fov"] = float(fov_deg)
         kw = {}
         if distance is not None:
             kw["distance"] = float(distance)
@@ -228,8 +231,10 @@ class SceneView(QtWidgets.QWidget):
         tracked: tuple[bool, bool, bool] = (True, True, True),
         *,
         layer: str = "player",
+        blade_color: tuple | None = None,
     ) -> None:
-        """Head and controllers as small coordinate frames; ``blade`` (2, 3) as [tip, hilt]."""
+        """Head and controllers as small coordinate frames; ``blade`` (2, 3) as [tip, hilt]
+        (``blade_color``: RGBA, e.g. to tell the player's blade from a character's)."""
         lay = self._player_layer(layer)
         segs, seg_colors, pts, pt_colors = [], [], [], []
         for pose, base, ok in zip((head, left, right), (HEAD_COLOR, LEFT_COLOR, RIGHT_COLOR), tracked):
@@ -250,7 +255,8 @@ class SceneView(QtWidgets.QWidget):
         else:
             lay.fill("axes")
             lay.fill("points")
-        lay.fill("blade", pos=None if blade is None else to_view(np.asarray(blade, dtype=np.float64).reshape(2, 3)))
+        color = {} if blade_color is None else {"color": blade_color}
+        lay.fill("blade", pos=None if blade is None else to_view(np.asarray(blade, dtype=np.float64).reshape(2, 3)), **color)
 
     def show_skeleton(
         self,
@@ -260,12 +266,15 @@ class SceneView(QtWidgets.QWidget):
         opponent_sword: np.ndarray | None = None,
         *,
         layer: str = "character",
+        bone_color: tuple | None = None,
     ) -> None:
-        """Bones of a skeleton (J, 3) with parent indices; both blades (2, 3) as [tip, hilt]."""
+        """Bones of a skeleton (J, 3) with parent indices; both blades (2, 3) as [tip, hilt]
+        (``bone_color``: RGBA, e.g. a fighter's state)."""
         lay = self._character_layer(layer)
         joint_pos = np.asarray(joint_pos, dtype=np.float64).reshape(-1, 3)
         pairs = [(p, i) for i, p in enumerate(parents) if p >= 0]
-        lay.fill("bones", pos=to_view(joint_pos[np.array(pairs).reshape(-1)]) if pairs else None)
+        color = {} if bone_color is None else {"color": bone_color}
+        lay.fill("bones", pos=to_view(joint_pos[np.array(pairs).reshape(-1)]) if pairs else None, **color)
         lay.fill("joints", pos=to_view(joint_pos))
         for key, blade in (("sword", sword), ("opponent", opponent_sword)):
             lay.fill(key, pos=None if blade is None else to_view(np.asarray(blade, dtype=np.float64).reshape(2, 3)))
@@ -284,6 +293,20 @@ class SceneView(QtWidgets.QWidget):
             return
         color = MARKER_COLOR if colors is None else np.asarray(colors, dtype=np.float64).reshape(-1, 4)[keep]
         lay.fill("points", pos=to_view(points[keep]), color=color)
+
+    def look_from(self, eye: np.ndarray, forward: np.ndarray, *, distance: float = 1.5, fov_deg: float | None = None) -> None:
+        """A camera at ``eye`` looking along ``forward`` (Y-up coordinates), e.g. a player's eye.
+
+        pyqtgraph orbits a centre; the centre goes ``distance`` ahead of the eye, so dragging the
+        view afterwards orbits what the eye looked at."""
+        f = to_view(np.asarray(forward, dtype=np.float64))
+        f = f / max(float(np.linalg.norm(f)), 1e-9)
+        centre = to_view(np.asarray(eye, dtype=np.float64)) + distance * f
+        elevation = np.degrees(np.arcsin(np.clip(-f[2], -1.0, 1.0)))
+        azimuth = np.degrees(np.arctan2(-f[1], -f[0]))
+        kw = {} if fov_deg is None else {"fov": float(fov_deg)}
+        self.view.setCameraParams(center=QtGui.QVector3D(*(float(c) for c in centre)), distance=float(distance),
+                                  elevation=float(elevation), azimuth=float(azimuth), **kw)
 
     def grab_image(self) -> QtGui.QImage:
         """The rendered 3D view as an image (renders now; needs a GL context)."""

@@ -1,0 +1,1 @@
+"""play/ui: the Play page."""
