@@ -175,8 +175,12 @@ class StudioWindow(QtWidgets.QMainWindow):
             self.open_path(path)
 
     def page_for(self, path: Path) -> str:
-        """The page that opens ``path``; a dataset that cannot be read raises its one-line error."""
-        key = path.suffix.lower() if path.suffix.lower() in registry.MOCAP_SUFFIXES else dataset_kind(path)
+        """The page that opens ``path`` (a folder: a run folder); a dataset that cannot be read
+        raises its one-line error."""
+        if path.is_dir():
+            key = registry.RUN_FOLDER
+        else:
+            key = path.suffix.lower() if path.suffix.lower() in registry.MOCAP_SUFFIXES else dataset_kind(path)
         for spec in self.specs:
             if key in spec.opens:
                 return spec.name
@@ -190,7 +194,7 @@ class StudioWindow(QtWidgets.QMainWindow):
         """
         path = Path(path)
         try:
-            if not path.is_file():
+            if not path.is_file() and not path.is_dir():
                 raise ToucheError(f"{path}: no such file")
             name = self.page_for(path)
         except ToucheError as e:

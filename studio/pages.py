@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from touche.ui.page import Page
 
 MOCAP_SUFFIXES = (".c3d", ".bvh", ".csv")
+RUN_FOLDER = "run"  # what a page opens when it opens a folder: a training run's (both models)
 
 
 @dataclass(frozen=True)
@@ -27,7 +28,7 @@ class PageContext:
 class PageSpec:
     name: str
     shortcut: str
-    opens: tuple[str, ...]  # dataset kinds ("gestures", "mocap") or file suffixes (".c3d", ...)
+    opens: tuple[str, ...]  # dataset kinds ("gestures", "mocap"), file suffixes (".c3d", ...), RUN_FOLDER
     build: Callable[[PageContext], Page]
     tip: str = ""
 
@@ -95,7 +96,7 @@ def _train(ctx: PageContext) -> Page:
     return TrainPage(TrainSession())
 
 
-@register("Play", "Ctrl+5", opens=("fight",), tip="fight the character live: presets, live parameters, record and replay")
+@register("Play", "Ctrl+5", opens=("fight", RUN_FOLDER), tip="fight the character live: presets, live parameters, record and replay")
 def _play(ctx: PageContext) -> Page:
     from play.session import PlaySession
     from play.ui.play_page import PlayPage

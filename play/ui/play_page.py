@@ -213,8 +213,9 @@ class PlayPage(Page):
             self._problem(str(e))
 
     def _problem(self, text: str) -> None:
+        """A one-line problem: beside the buttons until the next action, and the shell's dialog."""
         self.error.setText(text)
-        self.statusMessage.emit(text, 10000)
+        self.errorRaised.emit(text)
 
     # --- what the shell asks -------------------------------------------------------------
     def document(self) -> str | None:

@@ -7,7 +7,8 @@ def register(sub) -> None:
     from studio.pages import page_names
 
     p = sub.add_parser("app", help="open the Touché Studio window", description=__doc__)
-    p.add_argument("file", nargs="?", help="a dataset (Label page) or mocap file (Import page) to open")
+    p.add_argument("file", nargs="?", help="a dataset (Label page), a mocap file (Import page), a fight file or "
+                   "a run folder (Play page) to open")
     p.add_argument("--page", choices=page_names(), help="the page to show first")
     p.add_argument("--no-3d", action="store_true", help="leave the 3D views out (no OpenGL needed)")
     p.add_argument("--screenshot", metavar="PNG", help="render the window once to PNG and quit")
@@ -26,9 +27,13 @@ def run(args, pages: tuple[str, ...] | None = None) -> int:
         from studio.pages import MOCAP_SUFFIXES
 
         path = Path(args.file)
-        if not path.is_file():
-            raise ToucheError(f"{path}: no such file")
-        if path.suffix.lower() not in MOCAP_SUFFIXES:
+        if not path.is_file() and not path.is_dir():
+            raise ToucheError(f"{path}: no such file or run folder")
+        if path.is_dir():
+            from play.runs import find_runs
+
+            find_runs(path)  # a folder is a run folder for the Play page: both models in it
+        elif path.suffix.lower() not in MOCAP_SUFFIXES:
             dataset_kind(path)
     from PySide6 import QtCore
 

@@ -4,8 +4,8 @@
 a short recorded session and a 2-minute synthetic mocap studio: enough to run every part of a
 fight. ``quick_runs`` (for ``slow`` tests): the quick presets (400 and 1,500 steps) on the
 embedded sample and a 6-minute studio, well enough trained for the fight's quality to mean
-something (about 2 minutes on two free cores). ``train_all_run``: one ``touche train all`` run
-folder (smoke preset), as the Train page hands to the Play page.
+something (about 2 minutes on two free cores). ``smoke_run_folder``: ``smoke_runs`` as the
+run folder a ``touche train all`` writes (what the Train page hands to the Play page).
 
 The trainers are reached only through ``touche`` (a subprocess), as a user would.
 """
@@ -15,6 +15,7 @@ from __future__ import annotations
 import contextlib
 import io
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -74,12 +75,16 @@ def quick_runs(tmp_path_factory) -> dict[str, Path]:
 
 
 @pytest.fixture(scope="session")
-def train_all_run(tmp_path_factory) -> dict[str, Path]:
-    """A ``touche train all`` run folder (smoke preset) as the Train page makes: RUN/gesture,
-    RUN/defence and RUN/run.json naming its mocap file (about a minute on a loaded machine)."""
-    d = tmp_path_factory.mktemp("fight_all")
-    touche("sample", "--out", d / "sample")
-    touche("synth-mocap", "--out", d / "studio", "--minutes", "4", "--seed", "0", "--no-bvh")
-    touche("train", "all", "--gestures", d / "sample" / "gestures.h5", "--mocap", d / "studio" / "mocap.h5",
-           "--out", d / "run", "--preset", "smoke", "--augment", "0", "--no-progress")
-    return {"run": d / "run", "mocap": d / "studio" / "mocap.h5", "sample": d / "sample" / "gestures.h5"}
+def smoke_run_folder(smoke_runs, tmp_path_factory) -> dict[str, Path]:
+    """``smoke_runs`` laid out as the ``touche train all`` run folder the Train page hands to the
+    Play page: RUN/gesture, RUN/defence and RUN/run.json naming the mocap file it trained on,
+    written by the train-all run's own code (no training of its own: seconds)."""
+    from trainers.all.folder import RunFolder, digest
+    from trainers.all.settings import Settings
+
+    run = RunFolder(tmp_path_factory.mktemp("fight_all") / "run")
+    settings = Settings(gestures=str(smoke_runs["strikes"]), mocap=str(smoke_runs["mocap"]), preset="smoke", augment=0)
+    run.save_state(run.begin(settings, {"gestures": digest(smoke_runs["strikes"]), "mocap": digest(smoke_runs["mocap"])}))
+    for name in ("gesture", "defence"):
+        shutil.copytree(smoke_runs[name], run.model_dir(name))
+    return {"run": run.path, "mocap": smoke_runs["mocap"], "strikes": smoke_runs["strikes"]}

@@ -31,12 +31,12 @@ def poll_until(session: PlaySession, cond, timeout: float = 60.0) -> None:
 
 
 @pytest.fixture(scope="module")
-def live_fight(train_all_run, tmp_path_factory):
+def live_fight(smoke_run_folder, tmp_path_factory):
     """One live fight against the sparring player: parameters moved and paused on the way,
     recorded; returns the session after Stop and what was seen while it ran."""
     out = tmp_path_factory.mktemp("live") / "fight.h5"
     s = PlaySession()
-    s.set_run(train_all_run["run"])
+    s.set_run(smoke_run_folder["run"])
     s.record_path = out
     seen = {"frames": [], "paused_t": []}
     s.subscribe(lambda sess, changed: seen["frames"].append(sess.frame.frame) if "frame" in changed else None)
@@ -58,9 +58,9 @@ def live_fight(train_all_run, tmp_path_factory):
     return s, out, seen
 
 
-def test_a_live_fight_streams_its_frames_at_90_hz_and_takes_the_parameters_live(live_fight, train_all_run):
+def test_a_live_fight_streams_its_frames_at_90_hz_and_takes_the_parameters_live(live_fight, smoke_run_folder):
     s, _, seen = live_fight
-    assert s.mocap == train_all_run["mocap"]  # found from the run's run.json
+    assert s.mocap == smoke_run_folder["mocap"]  # found from the run's run.json
     assert s.mode == "finished" and not s.running and s.result["frames"] > 3 * 90
     f = s.frame
     assert f.joints.shape == (24, 3) and f.sword.shape == (2, 3) and f.blade.shape == (2, 3)
@@ -143,19 +143,19 @@ def test_presets_are_chosen_edited_saved_and_loaded(tmp_path):
         s.save_preset(Path(load_preset.__globals__["PRESET_DIR"]) / "D.json")
 
 
-def test_a_fight_that_cannot_start_says_why_in_one_line(train_all_run, tmp_path):
+def test_a_fight_that_cannot_start_says_why_in_one_line(smoke_run_folder, tmp_path):
     s = PlaySession()
     with pytest.raises(ToucheError, match="choose a run folder"):
         s.start()
     with pytest.raises(ToucheError, match="holds no gesture bundle"):
         s.set_run(tmp_path)
-    s.set_run(train_all_run["run"])
+    s.set_run(smoke_run_folder["run"])
     taken = tmp_path / "taken.h5"
     taken.write_bytes(b"mine")
     s.record_path = taken
     with pytest.raises(ToucheError, match="already exists"):
         s.start()
-    s.record_path = train_all_run["mocap"]
+    s.record_path = smoke_run_folder["mocap"]
     with pytest.raises(ToucheError, match="already exists"):  # an input is never written over
         s.start()
     s.record_path = None
@@ -168,9 +168,9 @@ def test_a_fight_that_cannot_start_says_why_in_one_line(train_all_run, tmp_path)
     assert not s.running and s.mode == "idle"
 
 
-def test_a_fight_whose_models_fail_to_load_reports_the_worker_error(train_all_run, tmp_path):
+def test_a_fight_whose_models_fail_to_load_reports_the_worker_error(smoke_run_folder, tmp_path):
     s = PlaySession()
-    s.set_run(train_all_run["run"])
+    s.set_run(smoke_run_folder["run"])
     bad = tmp_path / "mocap.h5"
     bad.write_bytes(b"not hdf5" * 100)
     s.set_models(mocap=bad)
