@@ -10,7 +10,7 @@ coordinates), :meth:`hud_events`, :meth:`flashes`, :meth:`stats`.
 
 Views call :meth:`subscribe` with ``f(session, changed: set[str])``; ``changed`` names what
 moved: ``"frame"``, ``"events"``, ``"mode"``, ``"params"`` (the preset or a parameter),
-``"models"``, ``"player"``, ``"notice"`` (a line for the status bar), ``"error"``.
+``"models"``, ``"player"``, ``"record"`` (the next recording's file), ``"notice"`` (a line for the status bar), ``"error"``.
 """
 
 from __future__ import annotations
@@ -331,8 +331,13 @@ class PlaySession:
         if kind == "result":
             self.result = ev["value"]
             saved = f"; recorded to {self.result['record']}" if self.result.get("record") else ""
+            if self.result.get("record") and self.record_path is not None:
+                self.record_path = next_free(self.record_path)  # the next Start records anew, never over it
+                changed = {"record"}
+            else:
+                changed = set()
             self.notice = f"the fight ended after {self.result['frames'] / 90:.1f} s{saved}"
-            return {"notice"} | self._set_mode("finished", notify=False)
+            return changed | {"notice"} | self._set_mode("finished", notify=False)
         if kind == "error":
             self.error = ev["message"]
             return {"error"} | self._set_mode("error", notify=False)
@@ -448,3 +453,14 @@ class PlaySession:
         if self._job is not None:
             self._job.close()
         self.close_ring()
+
+
+def next_free(path: Path) -> Path:
+    """``path`` when nothing is there, else the first free ``STEM-2.h5``, ``STEM-3.h5``, ... beside
+    it (a ``-N`` already at the stem's end counts on from N)."""
+    stem, _, n = path.stem.rpartition("-")
+    stem, k = (stem, int(n)) if stem and n.isdigit() else (path.stem, 1)
+    while path.exists() or path.with_suffix(".events.jsonl").exists():
+        k += 1
+        path = path.with_name(f"{stem}-{k}{path.suffix}")
+    return path

@@ -15,6 +15,7 @@ from PySide6 import QtCore, QtWidgets
 
 from collector.record_model import RecordModel
 from collector.session import SessionConfig, SessionError, Subject
+from touche.ui.forms import tip, with_chooser
 
 CAMERAS = (("none", None), ("camera 0", "0"), ("camera 1", "1"), ("test pattern (no camera)", "pattern"))
 HID_HINT = "VID:PID[:BYTE.BIT], e.g. 05f3:00ff:0.0"
@@ -23,22 +24,6 @@ HID_HINT = "VID:PID[:BYTE.BIT], e.g. 05f3:00ff:0.0"
 def default_out_path(subject: str) -> str:
     """A fresh file name to suggest: ``~/touche-recordings/SUBJECT_YYYYmmdd_HHMMSS.h5``."""
     return str(Path.home() / "touche-recordings" / f"{subject}_{time.strftime('%Y%m%d_%H%M%S')}.h5")
-
-
-def _tip(widget: QtWidgets.QWidget, text: str) -> QtWidgets.QWidget:
-    widget.setToolTip(text)
-    return widget
-
-
-def _with_chooser(field: QtWidgets.QLineEdit, tip: str, choose) -> QtWidgets.QHBoxLayout:
-    """A text field with a "…" button beside it that opens a chooser."""
-    button = _tip(QtWidgets.QToolButton(), tip)
-    button.setText("…")
-    button.clicked.connect(choose)
-    row = QtWidgets.QHBoxLayout()
-    row.addWidget(field)
-    row.addWidget(button)
-    return row
 
 
 class RecordForm(QtWidgets.QWidget):
@@ -59,7 +44,7 @@ class RecordForm(QtWidgets.QWidget):
     def _device_box(self) -> QtWidgets.QGroupBox:
         box = QtWidgets.QGroupBox("Device")
         f = QtWidgets.QFormLayout(box)
-        self.source = _tip(QtWidgets.QComboBox(), "where poses and the button come from (unavailable backends say why)")
+        self.source = tip(QtWidgets.QComboBox(), "where poses and the button come from (unavailable backends say why)")
         for info in self.model.backends():
             self.source.addItem(info.name if info.available else f"{info.name} (unavailable)", info.name)
             item = self.source.model().item(self.source.count() - 1)
@@ -70,12 +55,12 @@ class RecordForm(QtWidgets.QWidget):
         self.source_reason = QtWidgets.QLabel()
         self.source_reason.setWordWrap(True)
         self.source_reason.setStyleSheet("color: #d08070;")
-        self.source_option = _tip(QtWidgets.QLineEdit(), "replay: the gestures file to play back; udp: the port")
+        self.source_option = tip(QtWidgets.QLineEdit(), "replay: the gestures file to play back; udp: the port")
         self.hid_button = QtWidgets.QLineEdit()
         self.usb = QtWidgets.QLabel()
         self.usb.setWordWrap(True)
         self.usb.setStyleSheet("color: #a0a8b8; font-size: 8pt;")
-        scan = _tip(QtWidgets.QPushButton("Scan USB"), "list the VR hardware connected over USB (and why a headset is not seen)")
+        scan = tip(QtWidgets.QPushButton("Scan USB"), "list the VR hardware connected over USB (and why a headset is not seen)")
         scan.clicked.connect(lambda: self.usb.setText(self.model.usb_report()))
         f.addRow("source", self.source)
         f.addRow("", self.source_reason)
@@ -87,14 +72,14 @@ class RecordForm(QtWidgets.QWidget):
     def _subject_box(self) -> QtWidgets.QGroupBox:
         box = QtWidgets.QGroupBox("Subject")
         f = QtWidgets.QFormLayout(box)
-        self.subject_name = _tip(QtWidgets.QLineEdit(), "the subject's id (no spaces), stored with the stream")
-        self.height = _tip(QtWidgets.QDoubleSpinBox(), "body height; the virtual player's eye height and reach follow it")
+        self.subject_name = tip(QtWidgets.QLineEdit(), "the subject's id (no spaces), stored with the stream")
+        self.height = tip(QtWidgets.QDoubleSpinBox(), "body height; the virtual player's eye height and reach follow it")
         self.height.setRange(1.0, 2.4)
         self.height.setSingleStep(0.01)
         self.height.setSuffix(" m")
-        self.handedness = _tip(QtWidgets.QComboBox(), "the upper hand on the hilt: its controller carries the blade")
+        self.handedness = tip(QtWidgets.QComboBox(), "the upper hand on the hilt: its controller carries the blade")
         self.handedness.addItems(["right", "left"])
-        self.notes = _tip(QtWidgets.QLineEdit(), "free notes stored with the stream")
+        self.notes = tip(QtWidgets.QLineEdit(), "free notes stored with the stream")
         for label, w in (("id", self.subject_name), ("height", self.height), ("handedness", self.handedness),
                          ("notes", self.notes)):
             f.addRow(label, w)
@@ -103,20 +88,20 @@ class RecordForm(QtWidgets.QWidget):
     def _session_box(self) -> QtWidgets.QGroupBox:
         box = QtWidgets.QGroupBox("Session")
         f = QtWidgets.QFormLayout(box)
-        self.reps = _tip(QtWidgets.QSpinBox(), "good takes asked of each of the 8 classes")
+        self.reps = tip(QtWidgets.QSpinBox(), "good takes asked of each of the 8 classes")
         self.reps.setRange(1, 100)
-        self.seed = _tip(QtWidgets.QSpinBox(), "seed of the prompt order (and of the virtual player)")
+        self.seed = tip(QtWidgets.QSpinBox(), "seed of the prompt order (and of the virtual player)")
         self.seed.setRange(0, 1_000_000)
-        self.blade = _tip(QtWidgets.QDoubleSpinBox(), "blade length, from the upper controller along its -Z")
+        self.blade = tip(QtWidgets.QDoubleSpinBox(), "blade length, from the upper controller along its -Z")
         self.blade.setRange(0.3, 2.0)
         self.blade.setSingleStep(0.05)
         self.blade.setSuffix(" m")
-        self.camera = _tip(QtWidgets.QComboBox(), "a webcam reference video recorded beside the file (NAME.video.mp4), "
+        self.camera = tip(QtWidgets.QComboBox(), "a webcam reference video recorded beside the file (NAME.video.mp4), "
                            "each frame timed on the sampler's clock; the test pattern draws its own frames")
         for text, value in CAMERAS:
             self.camera.addItem(text, value)
-        self.out_path = _tip(QtWidgets.QLineEdit(), "the new gestures file (never written over)")
-        file_row = _with_chooser(self.out_path, "choose the file", self.choose_file)
+        self.out_path = tip(QtWidgets.QLineEdit(), "the new gestures file (never written over)")
+        file_row = with_chooser(self.out_path, "choose the file", self.choose_file)
         self.replay_hint = QtWidgets.QLabel("Replay: the prompts follow the replayed takes; takes per class and "
                                             "seed are not used")
         self.replay_hint.setWordWrap(True)
@@ -131,13 +116,13 @@ class RecordForm(QtWidgets.QWidget):
     def _model_box(self) -> QtWidgets.QGroupBox:
         box = QtWidgets.QGroupBox("Recogniser (optional)")
         f = QtWidgets.QFormLayout(box)
-        self.run = _tip(QtWidgets.QLineEdit(), "a gesture recogniser run folder (touche train gesture --out RUN): "
+        self.run = tip(QtWidgets.QLineEdit(), "a gesture recogniser run folder (touche train gesture --out RUN): "
                         "it judges every take while you record")
         self.run.setPlaceholderText("run folder, e.g. runs/gesture")
-        row = _with_chooser(self.run, "choose a run folder", self.choose_run)
-        self.weak = _tip(QtWidgets.QCheckBox("record more of the weak classes"),
+        row = with_chooser(self.run, "choose a run folder", self.choose_run)
+        self.weak = tip(QtWidgets.QCheckBox("record more of the weak classes"),
                          "a good take the model does not recognise asks one more take of its class, at the end")
-        self.weak_extra = _tip(QtWidgets.QSpinBox(), "at most this many extra takes per class")
+        self.weak_extra = tip(QtWidgets.QSpinBox(), "at most this many extra takes per class")
         self.weak_extra.setRange(1, 20)
         self.weak_extra.setPrefix("up to ")
         self.weak_extra.setSuffix(" more per class")

@@ -17,6 +17,7 @@ from play.hud import PARAMS
 from play.presets import BUILTIN, load_preset
 from play.session import PlaySession
 from touche import ToucheError
+from touche.ui.forms import tip, with_chooser
 
 PRESET_TEXT = {"A": "A aggressive", "D": "D defensive", "C": "C control"}
 CUSTOM = "custom"
@@ -33,22 +34,6 @@ FIGHT_FILTER = "Fight files (*.h5);;All files (*)"
 PRESET_FILTER = "Fight presets (*.json);;All files (*)"
 
 
-def _tip(widget: QtWidgets.QWidget, text: str) -> QtWidgets.QWidget:
-    widget.setToolTip(text)
-    return widget
-
-
-def _with_chooser(field: QtWidgets.QLineEdit, tip: str, choose) -> QtWidgets.QHBoxLayout:
-    button = _tip(QtWidgets.QToolButton(), tip)
-    button.setText("…")
-    button.clicked.connect(choose)
-    row = QtWidgets.QHBoxLayout()
-    row.setContentsMargins(0, 0, 0, 0)
-    row.addWidget(field, 1)
-    row.addWidget(button)
-    return row
-
-
 class ParamSlider(QtWidgets.QWidget):
     """A labelled slider over one planner parameter (float, in steps); ``moved`` on user input."""
 
@@ -56,9 +41,9 @@ class ParamSlider(QtWidgets.QWidget):
 
     def __init__(self, name: str, parent: QtWidgets.QWidget | None = None) -> None:
         super().__init__(parent)
-        label, top, self.step, self.unit, tip = SLIDERS[name]
+        label, top, self.step, self.unit, what = SLIDERS[name]
         self.name = name
-        self.setToolTip(tip)
+        self.setToolTip(what)
         row = QtWidgets.QHBoxLayout(self)
         row.setContentsMargins(0, 0, 0, 0)
         self.label = QtWidgets.QLabel(label)
@@ -120,18 +105,18 @@ class PlayControls(QtWidgets.QWidget):
     def _models_box(self) -> QtWidgets.QGroupBox:
         box = QtWidgets.QGroupBox("Models")
         f = QtWidgets.QFormLayout(box)
-        self.run = _tip(QtWidgets.QLineEdit(), "a run folder holding both models (touche train all --out RUN, or the "
+        self.run = tip(QtWidgets.QLineEdit(), "a run folder holding both models (touche train all --out RUN, or the "
                         "Train page's run): the gesture recogniser and the defence model")
         self.run.setPlaceholderText("run folder")
         self.run.editingFinished.connect(self._run_edited)
-        self.mocap = _tip(QtWidgets.QLineEdit(), "the mocap file with the character's attack, walk and idle clips "
+        self.mocap = tip(QtWidgets.QLineEdit(), "the mocap file with the character's attack, walk and idle clips "
                           "(a train-all run names the one it trained on)")
         self.mocap.setPlaceholderText("mocap .h5")
         self.models_info = QtWidgets.QLabel()
         self.models_info.setWordWrap(True)
         self.models_info.setStyleSheet("color: #a0a8b8; font-size: 8pt;")
-        f.addRow("run", _with_chooser(self.run, "choose a run folder", self.choose_run))
-        f.addRow("mocap", _with_chooser(self.mocap, "choose the mocap file", self.choose_mocap))
+        f.addRow("run", with_chooser(self.run, "choose a run folder", self.choose_run))
+        f.addRow("mocap", with_chooser(self.mocap, "choose the mocap file", self.choose_mocap))
         f.addRow(self.models_info)
         return box
 
@@ -139,7 +124,7 @@ class PlayControls(QtWidgets.QWidget):
         box = QtWidgets.QGroupBox("Preset and parameters (live)")
         v = QtWidgets.QVBoxLayout(box)
         row = QtWidgets.QHBoxLayout()
-        self.preset = _tip(QtWidgets.QComboBox(), "the paper's conditions A and D, the control C, or your own; "
+        self.preset = tip(QtWidgets.QComboBox(), "the paper's conditions A and D, the control C, or your own; "
                            "moving a slider makes it custom")
         self.preset.setObjectName("preset")
         for name in BUILTIN:
@@ -148,8 +133,8 @@ class PlayControls(QtWidgets.QWidget):
                                     QtCore.Qt.ItemDataRole.ToolTipRole)
         self.preset.addItem(CUSTOM, CUSTOM)
         self.preset.activated.connect(self._preset_chosen)
-        load = _tip(QtWidgets.QToolButton(), "load a preset JSON file (play/presets format)")
-        save = _tip(QtWidgets.QToolButton(), "save the parameters as a preset JSON file")
+        load = tip(QtWidgets.QToolButton(), "load a preset JSON file (play/presets format)")
+        save = tip(QtWidgets.QToolButton(), "save the parameters as a preset JSON file")
         load.setText("Load…")
         save.setText("Save…")
         load.clicked.connect(self.choose_preset_file)
@@ -167,7 +152,7 @@ class PlayControls(QtWidgets.QWidget):
     def _player_box(self) -> QtWidgets.QGroupBox:
         box = QtWidgets.QGroupBox("Player")
         f = QtWidgets.QFormLayout(box)
-        self.player = _tip(QtWidgets.QComboBox(), "who fights the character (unavailable sources say why)")
+        self.player = tip(QtWidgets.QComboBox(), "who fights the character (unavailable sources say why)")
         self.player.setObjectName("player")
         for info in self.session.players():
             self.player.addItem(info.name if info.available else f"{info.name} (unavailable)", info.name)
@@ -182,26 +167,29 @@ class PlayControls(QtWidgets.QWidget):
         self.player_option = QtWidgets.QLineEdit()
         f.addRow("source", self.player)
         f.addRow(self.player_reason)
-        f.addRow("option", _with_chooser(self.player_option, "choose the recorded file", self.choose_player_file))
+        f.addRow("option", with_chooser(self.player_option, "choose the recorded file", self.choose_player_file))
         return box
 
     def _fight_box(self) -> QtWidgets.QGroupBox:
         box = QtWidgets.QGroupBox("Fight")
         f = QtWidgets.QFormLayout(box)
-        self.seed = _tip(QtWidgets.QSpinBox(), "the seed of every random draw (planner, clips, sparring player)")
+        self.seed = tip(QtWidgets.QSpinBox(), "the seed of every random draw (planner, clips, sparring player)")
         self.seed.setRange(0, 1_000_000)
-        self.length = _tip(QtWidgets.QSpinBox(), "the fight's length; 0: until Stop (or the source ends)")
+        self.length = tip(QtWidgets.QSpinBox(), "the fight's length; 0: until Stop (or the source ends)")
         self.length.setRange(0, 3600)
         self.length.setSuffix(" s")
         self.length.setSpecialValueText("until Stop")
-        self.record = _tip(QtWidgets.QCheckBox("record to"), "record the whole fight to a fight file (its events "
+        self.record = tip(QtWidgets.QCheckBox("record to"), "record the whole fight to a fight file (its events "
                            "go beside it as JSON lines, written as they happen)")
-        self.record_path = _tip(QtWidgets.QLineEdit(), "the new fight file (never written over)")
+        self.record_path = tip(QtWidgets.QLineEdit(), "the new fight file (never written over)")
         record_row = QtWidgets.QHBoxLayout()
         record_row.addWidget(self.record)
-        record_row.addLayout(_with_chooser(self.record_path, "choose the fight file", self.choose_record_file), 1)
-        f.addRow("seed", self.seed)
-        f.addRow("length", self.length)
+        record_row.addLayout(with_chooser(self.record_path, "choose the fight file", self.choose_record_file), 1)
+        row = QtWidgets.QHBoxLayout()  # one row: the page must fit 1000 x 700 without scrolling
+        row.addWidget(self.seed)
+        row.addWidget(QtWidgets.QLabel("length"))
+        row.addWidget(self.length, 1)
+        f.addRow("seed", row)
         f.addRow(record_row)
         return box
 
@@ -243,7 +231,13 @@ class PlayControls(QtWidgets.QWidget):
     def _show_models(self) -> None:
         s = self.session
         parts = [f"gesture: {s.gesture_run or '—'}", f"defence: {s.defence_run or '— (preset C only)'}"]
-        self.models_info.setText("\n".join(parts))
+        self.models_info.setToolTip("\n".join(parts))
+        if s.run is not None:  # one line: the full paths are in the tooltip
+            parts = [f"gesture: {s.gesture_run.relative_to(s.run).as_posix()}/",
+                     f"defence: {s.defence_run.relative_to(s.run).as_posix()}/"]
+            self.models_info.setText("   ".join(parts))
+        else:
+            self.models_info.setText("\n".join(parts))
 
     def set_running(self, running: bool) -> None:
         """While a fight runs its models, player and options are fixed; the preset stays live."""

@@ -115,12 +115,14 @@ class PlayPage(Page):
         right.addWidget(self.hud)
         self.scene = None
         if with_3d:
-            from touche.ui.scene import BLADE_COLOR, BONE_COLOR, PLAYER_LEGEND, SceneView
+            from touche.ui.scene import PLAYER_LEGEND, SceneView
 
             self.scene = SceneView()
             self.scene.setMinimumSize(300, 220)
-            legend = (*PLAYER_LEGEND[:3], ("player's blade", PLAYER_BLADE), ("character", BONE_COLOR),
-                      ("its sword", BLADE_COLOR), *((k, rgba(c)) for k, c in CONTACT_RGB.items()))
+            # the character's bones take its planner state's colour (as the HUD's state), its sword
+            # stays silver (left out of the legend, which must fit a 1000-pixel window)
+            legend = (*PLAYER_LEGEND[:3], ("player's blade", PLAYER_BLADE), *((k, rgba(c)) for k, c in STATE_RGB.items()),
+                      *((k, rgba(c)) for k, c in CONTACT_RGB.items()))
             self.scene.set_legend(legend)
             right.addWidget(self.scene, 1)
         else:
@@ -286,10 +288,12 @@ class PlayPage(Page):
             self._draw(session.frame)
         if changed & {"events", "frame"}:
             self._show_events()
-        if "mode" in changed:
+        if changed & {"mode", "models"}:
             self._show_mode()
         if "params" in changed:
             self.controls.refresh_params()
+        if "record" in changed and session.record_path is not None:
+            self.controls.record_path.setText(str(session.record_path))
         if "notice" in changed and session.notice:
             self.statusMessage.emit(session.notice, 8000)
             self.status.setText(session.notice)
@@ -324,8 +328,10 @@ class PlayPage(Page):
             self.time_slider.setValue(s.position)
             self.time_slider.blockSignals(False)
         text = MODE_TEXT.get(s.mode, s.mode)
+        if s.mode == "idle" and not s.models_problem():
+            text = "Ready: Start (Ctrl+Return) to fight"
         if s.mode == "replay" and s.replay_path:
-            text = f"Replaying {s.replay_path.name}: drag the time slider or ▶"
+            text = f"Replaying {s.replay_path.name}: the time slider or ▶"
         self.status.setText(text if s.mode != "finished" or not s.notice else s.notice)
         if not s.running and s.mode != "replay":
             self.controls.set_running(False)

@@ -27,7 +27,9 @@ def play_window(qtbot, *, with_3d: bool = False, size=(1000, 700)):
 def test_the_controls_drive_the_session_presets_sliders_and_the_run_folder(qtbot, smoke_run_folder):
     win, page = play_window(qtbot)
     s, c = page.session, page.controls
-    assert win.open_path(smoke_run_folder["run"]) and win.current_page() is page  # a folder opens on Play
+    win.show_page("Train")
+    win.pages["Train"].openRequested.emit("Play", str(smoke_run_folder["run"]))  # the Train page's "Play this run"
+    assert win.current_page() is page and not error_lines(win)
     assert s.gesture_run == smoke_run_folder["run"] / "gesture" and s.mocap == smoke_run_folder["mocap"]
     assert c.mocap.text() == str(smoke_run_folder["mocap"])
     c.preset.setCurrentIndex(c.preset.findData("A"))
@@ -113,7 +115,7 @@ def test_a_live_fight_on_the_page_is_drawn_takes_a_slider_live_and_shows_in_a_sc
     assert _pixels_near(view, (235, 235, 235), tol=25) > 40  # the character's sword (and the legend's text)
     assert _pixels_near(view, STATE_RGB[s.frame.state]) > 80  # the character's bones, coloured by its state
     assert page.hud.state.text() and s.frame.state.upper() in page.hud.state.text()
-    assert "blades" in page.hud.events.text() or "->" in page.hud.events.text()  # the last events listed
+    assert "parameters rate 1.5" in page.hud.events.text()  # the last events, the slider's change among them
     assert page.hud.counts.text().startswith("strikes ")
     page.stop()
     assert s.mode == "finished" and s.events[-1]["type"] == "end"

@@ -13,7 +13,7 @@ import pytest
 from play.live import FRAMES, frame_row
 from play.presets import load_preset
 from play.replay import FightReplay
-from play.session import PlaySession, ViewFrame
+from play.session import PlaySession, ViewFrame, next_free
 from play.stats import fight_stats
 from tests.play.helpers import library, random_network, random_recognizer
 from touche import ToucheError
@@ -77,7 +77,9 @@ def test_a_live_fight_streams_its_frames_at_90_hz_and_takes_the_parameters_live(
 def test_the_recorded_fight_holds_every_event_and_replays_frame_by_frame(live_fight):
     s, out, _ = live_fight
     assert s.result["record"] == str(out) and out.is_file()
-    logged = [json.loads(line) for line in s.log_path().read_text().splitlines()]
+    assert s.result["log"] == str(out.with_suffix(".events.jsonl"))
+    assert s.record_path == out.with_name("fight-2.h5")  # the next Start records into a new file
+    logged = [json.loads(line) for line in Path(s.result["log"]).read_text().splitlines()]
     assert logged == s.events  # the log beside the recording, line by line as the events happened
     replay = FightReplay.open(out)
     assert replay.recording.events == s.events and replay.n_frames == s.result["frames"]
@@ -94,6 +96,16 @@ def test_the_recorded_fight_holds_every_event_and_replays_frame_by_frame(live_fi
     assert s.advance(0.5) and abs(s.frame.t - (f["t"] + 0.5)) < 0.02
     s.seek(10**9)
     assert s.position == replay.n_frames - 1 and not s.advance(0.1)
+
+
+def test_the_next_recording_goes_into_a_free_file(tmp_path):
+    assert next_free(tmp_path / "fight.h5") == tmp_path / "fight.h5"
+    (tmp_path / "fight.h5").write_bytes(b"x")
+    (tmp_path / "fight-2.events.jsonl").write_text("")  # a log alone also takes its name
+    assert next_free(tmp_path / "fight.h5") == tmp_path / "fight-3.h5"
+    assert next_free(tmp_path / "fight-3.h5") == tmp_path / "fight-3.h5"
+    (tmp_path / "fight-3.h5").write_bytes(b"x")
+    assert next_free(tmp_path / "fight-3.h5") == tmp_path / "fight-4.h5"
 
 
 def test_a_ring_row_gives_back_the_frame_the_fight_made():
