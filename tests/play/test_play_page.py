@@ -109,10 +109,11 @@ def test_a_live_fight_on_the_page_is_drawn_takes_a_slider_live_and_shows_in_a_sc
     if os.environ.get("TOUCHE_SCREENSHOT"):
         img.save(os.environ["TOUCHE_SCREENSHOT"])
     scene = page.scene.mapTo(win, page.scene.rect().topLeft())
-    view = img.copy(scene.x(), scene.y(), page.scene.width(), page.scene.height())
+    below = page.scene._legend.geometry().bottom() + 4  # the legend's dots have these colours too: left out
+    view = img.copy(scene.x(), scene.y() + below, page.scene.width(), page.scene.height() - below)
     gold = tuple(round(255 * c) for c in PLAYER_BLADE[:3])
     assert _pixels_near(view, gold) > 40  # the player's blade
-    assert _pixels_near(view, (235, 235, 235), tol=25) > 40  # the character's sword (and the legend's text)
+    assert _pixels_near(view, (235, 235, 235), tol=25) > 40  # the character's sword
     assert _pixels_near(view, STATE_RGB[s.frame.state]) > 80  # the character's bones, coloured by its state
     assert page.hud.state.text() and s.frame.state.upper() in page.hud.state.text()
     assert "parameters rate 1.5" in page.hud.events.text()  # the last events, the slider's change among them
