@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import os
 
+import h5py
 import numpy as np
 import pytest
 from PySide6 import QtWidgets
@@ -52,13 +53,21 @@ def test_hostile_input_gives_one_line_dialogs_and_the_page_stays_usable(qtbot, s
     not_a_run.mkdir()
     bad_fight = tmp_path / "fight.h5"
     bad_fight.write_bytes(b"\x89HDF\r\n\x1a\n" + b"garbage" * 200)  # an HDF5 signature, then nothing
+    fake_fight = tmp_path / "header.h5"  # says it is a fight, holds nothing: on to the Play page, refused there
+    with h5py.File(fake_fight, "w") as h5:
+        h5.attrs["kind"] = "fight"
     for path, says in ((tmp_path / "gone", "no such file"), (not_a_run, "holds no gesture bundle"),
-                       (bad_fight, str(bad_fight))):
+                       (bad_fight, str(bad_fight)), (fake_fight, f"{fake_fight}: not a Touché file")):
         assert not win.open_path(path)
         (line,) = error_lines(win)
         assert says in line and "\n" not in line and "Traceback" not in line, line
         for box in win.findChildren(QtWidgets.QMessageBox, "errorDialog"):
             box.close()
+    page.controls.replayRequested.emit(str(smoke_run_folder["mocap"]))  # Replay a fight…: a mocap file
+    (line,) = error_lines(win)
+    assert "expected a fight file" in line and page.session.mode == "idle"
+    for box in win.findChildren(QtWidgets.QMessageBox, "errorDialog"):
+        box.close()
     page.controls.run.setText(str(not_a_run))  # typed into the field
     page.start()
     (line,) = error_lines(win)
@@ -114,7 +123,9 @@ def test_a_live_fight_on_the_page_is_drawn_takes_a_slider_live_and_shows_in_a_sc
     gold = tuple(round(255 * c) for c in PLAYER_BLADE[:3])
     assert _pixels_near(view, gold) > 40  # the player's blade
     assert _pixels_near(view, (235, 235, 235), tol=25) > 40  # the character's sword
-    assert _pixels_near(view, STATE_RGB[s.frame.state]) > 80  # the character's bones, coloured by its state
+    # the character's bones in its state's colour (a tight tolerance: the default bone colour and the
+    # left hand's blue come within 40 of the approach grey and the defend blue)
+    assert _pixels_near(view, STATE_RGB[s.frame.state], tol=16) > 250
     assert page.hud.state.text() and s.frame.state.upper() in page.hud.state.text()
     assert "parameters rate 1.5" in page.hud.events.text()  # the last events, the slider's change among them
     assert page.hud.counts.text().startswith("strikes ")
