@@ -518,6 +518,9 @@ def _solve(
         "derived_from_rest": [JOINTS[j] for j in range(1, n) if specs[JOINTS[j]].derive == "rest"],
         "absent": absent,
         "start_heading_rad": float(yaw[0]),
+        # the world point that became character space's origin: world -> character is
+        # (p - origin) @ Ry(start_heading), for views that show the source beside the clip
+        "origin_m": [float(x) for x in o0],
     }
     return Mapped(pos_c, Q, sword_c, opp_c, skeleton, info)
 
@@ -733,7 +736,3 @@ def _source_frames(clip: Any, mapping: Mapping, scale: float, A: np.ndarray) -> 
         S = _align([v[0] for v in vecs], [v[1] for v in vecs]) if vecs else np.eye(3)
         frames[JOINTS[j]] = Rb[:, k] @ S
     return frames
-
-
-def rotations_to_quat(R: np.ndarray) -> np.ndarray:
-    return Rotation.from_matrix(R.reshape(-1, 3, 3)).as_quat().reshape(R.shape[:-2] + (4,))
