@@ -35,8 +35,13 @@ def open_filter() -> str:
 
 
 def dataset_kind(path: str | os.PathLike) -> str:
-    """The kind of a dataset file ("gestures", "mocap"); a bad file raises its one-line error."""
+    """The kind of a dataset file ("gestures", "mocap", "fight"); a bad file raises its one-line
+    error (a fight file's, when its page opens it)."""
     from touche.data import Dataset
+    from touche.data.fight import KIND, is_fight
+
+    if is_fight(path):
+        return KIND
 
     with Dataset.open(path) as ds:
         return ds.kind
@@ -170,8 +175,12 @@ class StudioWindow(QtWidgets.QMainWindow):
             self.open_path(path)
 
     def page_for(self, path: Path) -> str:
-        """The page that opens ``path``; a dataset that cannot be read raises its one-line error."""
-        key = path.suffix.lower() if path.suffix.lower() in registry.MOCAP_SUFFIXES else dataset_kind(path)
+        """The page that opens ``path`` (a folder: a run folder); a dataset that cannot be read
+        raises its one-line error."""
+        if path.is_dir():
+            key = registry.RUN_FOLDER
+        else:
+            key = path.suffix.lower() if path.suffix.lower() in registry.MOCAP_SUFFIXES else dataset_kind(path)
         for spec in self.specs:
             if key in spec.opens:
                 return spec.name
@@ -185,7 +194,7 @@ class StudioWindow(QtWidgets.QMainWindow):
         """
         path = Path(path)
         try:
-            if not path.is_file():
+            if not path.is_file() and not path.is_dir():
                 raise ToucheError(f"{path}: no such file")
             name = self.page_for(path)
         except ToucheError as e:
@@ -325,5 +334,8 @@ class StudioWindow(QtWidgets.QMainWindow):
             pos = scene.mapTo(self, QtCore.QPoint(0, 0))
             p = QtGui.QPainter(img)
             p.drawImage(QtCore.QRect(pos, scene.size()), gl_img)
+            for child in scene.findChildren(QtWidgets.QWidget, options=QtCore.Qt.FindChildOption.FindDirectChildrenOnly):
+                if child is not scene.view and child.isVisible():  # the overlays: legend, Layers button
+                    p.drawPixmap(pos + child.pos(), child.grab())
             p.end()
         return img
