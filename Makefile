@@ -32,7 +32,7 @@ test: lint
 	QT_QPA_PLATFORM=offscreen $(PY) -m pytest -m "not gl" -p no:xvfb $(PYTEST_ARGS)
 	QT_QPA_PLATFORM=xcb $(PY) -m pytest -m gl $(PYTEST_ARGS) || test $$? -eq 5
 
-# Hostile-file fuzzing at length (issue 14): 10k mutated files per reader, each case in a worker
+# Hostile-file fuzzing at length: 10k mutated files per reader, each case in a worker
 # capped at 2 GB, with a CPU and a wall-clock limit; prints the counts per reader (~10+ minutes).
 fuzz: $(STAMP)
 	$(PY) -m tests.fuzz --cases 10000 --rss-mb 2048 --jobs 2
