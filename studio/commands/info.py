@@ -1,4 +1,5 @@
-"""``touche info FILE``: a dataset summary (kind, streams or clips, classes, splits, provenance).
+"""``touche info FILE``: a dataset summary (kind, streams or clips, classes, splits, provenance),
+or of a recorded fight (length, preset, seed, player, models, the fight's stats, events by type).
 
 Text from the file (names, subjects, sources, the writer) is printed escaped: a newline or a
 right-to-left override in a name shows as ``\n`` or ``\u202e``, never as itself.
@@ -10,18 +11,23 @@ import json
 from typing import Any
 
 from touche.data import Dataset
+from touche.data.fight import is_fight, read_fight
 from touche.data.names import printable
 
 
 def register(sub) -> None:
-    p = sub.add_parser("info", help="summarise a gestures or mocap dataset", description=__doc__)
-    p.add_argument("file", help="a .h5 dataset of schema v1")
+    p = sub.add_parser("info", help="summarise a gestures or mocap dataset, or a recorded fight", description=__doc__)
+    p.add_argument("file", help="a .h5 file of schema v1 (gestures, mocap or fight)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--quick", action="store_true", help="check structure only, do not read the frames")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
+    if is_fight(args.file):
+        summary = fight_summary(args.file)
+        print(json.dumps(summary, indent=2) if args.json else format_fight(_escaped(summary)))
+        return 0
     with Dataset.open(args.file) as ds:
         if not args.quick:
             ds.check()
@@ -31,6 +37,41 @@ def run(args) -> int:
     else:
         print(format_summary(_escaped(summary)))
     return 0
+
+
+FIGHT_STATS = ("player_strikes", "blocked", "reached", "block_rate", "player_hits", "character_hits", "attacks",
+               "counters", "aborts")
+
+
+def fight_summary(path: str) -> dict[str, Any]:
+    """A recorded fight's summary (read and checked whole by :func:`read_fight`)."""
+    rec = read_fight(path)
+    by_type: dict[str, int] = {}
+    for e in rec.events:
+        key = str(e.get("type", "?"))
+        by_type[key] = by_type.get(key, 0) + 1
+    return {
+        "path": str(path), "kind": "fight", "frames": rec.n_frames, "seconds": round(rec.duration, 3), "fps": rec.fps,
+        "preset": rec.preset.get("name", ""), "seed": rec.seed, "player": str(rec.source.get("player", "")),
+        "params": rec.params, "models": rec.models, "joints": rec.skeleton.n_joints,
+        "stats": {k: rec.stats[k] for k in FIGHT_STATS if k in rec.stats}, "events": by_type,
+    }
+
+
+def format_fight(s: dict) -> str:
+    params = ", ".join(f"{k} {v}" for k, v in s["params"].items())
+    models = ", ".join(f"{k} {v.get('path', '?') if isinstance(v, dict) else v}" for k, v in s["models"].items()) or "-"
+    stats = ", ".join(f"{k} {v}" for k, v in s["stats"].items()) or "- (none stored)"
+    events = ", ".join(f"{k} {v}" for k, v in sorted(s["events"].items()))
+    return "\n".join([
+        s["path"],
+        f"  kind      fight, {s['frames']:,} frames at {s['fps']:g} fps, {_fmt_seconds(s['seconds'])}, {s['joints']} joints",
+        f"  preset    {s['preset'] or '-'} (seed {s['seed']}), player {s['player'] or '-'}",
+        f"  params    {params or '-'}",
+        f"  models    {models}",
+        f"  stats     {stats}",
+        f"  events    {events or '-'}",
+    ])
 
 
 def _escaped(value: Any) -> Any:

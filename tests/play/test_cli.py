@@ -55,6 +55,11 @@ def test_a_headless_fight_writes_stats_that_agree_with_its_log(smoke_runs, tmp_p
     cap = cv2.VideoCapture(str(out / "fight.mp4"))
     assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 12 * 30
     cap.release()
+    # touche info knows the kind: the length, the preset, the stored stats, the events by type
+    info = json.loads(touche("info", out / "fight.h5", "--json").stdout)
+    assert info["kind"] == "fight" and info["frames"] == 12 * 90 and info["preset"] == "D" and info["seed"] == 0
+    assert info["stats"]["blocked"] == stats["blocked"] and sum(info["events"].values()) == len(events)
+    assert "kind      fight" in touche("info", out / "fight.h5").stdout
 
 
 def test_run_folders_holding_both_bundles(smoke_runs, tmp_path):
