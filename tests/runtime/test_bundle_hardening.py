@@ -8,6 +8,7 @@ import json
 import subprocess
 import sys
 import tracemalloc
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -66,6 +67,7 @@ GESTURE = {
     "kernel size": ({"meta": _set(("architecture", "kernel_size"), 4)}, "the description says (6, 14, 4)"),
     "a string kernel size": ({"meta": _set(("architecture", "kernel_size"), "3")}, "kernel_size must be an integer"),
     "event split": ({"meta": _set(("events", "split"), 7.0)}, "split must be a number in 0..1"),
+    "negative rebound": ({"meta": _set(("events", "rebound_frames"), -3)}, "rebound_frames must be an integer in 0..10,000"),
     "feature rate": ({"meta": _set(("features", "fps"), 1e-300)}, "fps must be a number in 1..10000"),
     "feature names": ({"meta": _set(("features", "names"), 3.0)}, "features names must be a list"),  # found by the fuzzer
 }
@@ -126,6 +128,13 @@ def test_the_valid_seeds_load_and_run(tmp_path):
     pose = np.array([0.0, 1.7, 0.0, 0.0, 0.0, 0.0, 1.0])
     assert np.isclose(rec.update(pose, pose, pose).probs.sum(), 1.0)
     assert DefenceNetwork.load(defence_bundle(tmp_path)).n_grid == 4
+
+
+def test_every_event_setting_of_the_bundle_reaches_the_recogniser(tmp_path):
+    """What training tuned (debounce, confidence, rebound) is what the runtime detects with."""
+    events = {"split": 0.4, "min_confidence": 0.7, "hold_frames": 5, "rebound_frames": 30}
+    run = _tamper(gesture_bundle(tmp_path), "gesture", meta=_set(("events",), events))
+    assert asdict(GestureRecognizer.load(run).events.config) == events
 
 
 def test_evaluate_refuses_a_nan_model_in_one_line(tmp_path):

@@ -242,6 +242,8 @@ def _events(meta: dict[str, Any], where: str) -> EventConfig:
         split=meta_float(d, "split", 0.0, 1.0, where, default=default.split),
         min_confidence=meta_float(d, "min_confidence", 0.0, 1.0, where, default=default.min_confidence),
         hold_frames=meta_int({"hold_frames": d.get("hold_frames", default.hold_frames)}, "hold_frames", 1, 10_000, where),
+        rebound_frames=meta_int({"rebound_frames": d.get("rebound_frames", default.rebound_frames)}, "rebound_frames",
+                                0, 10_000, where),
     )
 
 
