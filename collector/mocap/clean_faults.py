@@ -193,9 +193,15 @@ def _fits(frame: np.ndarray, cluster: list[int], ref: np.ndarray, tolerance: flo
     return not bool(np.nan_to_num(np.abs(d - ref) > tolerance, nan=False).any())
 
 
+def _exchanged(frame: np.ndarray, i: int, j: int) -> np.ndarray:
+    """A copy of one frame's (M, 3) positions with markers ``i`` and ``j`` exchanged."""
+    out = frame.copy()
+    out[[i, j]] = frame[[j, i]]
+    return out
+
+
 def _fits_swapped(P, t, i, j, clusters, refs, owner, tolerance) -> bool:
-    frame = P[t].copy()
-    frame[[i, j]] = P[t, [j, i]]
+    frame = _exchanged(P[t], i, j)
     return all(_fits(frame, clusters[ci], refs[ci], tolerance) for ci in {owner[i], owner[j]})
 
 
@@ -223,58 +229,12 @@ def find_swaps(
     frames = np.flatnonzero(np.any([b.any(axis=(1, 2)) for b in broken], axis=0))
     swapped_at: dict[tuple[int, int], list[int]] = {}
     for t in frames.tolist():
-        singles: list[tuple[int, int]] = []  # (cluster, marker) that alone explain a cluster's breaks
-        for ci, c in enumerate(clusters):
-            V = broken[ci][t]
-            if not V.any():
-                continue
-            k = len(c)
-            if V.sum() // 2 > 2 * k - 3:
-                continue  # more broken than any one swap can break
-            involved = np.flatnonzero(V.any(axis=1)).tolist()
-            lone = [a for a in involved if _covered_by(V, [a])]
-            if len(lone) == 1 or (len(lone) == 2 and V.sum() // 2 == 1):
-                singles.append((ci, c[lone[0]]))
-            done = False
-            for x in range(len(involved)):
-                for y in range(x + 1, len(involved)):
-                    a, b = involved[x], involved[y]
-                    if not _covered_by(V, [a, b]):
-                        continue
-                    frame = P[t].copy()
-                    frame[[c[a], c[b]]] = P[t, [c[b], c[a]]]
-                    if _fits(frame, c, refs[ci], tolerance):
-                        i, j = sorted((c[a], c[b]))
-                        swapped_at.setdefault((i, j), []).append(t)
-                        done = True
-                        break
-                if done:
-                    break
-            if done:
-                singles = [s for s in singles if s[0] != ci]
-        for x in range(len(singles)):
-            for y in range(x + 1, len(singles)):
-                (ci, i), (cj, j) = singles[x], singles[y]
-                frame = P[t].copy()
-                frame[[i, j]] = P[t, [j, i]]
-                if _fits(frame, clusters[ci], refs[ci], tolerance) and _fits(frame, clusters[cj], refs[cj], tolerance):
-                    a, b = sorted((i, j))
-                    swapped_at.setdefault((a, b), []).append(t)
+        for pair in _swaps_in_frame(P[t], clusters, refs, [b[t] for b in broken], tolerance):
+            swapped_at.setdefault(pair, []).append(t)
     owner = {m: ci for ci, c in enumerate(clusters) for m in c}
     out = []
     for (i, j), fr in swapped_at.items():
-        f = sorted(set(fr))
-        # bridge short stretches where the swap could not be judged (say the one marker that
-        # tells the pair apart was hidden) but fits as well swapped as not
-        bridged = [f[0]]
-        for t in f[1:]:
-            gap = range(bridged[-1] + 1, t)
-            if 0 < len(gap) <= max_bridge and all(
-                _fits_swapped(P, u, i, j, clusters, refs, owner, tolerance) for u in gap
-            ):
-                bridged.extend(gap)
-            bridged.append(t)
-        f = np.array(bridged)
+        f = _bridged(P, i, j, sorted(set(fr)), clusters, refs, owner, tolerance, max_bridge)
         breaks = np.flatnonzero(np.diff(f) > 1)
         starts = np.concatenate([[0], breaks + 1])
         stops = np.concatenate([breaks + 1, [len(f)]])
@@ -282,6 +242,65 @@ def find_swaps(
             if b - a >= min_frames:
                 out.append({"a": int(i), "b": int(j), "start": int(f[a]), "stop": int(f[b - 1] + 1)})
     return sorted(out, key=lambda s: (s["start"], s["a"]))
+
+
+def _swaps_in_frame(
+    frame: np.ndarray, clusters: list[list[int]], refs: list[np.ndarray], broken: list[np.ndarray], tolerance: float
+) -> list[tuple[int, int]]:
+    """The swapped pairs (i < j, marker indices) of one frame: within a cluster first, in
+    cluster order, then between two clusters whose breaks each one lone member explains.
+    ``broken`` holds each cluster's (k, k) broken distances in this frame."""
+    pairs: list[tuple[int, int]] = []
+    singles: list[tuple[int, int]] = []  # (cluster, marker) that alone explain a cluster's breaks
+    for ci, c in enumerate(clusters):
+        V = broken[ci]
+        if not V.any() or V.sum() // 2 > 2 * len(c) - 3:
+            continue  # nothing broken, or more broken than any one swap can break
+        pair, single = _swap_within(frame, c, refs[ci], V, tolerance)
+        if pair is not None:
+            pairs.append(pair)
+        elif single is not None:
+            singles.append((ci, single))
+    for x in range(len(singles)):
+        for y in range(x + 1, len(singles)):
+            (ci, i), (cj, j) = singles[x], singles[y]
+            swapped = _exchanged(frame, i, j)
+            if _fits(swapped, clusters[ci], refs[ci], tolerance) and _fits(swapped, clusters[cj], refs[cj], tolerance):
+                pairs.append(tuple(sorted((i, j))))
+    return pairs
+
+
+def _swap_within(
+    frame: np.ndarray, c: list[int], ref: np.ndarray, V: np.ndarray, tolerance: float
+) -> tuple[tuple[int, int] | None, int | None]:
+    """One cluster in one frame: the two members (marker indices, sorted) whose exchange
+    explains every broken distance ``V`` and makes the cluster fit, else None; and the lone
+    member that alone explains the breaks (a candidate for a swap with another cluster), else
+    None."""
+    involved = np.flatnonzero(V.any(axis=1)).tolist()
+    lone = [a for a in involved if _covered_by(V, [a])]
+    single = c[lone[0]] if len(lone) == 1 or (len(lone) == 2 and V.sum() // 2 == 1) else None
+    for x in range(len(involved)):
+        for y in range(x + 1, len(involved)):
+            a, b = involved[x], involved[y]
+            if _covered_by(V, [a, b]) and _fits(_exchanged(frame, c[a], c[b]), c, ref, tolerance):
+                return tuple(sorted((c[a], c[b]))), single
+    return None, single
+
+
+def _bridged(P, i, j, f: list[int], clusters, refs, owner, tolerance, max_bridge: int) -> np.ndarray:
+    """The frames ``f`` of one swap with the short stretches between them bridged where the
+    swap could not be judged (say the one marker that tells the pair apart was hidden) but
+    fits as well swapped as not (at most ``max_bridge`` frames a stretch)."""
+    bridged = [f[0]]
+    for t in f[1:]:
+        gap = range(bridged[-1] + 1, t)
+        if 0 < len(gap) <= max_bridge and all(
+            _fits_swapped(P, u, i, j, clusters, refs, owner, tolerance) for u in gap
+        ):
+            bridged.extend(gap)
+        bridged.append(t)
+    return np.array(bridged)
 
 
 def apply_swaps(P: np.ndarray, residuals: np.ndarray, swaps: list[dict]) -> None:

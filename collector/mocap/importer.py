@@ -465,18 +465,31 @@ def _is_nonzero(v: Any) -> bool:
 def format_report(report: dict[str, Any], *, max_markers: int = 12) -> str:
     """The report of one take, readably: the cleaning pipeline's own lines when it made the
     report, else summary lines and one row per marker with findings; then the mapping."""
+    lines = _cleaning_lines(report, max_markers)
+    if not lines:
+        lines = _summary_lines(report) + _marker_lines(report, max_markers)
+    return "\n".join(lines + _mapping_lines(report))
+
+
+def _cleaning_lines(report: dict[str, Any], max_markers: int) -> list[str]:
+    """The cleaning pipeline's own report (``clean.format_report``), indented, with its first
+    line's source named "cleaned"; none where the pipeline did not make the report."""
+    if not ("steps" in report and "markers" in report and "summary" in report):
+        return []
+    try:
+        lines = ["  " + ln for ln in clean_format_report(report, max_markers=max_markers).splitlines()]
+        src = str(report.get("source") or "")
+        if src and lines and lines[0].startswith(f"  {src}: "):
+            lines[0] = "  cleaned: " + lines[0][len(src) + 4:]
+        lines.append(f"  steps  {', '.join(report['steps'])}")
+    except (KeyError, TypeError, ValueError):
+        return []
+    return lines
+
+
+def _summary_lines(report: dict[str, Any]) -> list[str]:
+    """One line per summary entry, aligned, and the steps in one line."""
     lines = []
-    if "steps" in report and "markers" in report and "summary" in report:
-        try:
-            lines = ["  " + ln for ln in clean_format_report(report, max_markers=max_markers).splitlines()]
-            src = str(report.get("source") or "")
-            if src and lines and lines[0].startswith(f"  {src}: "):
-                lines[0] = "  cleaned: " + lines[0][len(src) + 4:]
-            lines.append(f"  steps  {', '.join(report['steps'])}")
-        except (KeyError, TypeError, ValueError):
-            lines = []
-    if lines:
-        return "\n".join(lines + _mapping_lines(report))
     summary = report.get("summary", {})
     if summary:
         width = max(len(k) for k in summary)
@@ -485,27 +498,32 @@ def format_report(report: dict[str, Any], *, max_markers: int = 12) -> str:
     steps = report.get("steps")
     if isinstance(steps, (list, dict)) and steps:
         lines.append(f"  steps  {_fmt(list(steps) if isinstance(steps, dict) else [s.get('name', s) if isinstance(s, dict) else s for s in steps])}")
+    return lines
+
+
+def _marker_lines(report: dict[str, Any], max_markers: int) -> list[str]:
+    """A table of the markers with findings (at most ``max_markers`` rows), then how many
+    markers had none."""
     per = _per_marker(report)
     rows = {k: v for k, v in per.items() if any(_is_nonzero(x) for x in v.values() if not isinstance(x, str))}
-    if rows:
-        cols: list[str] = []
-        for v in rows.values():
-            for k, x in v.items():
-                if k not in cols and not isinstance(x, (dict, list)) and k not in ("label", "name"):
-                    cols.append(k)
-        namew = min(28, max(len(k) for k in rows))
-        lines.append("  " + f"{'marker':<{namew}}  " + "  ".join(f"{c:>10}" for c in cols))
-        for i, (name, v) in enumerate(rows.items()):
-            if i == max_markers:
-                lines.append(f"  ... {len(rows) - max_markers} more markers with findings")
-                break
-            lines.append("  " + f"{name[:namew]:<{namew}}  " + "  ".join(f"{_fmt(v.get(c, '')):>10}" for c in cols))
-        clean_count = len(per) - len(rows)
-        if clean_count:
-            lines.append(f"  ({clean_count} markers without findings)")
-    elif per:
-        lines.append(f"  all {len(per)} markers without findings")
-    return "\n".join(lines + _mapping_lines(report))
+    if not rows:
+        return [f"  all {len(per)} markers without findings"] if per else []
+    cols: list[str] = []
+    for v in rows.values():
+        for k, x in v.items():
+            if k not in cols and not isinstance(x, (dict, list)) and k not in ("label", "name"):
+                cols.append(k)
+    namew = min(28, max(len(k) for k in rows))
+    lines = ["  " + f"{'marker':<{namew}}  " + "  ".join(f"{c:>10}" for c in cols)]
+    for i, (name, v) in enumerate(rows.items()):
+        if i == max_markers:
+            lines.append(f"  ... {len(rows) - max_markers} more markers with findings")
+            break
+        lines.append("  " + f"{name[:namew]:<{namew}}  " + "  ".join(f"{_fmt(v.get(c, '')):>10}" for c in cols))
+    clean_count = len(per) - len(rows)
+    if clean_count:
+        lines.append(f"  ({clean_count} markers without findings)")
+    return lines
 
 
 def _mapping_lines(report: dict[str, Any]) -> list[str]:

@@ -220,36 +220,11 @@ def _blade_spec(value: Any, where: str, path: Any) -> BladeSpec | None:
 
 
 def mapping_from_dict(data: Any, path: str | os.PathLike = "") -> Mapping:
-    if not isinstance(data, dict):
-        raise MappingError(path, "a mapping must be a JSON object")
-    if data.get("format") != FORMAT:
-        raise MappingError(path, f"not a mapping file (format={data.get('format')!r}, expected {FORMAT!r})")
-    if int(data.get("version", 0)) != VERSION:
-        raise MappingError(path, f"mapping version {data.get('version')!r} is not supported (this reader knows {VERSION})")
-    source = data.get("source")
-    if source not in ("markers", "bvh"):
-        raise MappingError(path, f"source must be \"markers\" or \"bvh\", not {source!r}")
-    joints_in = data.get("joints")
-    if not isinstance(joints_in, dict) or not joints_in:
-        raise MappingError(path, "joints must be a non-empty object")
-    unknown = [j for j in joints_in if j not in JOINTS]
-    if unknown:
-        raise MappingError(path, f"unknown joint {unknown[0]!r}; joints are {', '.join(JOINTS[1:])}")
-    if "root" in joints_in:
-        raise MappingError(path, "joints.root is not mapped: set it with the \"root\" rule")
-    joints = {}
-    for j in JOINTS[1:]:
-        joints[j] = _joint_spec(j, joints_in[j], source, path) if j in joints_in else JointSpec(j, derive="rest")
-    root = data.get("root", {}) or {}
-    mode = root.get("mode", "floor_between_feet")
-    if mode != "floor_between_feet":
-        raise MappingError(path, f"root.mode {mode!r} is not known (floor_between_feet)")
-    feet = tuple(root.get("feet", ("left_foot", "right_foot")))
-    if len(feet) != 2 or not all(f in JOINTS for f in feet):
-        raise MappingError(path, f"root.feet must name two of our joints, not {feet!r}")
-    floor = root.get("floor", 0.0 if source == "markers" else "lowest")
-    if floor != "lowest" and not isinstance(floor, (int, float)):
-        raise MappingError(path, f"root.floor must be a number or \"lowest\", not {floor!r}")
+    """The mapping a parsed mapping file describes (``path`` names it in errors); every key is
+    checked, in the order the format lists them."""
+    source = _check_header(data, path)
+    joints = _joint_specs(data.get("joints"), source, path)
+    feet, floor = _root_rule(data.get("root", {}) or {}, source, path)
     units = data.get("units", "")
     scale = data.get("scale")
     if source == "bvh" and units and units != "auto" and units not in BVH_UNIT_SCALE:
@@ -261,15 +236,7 @@ def mapping_from_dict(data: Any, path: str | os.PathLike = "") -> Mapping:
             raise MappingError(path, f"{key} must be X, Y or Z (optionally signed), not {v!r}")
         axes[key] = v
     height = data.get("height_m")
-    centres = data.get("joint_centres")
-    if centres not in (None, "plug_in_gait") or (centres and source != "markers"):
-        raise MappingError(path, f"joint_centres must be \"plug_in_gait\" (marker sources only), not {centres!r}")
-    diameter = data.get("marker_diameter_mm", 14.0)
-    if not isinstance(diameter, (int, float)) or not 0 <= diameter < 100:
-        raise MappingError(path, f"marker_diameter_mm must be a number of millimetres, not {diameter!r}")
-    rotations = data.get("rotations", "source" if source == "bvh" else "positions")
-    if rotations not in ("source", "positions") or (source == "markers" and rotations != "positions"):
-        raise MappingError(path, f"rotations must be \"source\" or \"positions\" (BVH only), not {rotations!r}")
+    rotations = _check_source_options(data, source, path)
     return Mapping(
         rotations=rotations,
         source=source,
@@ -288,6 +255,64 @@ def mapping_from_dict(data: Any, path: str | os.PathLike = "") -> Mapping:
         path=str(path),
         raw=data,
     )
+
+
+def _check_header(data: Any, path: Any) -> str:
+    """The format, version and source of a mapping document; returns the source."""
+    if not isinstance(data, dict):
+        raise MappingError(path, "a mapping must be a JSON object")
+    if data.get("format") != FORMAT:
+        raise MappingError(path, f"not a mapping file (format={data.get('format')!r}, expected {FORMAT!r})")
+    if int(data.get("version", 0)) != VERSION:
+        raise MappingError(path, f"mapping version {data.get('version')!r} is not supported (this reader knows {VERSION})")
+    source = data.get("source")
+    if source not in ("markers", "bvh"):
+        raise MappingError(path, f"source must be \"markers\" or \"bvh\", not {source!r}")
+    return source
+
+
+def _joint_specs(joints_in: Any, source: str, path: Any) -> dict[str, JointSpec]:
+    """Every joint but the root: as the ``joints`` object maps it, else placed from the rest pose."""
+    if not isinstance(joints_in, dict) or not joints_in:
+        raise MappingError(path, "joints must be a non-empty object")
+    unknown = [j for j in joints_in if j not in JOINTS]
+    if unknown:
+        raise MappingError(path, f"unknown joint {unknown[0]!r}; joints are {', '.join(JOINTS[1:])}")
+    if "root" in joints_in:
+        raise MappingError(path, "joints.root is not mapped: set it with the \"root\" rule")
+    joints = {}
+    for j in JOINTS[1:]:
+        joints[j] = _joint_spec(j, joints_in[j], source, path) if j in joints_in else JointSpec(j, derive="rest")
+    return joints
+
+
+def _root_rule(root: Any, source: str, path: Any) -> tuple[tuple[str, ...], float | str]:
+    """The ``root`` rule's feet and floor (a height, or "lowest": the lowest foot of the take)."""
+    mode = root.get("mode", "floor_between_feet")
+    if mode != "floor_between_feet":
+        raise MappingError(path, f"root.mode {mode!r} is not known (floor_between_feet)")
+    feet = tuple(root.get("feet", ("left_foot", "right_foot")))
+    if len(feet) != 2 or not all(f in JOINTS for f in feet):
+        raise MappingError(path, f"root.feet must name two of our joints, not {feet!r}")
+    floor = root.get("floor", 0.0 if source == "markers" else "lowest")
+    if floor != "lowest" and not isinstance(floor, (int, float)):
+        raise MappingError(path, f"root.floor must be a number or \"lowest\", not {floor!r}")
+    return feet, floor
+
+
+def _check_source_options(data: dict[str, Any], source: str, path: Any) -> str:
+    """The options only one source takes (joint centres and marker size for markers, the
+    file's rotations for BVH); returns ``rotations``."""
+    centres = data.get("joint_centres")
+    if centres not in (None, "plug_in_gait") or (centres and source != "markers"):
+        raise MappingError(path, f"joint_centres must be \"plug_in_gait\" (marker sources only), not {centres!r}")
+    diameter = data.get("marker_diameter_mm", 14.0)
+    if not isinstance(diameter, (int, float)) or not 0 <= diameter < 100:
+        raise MappingError(path, f"marker_diameter_mm must be a number of millimetres, not {diameter!r}")
+    rotations = data.get("rotations", "source" if source == "bvh" else "positions")
+    if rotations not in ("source", "positions") or (source == "markers" and rotations != "positions"):
+        raise MappingError(path, f"rotations must be \"source\" or \"positions\" (BVH only), not {rotations!r}")
+    return rotations
 
 
 # --- vector helpers ------------------------------------------------------------------------
@@ -377,6 +402,9 @@ def _children() -> dict[int, list[int]]:
     return out
 
 
+_INDEX = {name: i for i, name in enumerate(JOINTS)}
+
+
 def _solve(
     direct: dict[str, np.ndarray],
     frames: dict[str, np.ndarray],
@@ -389,13 +417,48 @@ def _solve(
     T = next(iter(direct.values())).shape[0] if direct else 0
     if T == 0:
         raise MappingError(mapping.path, "no frames to map")
-    J = {name: i for i, name in enumerate(JOINTS)}
     pos = np.full((T, n, 3), np.nan)
     R = np.full((T, n, 3, 3), np.nan)
     known = np.zeros(n, bool)
-    specs = mapping.joints
+    _place_direct(pos, known, direct, frames, mapping.joints)
+    _place_between(pos, known, mapping)
+    for req in ("hips",) + tuple(mapping.feet):
+        if not known[_INDEX[req]]:
+            raise MappingError(mapping.path, f"joint {req!r} must be mapped (it places the root)")
+    # the skeleton: height from the hips above the floor in the first frame
+    low_idx = [_INDEX[j] for j in ("left_foot", "right_foot", "left_toe", "right_toe") if known[_INDEX[j]]]
+    floor = float(np.min(pos[:, low_idx, 1])) if mapping.floor == "lowest" else float(mapping.floor)
+    if skeleton is None:
+        height = mapping.height_m or estimate_height(float(np.percentile(pos[:, _INDEX["hips"], 1], 95)) - floor)
+        if not 0.5 < height < 3.0:
+            raise MappingError(mapping.path, f"the mapped figure would be {height:.2f} m tall: wrong units or up axis?")
+        skeleton = default_skeleton(height)
+    frames = _torso_frames(pos, R, known, frames, mapping.path)
+    yaw = _place_root(pos, R, known, mapping.feet, floor)
+    _place_chain(pos, R, known, frames, mapping.joints, skeleton.offsets.astype(np.float64))
+    absent = [key for key, spec in (("sword", mapping.sword), ("opponent_sword", mapping.opponent_sword)) if spec is None]
+    sword = _blade(mapping.sword, pos, R, source_points)
+    opp = _blade(mapping.opponent_sword, pos, R, source_points)
+    pos_c, Q, sword_c, opp_c, o0 = _to_character(pos, R, sword, opp, absent)
+    info = {
+        "skeleton_height_m": round(float(skeleton.rest_positions()[:, 1].max()), 4),
+        "floor_m": floor,
+        "derived_from_rest": [JOINTS[j] for j in range(1, n) if mapping.joints[JOINTS[j]].derive == "rest"],
+        "absent": absent,
+        "start_heading_rad": float(yaw[0]),
+        # the world point that became character space's origin: world -> character is
+        # (p - origin) @ Ry(start_heading), for views that show the source beside the clip
+        "origin_m": [float(x) for x in o0],
+    }
+    return Mapped(pos_c, Q, sword_c, opp_c, skeleton, info)
 
-    # (a) directly mapped joints, with offsets in the nearest frame given by axes
+
+def _place_direct(
+    pos: np.ndarray, known: np.ndarray, direct: dict[str, np.ndarray], frames: dict[str, np.ndarray],
+    specs: dict[str, JointSpec],
+) -> None:
+    """(a) The directly mapped joints, with offsets in the nearest frame given by axes (in place)."""
+
     def frame_of(j: int) -> np.ndarray | None:
         while j > 0:
             if JOINTS[j] in frames:
@@ -404,63 +467,72 @@ def _solve(
         return None
 
     for name, p in direct.items():
-        j = J[name]
+        j = _INDEX[name]
         off = np.array(specs[name].offset)
         if np.any(off):
             F = frame_of(j)
             p = p + (F @ off if F is not None else off)
         pos[:, j] = p
         known[j] = True
-    # (b) joints between others
-    for name, spec in specs.items():
+
+
+def _place_between(pos: np.ndarray, known: np.ndarray, mapping: Mapping) -> None:
+    """(b) The joints that lie between two others (in place)."""
+    for name, spec in mapping.joints.items():
         if spec.derive == "between":
-            a, b = J[spec.between[0]], J[spec.between[1]]
+            a, b = _INDEX[spec.between[0]], _INDEX[spec.between[1]]
             if not (known[a] and known[b]):
                 raise MappingError(mapping.path, f"joints.{name}: {spec.between[0]} and {spec.between[1]} must be mapped before it can lie between them")
-            pos[:, J[name]] = (1 - spec.t) * pos[:, a] + spec.t * pos[:, b]
-            known[J[name]] = True
-    for req in ("hips",) + tuple(mapping.feet):
-        if not known[J[req]]:
-            raise MappingError(mapping.path, f"joint {req!r} must be mapped (it places the root)")
-    # the skeleton: height from the hips above the floor in the first frame
-    feet_idx = [J[f] for f in mapping.feet]
-    low_idx = [i for i in (J["left_foot"], J["right_foot"], J["left_toe"], J["right_toe"]) if known[i]]
-    floor = float(np.min(pos[:, low_idx, 1])) if mapping.floor == "lowest" else float(mapping.floor)
-    if skeleton is None:
-        height = mapping.height_m or estimate_height(float(np.percentile(pos[:, J["hips"], 1], 95)) - floor)
-        if not 0.5 < height < 3.0:
-            raise MappingError(mapping.path, f"the mapped figure would be {height:.2f} m tall: wrong units or up axis?")
-        skeleton = default_skeleton(height)
-    rest = skeleton.offsets.astype(np.float64)
+            pos[:, _INDEX[name]] = (1 - spec.t) * pos[:, a] + spec.t * pos[:, b]
+            known[_INDEX[name]] = True
 
-    # (c) root: on the floor below the feet, heading of the hips
-    kids = _children()
+
+def _torso_frames(
+    pos: np.ndarray, R: np.ndarray, known: np.ndarray, frames: dict[str, np.ndarray], path: str
+) -> dict[str, np.ndarray]:
+    """(c) The rotations given by axes, the hips' (from the legs and spine unless given) and the
+    chest's (from the neck and arms, when mapped), in place; returns the frames with the chest's."""
+    J = _INDEX
     for name, F in frames.items():
         R[:, J[name]] = F
     if "hips" not in frames:
         x = pos[:, J["left_upleg"]] - pos[:, J["right_upleg"]] if known[J["left_upleg"]] and known[J["right_upleg"]] else None
         y = pos[:, J["spine"]] - pos[:, J["hips"]] if known[J["spine"]] else None
         if x is None or y is None:
-            raise MappingError(mapping.path, "hips need axes, or mapped left_upleg, right_upleg and spine")
+            raise MappingError(path, "hips need axes, or mapped left_upleg, right_upleg and spine")
         R[:, J["hips"]] = frame_from_axes("y", y, "x", x)
     if "spine2" not in frames and known[J["spine2"]] and known[J["neck"]] and known[J["left_arm"]] and known[J["right_arm"]]:
         R[:, J["spine2"]] = frame_from_axes("y", pos[:, J["neck"]] - pos[:, J["spine2"]], "x", pos[:, J["left_arm"]] - pos[:, J["right_arm"]])
         frames = dict(frames, spine2=R[:, J["spine2"]])
-    fwd = R[:, J["hips"], :, 2].copy()
+    return frames
+
+
+def _place_root(pos: np.ndarray, R: np.ndarray, known: np.ndarray, feet: tuple[str, str], floor: float) -> np.ndarray:
+    """(c) The root, in place: on the floor below the feet, turned to the heading of the hips;
+    returns that heading (yaw, radians) per frame."""
+    fwd = R[:, _INDEX["hips"], :, 2].copy()
     fwd[:, 1] = 0.0
     yaw = np.arctan2(fwd[:, 0], fwd[:, 2])
     R[:, 0] = Rotation.from_euler("y", yaw[:, None]).as_matrix()
-    pos[:, 0] = 0.5 * (pos[:, feet_idx[0]] + pos[:, feet_idx[1]])
+    pos[:, 0] = 0.5 * (pos[:, _INDEX[feet[0]]] + pos[:, _INDEX[feet[1]]])
     pos[:, 0, 1] = floor
     known[0] = True
+    return yaw
 
-    # (d) rotations by swing, rest-derived positions, in skeleton order
-    for j in range(1, n):
+
+def _place_chain(
+    pos: np.ndarray, R: np.ndarray, known: np.ndarray, frames: dict[str, np.ndarray],
+    specs: dict[str, JointSpec], rest: np.ndarray,
+) -> None:
+    """(d) In skeleton order, in place: rest-derived positions, and the rotations not given by
+    axes, each the parent's swung so that its bone points at its first mapped child."""
+    kids = _children()
+    for j in range(1, len(JOINTS)):
         p = PARENTS[j]
         if not known[j]:  # rest-derived
             pos[:, j] = pos[:, p] + np.einsum("tij,j->ti", R[:, p], rest[j])
             known[j] = True
-        if JOINTS[j] in frames or (j == J["hips"]):
+        if JOINTS[j] in frames or (j == _INDEX["hips"]):
             continue
         child = next((c for c in kids[j] if specs[JOINTS[c]].derive != "rest" and known[c]), None)
         if child is None:
@@ -469,36 +541,37 @@ def _solve(
         rest_dir = np.einsum("tij,j->ti", R[:, p], rest[child])
         R[:, j] = swing(rest_dir, pos[:, child] - pos[:, j]) @ R[:, p]
 
-    # (e) blades
-    absent: list[str] = []
 
-    def blade(spec: BladeSpec | None, key: str) -> np.ndarray:
-        if spec is None:
-            absent.append(key)
-            return np.zeros((T, 2, 3))
-        if spec.from_hand:
-            j = J[spec.from_joint]
-            d = R[:, j] @ np.array(spec.direction)
-            if spec.aim:  # two-handed grip: along the line through both hands
-                v = pos[:, J[spec.aim[1]]] - pos[:, J[spec.aim[0]]]
-                near = np.linalg.norm(v, axis=-1) <= spec.aim_max_m
-                d = np.where(near[:, None], _unit(v), d)
-            hilt = pos[:, j] + R[:, j] @ np.array(spec.hilt_offset) + spec.hilt_along * d
-            tip = hilt + d * spec.blade_m
-        else:
-            tip = np.mean([source_points[m] for m in spec.tip], axis=0)
-            hilt = np.mean([source_points[m] for m in spec.hilt], axis=0)
-            d = _unit(tip - hilt)
-            tip, hilt = tip + spec.tip_along * d, hilt + spec.hilt_along * d
-        return np.stack([tip, hilt], axis=1)
+def _blade(spec: BladeSpec | None, pos: np.ndarray, R: np.ndarray, source_points: dict[str, np.ndarray]) -> np.ndarray:
+    """(e) One blade's (T, 2, 3) tip and hilt in the world: from a hand joint or from source
+    points; zeros where the mapping has no such blade."""
+    if spec is None:
+        return np.zeros((pos.shape[0], 2, 3))
+    if spec.from_hand:
+        j = _INDEX[spec.from_joint]
+        d = R[:, j] @ np.array(spec.direction)
+        if spec.aim:  # two-handed grip: along the line through both hands
+            v = pos[:, _INDEX[spec.aim[1]]] - pos[:, _INDEX[spec.aim[0]]]
+            near = np.linalg.norm(v, axis=-1) <= spec.aim_max_m
+            d = np.where(near[:, None], _unit(v), d)
+        hilt = pos[:, j] + R[:, j] @ np.array(spec.hilt_offset) + spec.hilt_along * d
+        tip = hilt + d * spec.blade_m
+    else:
+        tip = np.mean([source_points[m] for m in spec.tip], axis=0)
+        hilt = np.mean([source_points[m] for m in spec.hilt], axis=0)
+        d = _unit(tip - hilt)
+        tip, hilt = tip + spec.tip_along * d, hilt + spec.hilt_along * d
+    return np.stack([tip, hilt], axis=1)
 
-    sword = blade(mapping.sword, "sword")
-    opp = blade(mapping.opponent_sword, "opponent_sword")
 
-    # (f) character space of the first frame
-    R0 = R[0, 0]
+def _to_character(
+    pos: np.ndarray, R: np.ndarray, sword: np.ndarray, opp: np.ndarray, absent: list[str]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(f) Positions, rotations (as quaternions with continuous signs) and present blades in the
+    character space of the first frame; returns them and that space's origin in the world."""
+    T, n = pos.shape[:2]
     o0 = pos[0, 0]
-    inv = R0.T
+    inv = R[0, 0].T
 
     def to_char(p: np.ndarray) -> np.ndarray:
         return (p - o0) @ inv.T
@@ -512,17 +585,7 @@ def _solve(
     dots = np.sum(Q[1:] * Q[:-1], axis=-1)
     flips = np.cumprod(np.where(dots < 0, -1.0, 1.0), axis=0)
     Q[1:] *= flips[..., None]
-    info = {
-        "skeleton_height_m": round(float(skeleton.rest_positions()[:, 1].max()), 4),
-        "floor_m": floor,
-        "derived_from_rest": [JOINTS[j] for j in range(1, n) if specs[JOINTS[j]].derive == "rest"],
-        "absent": absent,
-        "start_heading_rad": float(yaw[0]),
-        # the world point that became character space's origin: world -> character is
-        # (p - origin) @ Ry(start_heading), for views that show the source beside the clip
-        "origin_m": [float(x) for x in o0],
-    }
-    return Mapped(pos_c, Q, sword_c, opp_c, skeleton, info)
+    return pos_c, Q, sword_c, opp_c, o0
 
 
 # --- markers -------------------------------------------------------------------------------
