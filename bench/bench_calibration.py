@@ -26,7 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from collector.calibration import REAL_CLIPS, agreement, real_streams, table_of, virtual_streams
 from collector.mocap.bvh import read_bvh
 from collector.mocap.mapping import load_mapping, map_bvh
-from collector.strike_stats import MEASURES, REST_MEASURES, STREAM_MEASURES, compare, speed_profiles
+from collector.strike_stats import MEASURES, MIN_JUDGED, REST_MEASURES, STREAM_MEASURES, compare, speed_profiles
 from touche.data.schema import CLASSES
 from touche.skeleton import JOINTS, PARENTS
 
@@ -42,12 +42,14 @@ def print_table(result: dict) -> None:
     for m, d in result.items():
         v, r = d["virtual"], d["real"]
         print(f"{m:18s} {v['median']:8.3f} [{v['q1']:6.3f} {v['q3']:6.3f}] {r['median']:8.3f} [{r['q1']:6.3f} {r['q3']:6.3f}]"
-              f"  {v['n']}/{r['n']}  {'yes' if d['overlap'] else 'NO'}")
-    print(f"every median within the other's IQR: {all(d['overlap'] for d in result.values())}")
+              f"  {v['n']}/{r['n']}  {'yes' if d['overlap'] else 'NO'}{'' if d['judged'] else ' (too few to judge)'}")
+    judged = [d for d in result.values() if d["judged"]]
+    print(f"every median within the other's IQR: {all(d['overlap'] for d in result.values())}; "
+          f"of the {len(judged)} measures with {MIN_JUDGED}+ values on each side: {all(d['overlap'] for d in judged)}")
 
 
 def print_mapping_checks(shared: Path) -> None:
-    """Issue 17 item 3 on the CMU clips: bone-length spread, the left hand on the blade's line."""
+    """On the CMU clips: bone-length spread, the left hand on the blade's line."""
     mapping = load_mapping("character_creator")
     print("\nCMU mapping (character_creator): worst bone, max |length - median| / median; left hand to the blade line")
     for name in ("002_07", "002_08", "002_09", "002_05"):

@@ -225,10 +225,14 @@ def overlap(a: dict[str, float], b: dict[str, float]) -> bool:
     return bool(b["q1"] <= a["median"] <= b["q3"] and a["q1"] <= b["median"] <= a["q3"])
 
 
+MIN_JUDGED = 5  # fewer values than this on a side: an interquartile range says nothing; reported, not judged
+
+
 def compare(virtual: StrikeTable, real: StrikeTable) -> dict[str, dict]:
-    """Per measure: both summaries and whether they overlap."""
+    """Per measure: both summaries, whether they overlap, and whether both sides hold enough
+    values (``MIN_JUDGED``) for the overlap to be judged."""
     out = {}
     for m in MEASURES + REST_MEASURES + STREAM_MEASURES:
         v, r = summary(virtual.values(m)), summary(real.values(m))
-        out[m] = {"virtual": v, "real": r, "overlap": overlap(v, r)}
+        out[m] = {"virtual": v, "real": r, "overlap": overlap(v, r), "judged": min(v["n"], r["n"]) >= MIN_JUDGED}
     return out

@@ -89,5 +89,8 @@ def test_the_calibrated_player_overlaps_the_real_strikes(shared_data):
     virt = table_of(virtual_streams(reps=5), takes_only=True)
     result = compare(virt, real)
     assert real.n_strikes >= 20
-    missed = {m: (d["virtual"], d["real"]) for m, d in result.items() if not d["overlap"]}
+    # judged where both sides hold at least MIN_JUDGED values (the real wind-up height: 3 strikes)
+    judged = [m for m, d in result.items() if d["judged"]]
+    assert len(judged) >= len(result) - 3, judged
+    missed = {m: (d["virtual"], d["real"]) for m, d in result.items() if d["judged"] and not d["overlap"]}
     assert not missed, missed

@@ -1,6 +1,6 @@
 """The CMU swordplay clips (Character Creator rig, no sword joint) onto the 24-joint skeleton.
 
-Issue 17 item 3: bone lengths constant within 1 % and a sword that follows the hand holding
+Bone lengths constant within 1 % and a sword that follows the hand holding
 it. The files are real third-party data in ``../shared/data/real-strikes/``; skipped when absent.
 """
 

@@ -82,11 +82,12 @@ class GestureConfig(Config):
 
 PRESETS: dict[str, dict[str, Any]] = {
     # reaches the recogniser's quality bar (tests/trainers/test_gesture_quality.py) on the embedded sample (x6 augmented) in minutes on 2 cores;
-    # 1600 steps of 128-frame windows: early detection needs twice the 800 steps of before, and
-    # half-length windows (8x the receptive field) make a step ~0.55x, so the preset costs what
-    # 800 x 256 did (55 s vs 62 s quiet; held-out players: the figures of 1600 x 256)
+    # 1600 steps of 256-frame windows: early detection needs twice the 800 steps of before
+    # (92 s vs 62 s quiet; under train all it runs beside the longer defence lane). 128-frame
+    # windows cost 0.55x a step but were less steady: held-out mid accuracy 0.85-0.93 over
+    # three runs against 0.93 (F1 0.878 vs 0.897 on the demo's held-out players)
     # (one thread: on a shared 2-core machine two torch threads contend and run ~5x slower)
-    "quick": {"preset": "quick", "steps": 1600, "batch_size": 16, "window": 128, "lr": 3e-3, "eval_every": 100, "threads": 1},
+    "quick": {"preset": "quick", "steps": 1600, "batch_size": 16, "window": 256, "lr": 3e-3, "eval_every": 100, "threads": 1},
     # the paper: batches of 175 sequences of 2000 frames, 6200 epochs (~one batch per epoch
     # on the paper's 7x augmented 11 minutes)
     "paper": {"preset": "paper", "steps": 6200, "batch_size": 175, "window": 2000, "lr": 1e-3, "eval_every": 200, "checkpoint_every": 100},
