@@ -40,7 +40,7 @@ class GestureConfig(Config):
     lr_min_frac: float = 0.1  # cosine decay to this fraction of lr
     weight_decay: float = 0.0
     progress_weight: float = 2.0
-    class_balance: str = "none"  # "inverse", "sqrt" or "none": class weights from train frequencies (none: calibrated)
+    class_balance: str = "sqrt"  # "inverse", "sqrt" or "none": class weights from train frequencies
     skip_flags: int = DEFAULT_SKIP_FLAGS
     grad_clip: float = 1.0
     seed: int = 0
@@ -48,13 +48,13 @@ class GestureConfig(Config):
     checkpoint_every: int = 200
     threads: int = 1
     tune_events: bool = True  # choose the event debounce / confidence on the validation split ...
-    event_latency_cost: float = 0.5  # ... by begin-event F1 less this per second of median latency
+    event_latency_cost: float = 0.0  # ... by begin-event F1 less this per second of median latency
     # early detection: what the loss rewards and the windows it sees (data.training_batch)
     mirror: float = 0.5  # share of training windows mirrored left <-> right, their classes with them
-    early_weight: float = 3.0  # extra cross-entropy weight of a strike's first frames: 1 + this at its onset ...
+    early_weight: float = 0.0  # extra cross-entropy weight of a strike's first frames: 1 + this at its onset ...
     early_span: float = 0.5  # ... falling linearly to 1 at this true progress
     guard_s: float = 0.1  # "none" frames up to this long before a strike's onset or after its end ...
-    guard_weight: float = 3.0  # ... get this extra weight (a begin there is a false begin)
+    guard_weight: float = 0.0  # ... get this extra weight (a begin there is a false begin)
     splits: dict[str, float] = field(default_factory=lambda: {"train": 0.7, "val": 0.15, "test": 0.15})
 
     def check(self) -> None:
@@ -81,13 +81,12 @@ class GestureConfig(Config):
 
 
 PRESETS: dict[str, dict[str, Any]] = {
-    # reaches the recogniser's quality bar (tests/trainers/test_gesture_quality.py) on the embedded sample (x6 augmented) in minutes on 2 cores;
-    # 1600 steps of 256-frame windows: early detection needs twice the 800 steps of before
-    # (92 s vs 62 s quiet; under train all it runs beside the longer defence lane). 128-frame
-    # windows cost 0.55x a step but were less steady: held-out mid accuracy 0.85-0.93 over
-    # three runs against 0.93 (F1 0.878 vs 0.897 on the demo's held-out players)
-    # (one thread: on a shared 2-core machine two torch threads contend and run ~5x slower)
-    "quick": {"preset": "quick", "steps": 1600, "batch_size": 16, "window": 256, "lr": 3e-3, "eval_every": 100, "threads": 1},
+    # reaches the recogniser's quality bar (tests/trainers/test_gesture_quality.py) on the embedded sample (x6 augmented) in minutes on 2 cores
+    # (one thread: on a shared 2-core machine two torch threads contend and run ~5x slower);
+    # the early-detection loss (early_weight 3, guard_weight 3, class_balance none,
+    # event_latency_cost 0.5) needs 1600 steps and is a choice, not the default: it cut the
+    # latency 178 -> 133 ms but held-out mid accuracy fell to 0.85-0.93 over three runs, under the bar
+    "quick": {"preset": "quick", "steps": 800, "batch_size": 16, "window": 256, "lr": 3e-3, "eval_every": 100, "threads": 1},
     # the paper: batches of 175 sequences of 2000 frames, 6200 epochs (~one batch per epoch
     # on the paper's 7x augmented 11 minutes)
     "paper": {"preset": "paper", "steps": 6200, "batch_size": 175, "window": 2000, "lr": 1e-3, "eval_every": 200, "checkpoint_every": 100},
