@@ -11,11 +11,11 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from PySide6 import QtCore, QtWidgets
+from PySide6 import QtWidgets
 
 from collector.record_model import RecordModel
 from collector.session import SessionConfig, SessionError, Subject
-from touche.ui.forms import tip, with_chooser
+from touche.ui.forms import REASON_ROLE, reason_label, sources_combo, tip, with_chooser
 
 CAMERAS = (("none", None), ("camera 0", "0"), ("camera 1", "1"), ("test pattern (no camera)", "pattern"))
 HID_HINT = "VID:PID[:BYTE.BIT], e.g. 05f3:00ff:0.0"
@@ -44,17 +44,9 @@ class RecordForm(QtWidgets.QWidget):
     def _device_box(self) -> QtWidgets.QGroupBox:
         box = QtWidgets.QGroupBox("Device")
         f = QtWidgets.QFormLayout(box)
-        self.source = tip(QtWidgets.QComboBox(), "where poses and the button come from (unavailable backends say why)")
-        for info in self.model.backends():
-            self.source.addItem(info.name if info.available else f"{info.name} (unavailable)", info.name)
-            item = self.source.model().item(self.source.count() - 1)
-            item.setToolTip(info.reason or info.description)
-            item.setEnabled(info.available)
-            item.setData(info.reason, QtCore.Qt.ItemDataRole.UserRole + 1)
+        self.source = sources_combo(self.model.backends(), "where poses and the button come from (unavailable backends say why)")
         self.source.currentIndexChanged.connect(self._source_changed)
-        self.source_reason = QtWidgets.QLabel()
-        self.source_reason.setWordWrap(True)
-        self.source_reason.setStyleSheet("color: #d08070;")
+        self.source_reason = reason_label()
         self.source_option = tip(QtWidgets.QLineEdit(), "replay: the gestures file to play back; udp: the port")
         self.hid_button = QtWidgets.QLineEdit()
         self.usb = QtWidgets.QLabel()
@@ -155,7 +147,7 @@ class RecordForm(QtWidgets.QWidget):
 
     def _source_changed(self) -> None:
         item = self.source.model().item(self.source.currentIndex())
-        reason = item.data(QtCore.Qt.ItemDataRole.UserRole + 1) if item is not None else ""
+        reason = item.data(REASON_ROLE) if item is not None else ""
         self.source_reason.setText(reason or "")
         self.source_reason.setVisible(bool(reason))
         source = self.source.currentData()

@@ -17,7 +17,7 @@ from play.hud import PARAMS
 from play.presets import BUILTIN, load_preset
 from play.session import PlaySession
 from touche import ToucheError
-from touche.ui.forms import tip, with_chooser
+from touche.ui.forms import REASON_ROLE, reason_label, sources_combo, tip, with_chooser
 
 PRESET_TEXT = {"A": "A aggressive", "D": "D defensive", "C": "C control"}
 CUSTOM = "custom"
@@ -152,18 +152,10 @@ class PlayControls(QtWidgets.QWidget):
     def _player_box(self) -> QtWidgets.QGroupBox:
         box = QtWidgets.QGroupBox("Player")
         f = QtWidgets.QFormLayout(box)
-        self.player = tip(QtWidgets.QComboBox(), "who fights the character (unavailable sources say why)")
+        self.player = sources_combo(self.session.players(), "who fights the character (unavailable sources say why)")
         self.player.setObjectName("player")
-        for info in self.session.players():
-            self.player.addItem(info.name if info.available else f"{info.name} (unavailable)", info.name)
-            item = self.player.model().item(self.player.count() - 1)
-            item.setToolTip(info.reason or info.description)
-            item.setEnabled(info.available)
-            item.setData(info.reason, QtCore.Qt.ItemDataRole.UserRole + 1)
         self.player.currentIndexChanged.connect(self._player_changed)
-        self.player_reason = QtWidgets.QLabel()
-        self.player_reason.setWordWrap(True)
-        self.player_reason.setStyleSheet("color: #d08070;")
+        self.player_reason = reason_label()
         self.player_option = QtWidgets.QLineEdit()
         f.addRow("source", self.player)
         f.addRow(self.player_reason)
@@ -281,7 +273,7 @@ class PlayControls(QtWidgets.QWidget):
 
     def _player_changed(self) -> None:
         item = self.player.model().item(self.player.currentIndex())
-        reason = item.data(QtCore.Qt.ItemDataRole.UserRole + 1) if item is not None else ""
+        reason = item.data(REASON_ROLE) if item is not None else ""
         self.player_reason.setText(reason or "")
         self.player_reason.setVisible(bool(reason))
         kind = self.player.currentData()

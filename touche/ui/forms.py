@@ -1,8 +1,11 @@
-"""Small helpers for the pages' forms: a widget with its tooltip, a field with a chooser button."""
+"""Small helpers for the pages' forms: a widget with its tooltip, a field with a chooser button,
+a list of sources that says why one is unavailable."""
 
 from __future__ import annotations
 
-from PySide6 import QtWidgets
+from PySide6 import QtCore, QtWidgets
+
+REASON_ROLE = QtCore.Qt.ItemDataRole.UserRole + 1  # an item's reason for being unavailable
 
 
 def tip(widget: QtWidgets.QWidget, text: str) -> QtWidgets.QWidget:
@@ -21,3 +24,24 @@ def with_chooser(field: QtWidgets.QLineEdit, text: str, choose) -> QtWidgets.QHB
     row.addWidget(field, 1)
     row.addWidget(button)
     return row
+
+
+def sources_combo(infos, text: str) -> QtWidgets.QComboBox:
+    """A combo box of sources (``name``, ``available``, ``reason``, ``description`` each): an
+    unavailable one is disabled, marked, and carries its reason (tooltip and ``REASON_ROLE``)."""
+    combo = tip(QtWidgets.QComboBox(), text)
+    for info in infos:
+        combo.addItem(info.name if info.available else f"{info.name} (unavailable)", info.name)
+        item = combo.model().item(combo.count() - 1)
+        item.setToolTip(info.reason or info.description)
+        item.setEnabled(info.available)
+        item.setData(info.reason, REASON_ROLE)
+    return combo
+
+
+def reason_label() -> QtWidgets.QLabel:
+    """The line under a sources combo that says why the chosen source cannot be used."""
+    label = QtWidgets.QLabel()
+    label.setWordWrap(True)
+    label.setStyleSheet("color: #d08070;")
+    return label
