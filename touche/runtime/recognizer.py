@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 import os
 import re
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
 import numpy as np
@@ -234,17 +234,18 @@ def _architecture(tensors: dict[str, np.ndarray], meta: dict[str, Any], where: s
 
 
 def _events(meta: dict[str, Any], where: str) -> EventConfig:
+    """The bundle's event settings, every field of :class:`EventConfig` checked against its
+    range (``EVENT_LIMITS``); an absent one takes its default."""
     d = meta.get("events") or {}
     if not isinstance(d, dict):
         raise BundleError(where, "events must be a JSON object")
-    default = EventConfig()
-    return EventConfig(
-        split=meta_float(d, "split", 0.0, 1.0, where, default=default.split),
-        min_confidence=meta_float(d, "min_confidence", 0.0, 1.0, where, default=default.min_confidence),
-        hold_frames=meta_int({"hold_frames": d.get("hold_frames", default.hold_frames)}, "hold_frames", 1, 10_000, where),
-        rebound_frames=meta_int({"rebound_frames": d.get("rebound_frames", default.rebound_frames)}, "rebound_frames",
-                                0, 10_000, where),
-    )
+    values: dict[str, Any] = {}
+    for f in fields(EventConfig):
+        lo, hi = EVENT_LIMITS[f.name]
+        given = {f.name: d.get(f.name, f.default)}
+        values[f.name] = (meta_int(given, f.name, lo, hi, where) if f.type == "int"
+                          else meta_float(given, f.name, lo, hi, where))
+    return EventConfig(**values)
 
 
 def _feature_spec(meta: dict[str, Any], where: str) -> FeatureSpec:
@@ -276,10 +277,9 @@ class EventConfig:
     hold_frames: int = 2  # frames a class must persist before it counts (debounce)
     rebound_frames: int = 0  # fewer frames than this after a gesture is lost, its own class or the opposite one does not begin
 
-    @classmethod
-    def from_dict(cls, d: dict[str, Any] | None) -> EventConfig:
-        d = d or {}
-        return cls(**{k: type(getattr(cls, k))(v) for k, v in d.items() if k in cls.__dataclass_fields__})
+
+# the range a bundle may give each EventConfig field (a field without one fails the loader's test)
+EVENT_LIMITS = {"split": (0.0, 1.0), "min_confidence": (0.0, 1.0), "hold_frames": (1, 10_000), "rebound_frames": (0, 10_000)}
 
 
 @dataclass(frozen=True)
