@@ -22,6 +22,7 @@ from collector.take_recognition import LIVE_RECOGNITION
 from touche.data import CLASSES, SegmentFlag
 from touche.data.names import check_name
 from touche.live import Job, SharedRing, new_ring_path
+from touche.observers import Observers
 
 
 @dataclasses.dataclass
@@ -99,7 +100,7 @@ class RecordModel:
         self.recognizer: str | None = None  # a gesture recogniser run folder judging each take
         self.video: str | None = None  # reference video: a camera index ("0"), "pattern" (generated) or None
         self._live: SharedRing | None = None
-        self._subscribers: list[Callable[[RecordModel, set[str]], None]] = []
+        self._observers = Observers()  # called with (model, changed fields)
         self._job: Job | None = None
         self._ring: SharedRing | None = None
         self._last_count = 0
@@ -107,12 +108,11 @@ class RecordModel:
 
     # --- observers -----------------------------------------------------------------------------
     def subscribe(self, callback: Callable[[RecordModel, set[str]], None]) -> None:
-        self._subscribers.append(callback)
+        self._observers.add(callback)
 
     def _notify(self, changed: set[str]) -> None:
         if changed:
-            for cb in list(self._subscribers):
-                cb(self, changed)
+            self._observers.notify(self, changed)
 
     # --- choices -------------------------------------------------------------------------------
     @staticmethod

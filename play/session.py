@@ -34,6 +34,7 @@ from touche import ToucheError
 from touche.data.fight import STATES
 from touche.data.schema import CLASSES
 from touche.live import Job, SharedRing, new_ring_path
+from touche.observers import Observers
 from touche.runtime.planner import PlannerParams
 
 MODES = ("idle", "starting", "running", "paused", "finished", "error", "replay")
@@ -111,7 +112,7 @@ class PlaySession:
         self.result: dict[str, Any] | None = None  # a finished fight: stats, frames, record, log
         self.replay: FightReplay | None = None
         self.replay_path: Path | None = None
-        self._subscribers: list[Callable[[PlaySession, set[str]], None]] = []
+        self._observers = Observers()  # called with (session, changed fields)
         self._job: Job | None = None
         self._ring: SharedRing | None = None
         self._pending: dict[str, float] = {}  # parameter changes not yet sent (one message per poll)
@@ -119,12 +120,11 @@ class PlaySession:
 
     # --- observers -----------------------------------------------------------------------
     def subscribe(self, callback: Callable[[PlaySession, set[str]], None]) -> None:
-        self._subscribers.append(callback)
+        self._observers.add(callback)
 
     def _notify(self, changed: set[str]) -> None:
         if changed:
-            for cb in list(self._subscribers):
-                cb(self, changed)
+            self._observers.notify(self, changed)
 
     def _say(self, text: str) -> None:
         self.notice = text

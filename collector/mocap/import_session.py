@@ -31,6 +31,7 @@ from touche import ToucheError
 from touche.data import Dataset
 from touche.data.store import default_writer
 from touche.live import Job
+from touche.observers import Observers
 from touche.skeleton import PARENTS, Skeleton
 
 Listener = Callable[[str], None]
@@ -73,15 +74,14 @@ class ImportSession:
         self._job: Job | None = None
         self._job_takes: list[int] = []  # the job's take i is self.takes[self._job_takes[i]]
         self._folder: Path | None = None
-        self._listeners: list[Listener] = []
+        self._observers = Observers()
 
     # --- observers -----------------------------------------------------------------------
     def subscribe(self, fn: Listener) -> None:
-        self._listeners.append(fn)
+        self._observers.add(fn)
 
     def _emit(self, event: str) -> None:
-        for fn in list(self._listeners):
-            fn(event)
+        self._observers.notify(event)
 
     def _fail(self, message: str) -> None:
         self.last_error = message

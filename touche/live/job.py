@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from touche import ToucheError
+from touche.observers import Observers
 
 Listener = Callable[[dict[str, Any]], None]
 _ROOT = str(Path(__file__).resolve().parents[2])  # the project, for the worker's imports
@@ -52,7 +53,7 @@ class Job:
         self._proc: subprocess.Popen | None = None
         self._events: queue.Queue = queue.Queue()
         self._stderr: collections.deque[str] = collections.deque(maxlen=40)
-        self._listeners: list[Listener] = []
+        self._observers = Observers()
         self._finalizer: weakref.finalize | None = None
         self._cancel_asked = False
         self._eof = False
@@ -62,11 +63,10 @@ class Job:
 
     # --- observers -------------------------------------------------------------------------
     def subscribe(self, fn: Listener) -> None:
-        self._listeners.append(fn)
+        self._observers.add(fn)
 
     def unsubscribe(self, fn: Listener) -> None:
-        if fn in self._listeners:
-            self._listeners.remove(fn)
+        self._observers.remove(fn)
 
     # --- running ---------------------------------------------------------------------------
     @property
@@ -128,8 +128,7 @@ class Job:
             if self._eof or time.monotonic() - self._exited_at > 2.0:
                 out += self._ended()
         for ev in out:
-            for fn in list(self._listeners):
-                fn(ev)
+            self._observers.notify(ev)
         return out
 
     def _drain(self, *, block: bool) -> list[dict[str, Any]]:

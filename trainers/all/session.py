@@ -25,6 +25,7 @@ from typing import Any
 from touche import ToucheError
 from touche.data import Dataset
 from touche.live import Job
+from touche.observers import Observers
 from trainers.all.folder import RunFolder, list_runs
 from trainers.all.settings import PRESETS, Settings
 from trainers.rundir import RunDir
@@ -103,15 +104,14 @@ class TrainSession:
         self.last_error = ""
         self.parallel = False
         self._job: Job | None = None
-        self._listeners: list[Listener] = []
+        self._observers = Observers()
 
     # --- observers -------------------------------------------------------------------------
     def subscribe(self, fn: Listener) -> None:
-        self._listeners.append(fn)
+        self._observers.add(fn)
 
     def _emit(self, event: str) -> None:
-        for fn in list(self._listeners):
-            fn(event)
+        self._observers.notify(event)
 
     def _fail(self, message: str) -> None:
         self.last_error = message
