@@ -49,6 +49,7 @@ from collector.mocap.clean_fill import PREFERENCE, FillOptions, fill_gaps
 from collector.mocap.clean_gaps import runs_per_column
 from collector.mocap.markers import UNIT_SCALE_TO_M, Markers
 from touche import ToucheError
+from touche.runtime.settings import from_dict
 
 FILL_METHODS = PREFERENCE  # rigid, pattern, spline, two_markers, low_rank
 MAX_COORD_M = 1e4  # a coordinate beyond 10 km is a damaged sample, whatever the capture volume
@@ -120,14 +121,7 @@ class CleanConfig:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], where: str = "cleaning config") -> CleanConfig:
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - names)
-        if unknown:
-            raise CleaningError(f"{where}: unknown option {unknown[0]!r}; options are {', '.join(sorted(names))}")
-        try:
-            return cls(**data)
-        except TypeError as e:
-            raise CleaningError(f"{where}: {e}") from None
+        return from_dict(cls, data, "option", CleaningError, where=where)
 
     @classmethod
     def from_file(cls, path: str | Path) -> CleanConfig:

@@ -16,18 +16,20 @@ from touche import ToucheError
 T = TypeVar("T")
 
 
-def from_dict(cls: type[T], d: dict[str, Any], what: str, error: type[Exception] = ToucheError) -> T:
-    """``cls(**d)`` after refusing keys that are not fields of ``cls`` (``what`` names them)."""
+def from_dict(cls: type[T], d: dict[str, Any], what: str, error: type[Exception] = ToucheError, where: str = "") -> T:
+    """``cls(**d)`` after refusing keys that are not fields of ``cls`` (``what`` names them;
+    ``where``, when given, starts the message: the file or the section)."""
+    at = f"{where}: " if where else ""
     if not isinstance(d, dict):
-        raise error(f"{what}s must be a JSON object, not {type(d).__name__}")
+        raise error(f"{at}{what}s must be a JSON object, not {type(d).__name__}")
     known = {f.name for f in fields(cls)}
     unknown = sorted(set(d) - known)
     if unknown:
-        raise error(f"unknown {what} {unknown[0]!r} (known: {', '.join(sorted(known))})")
+        raise error(f"{at}unknown {what} {unknown[0]!r} (known: {', '.join(sorted(known))})")
     try:
         return cls(**d)
     except TypeError as e:
-        raise error(f"{what}s: {e}") from None
+        raise error(f"{at}{what}s: {e}") from None
 
 
 def check_number(name: str, value: Any, lo: float, hi: float, error: type[Exception] = ToucheError) -> float:
