@@ -17,7 +17,7 @@ import numpy as np
 
 from collector.mocap.mapping import load_mapping
 from collector.mocap.to_stream import convert_file
-from collector.sample import generate_stream, load_recipe
+from collector.sample import load_recipe, player_stream
 from collector.strike_segments import find_strikes
 from collector.strike_stats import StrikeTable
 from collector.virtual_player import StrikeRanges
@@ -68,9 +68,7 @@ def virtual_streams(recipe: str | os.PathLike | None = None, ranges: StrikeRange
                     reps: int | None = None) -> list[GestureStream]:
     """The players of a sample recipe (default: the embedded sample's), as ``touche sample`` makes them."""
     rec = load_recipe(recipe)
-    return [generate_stream(p["name"], subject=p["name"], height_m=float(p["height_m"]), handedness=p["handedness"],
-                            reps=int(reps or p.get("reps", rec.get("reps", 5))), seed=int(p["seed"]), ranges=ranges)
-            for p in rec["players"]]
+    return [player_stream(rec, p, ranges=ranges, **({"reps": int(reps)} if reps else {})) for p in rec["players"]]
 
 
 @dataclass(frozen=True)

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from collector.devices.simulated import SimulatedDevice
+from collector.player_moves import moves_from_dict
 from collector.recorder import MemorySink, Recorder
 from collector.session import Session, SessionConfig, Subject
 from touche import ToucheError
@@ -84,7 +85,24 @@ def _recipe_problem(recipe: Any) -> str | None:
                 return f"player {i} has no {key!r}"
         if p["handedness"] not in ("right", "left"):
             return f"player {i}: handedness must be 'right' or 'left'"
+    for where, spec in [("moves", recipe.get("moves"))] + [(f"player {i} moves", p.get("moves")) for i, p in enumerate(recipe["players"])]:
+        if spec is not None:
+            try:
+                moves_from_dict(spec, where)
+            except ValueError as e:
+                return str(e)
     return None
+
+
+def player_stream(recipe: dict, player: dict, **kw: Any) -> GestureStream:
+    """The session of one player of a checked ``recipe``: its reps and moves (the player's own,
+    else the recipe's); ``kw`` overrides (``reps``) or adds (``ranges``) generate_stream's."""
+    moves = player.get("moves", recipe.get("moves"))
+    kw.setdefault("reps", int(player.get("reps", recipe.get("reps", 5))))
+    return generate_stream(
+        player["name"], subject=player["name"], height_m=float(player["height_m"]), handedness=player["handedness"],
+        seed=int(player["seed"]), moves=moves_from_dict(moves) if moves is not None else None, **kw,
+    )
 
 
 def write_sample(out_dir: str | os.PathLike, recipe: dict | str | os.PathLike | None = None, *,
@@ -97,15 +115,10 @@ def write_sample(out_dir: str | os.PathLike, recipe: dict | str | os.PathLike | 
         if problem:
             raise RecipeError(f"sample recipe: {problem}")
     out = Path(out_dir) / recipe.get("file", "gestures.h5")
-    reps = int(recipe.get("reps", 5))
     with Dataset.create(out, "gestures", writer=default_writer("touche sample"), overwrite=overwrite,
                         attrs={"recipe": json.dumps(recipe, sort_keys=True)}) as ds:
         for p in recipe["players"]:
-            stream = generate_stream(
-                p["name"], subject=p["name"], height_m=float(p["height_m"]), handedness=p["handedness"],
-                reps=int(p.get("reps", reps)), seed=int(p["seed"]),
-            )
-            ds.write_stream(stream)
+            ds.write_stream(player_stream(recipe, p))
         if recipe.get("splits"):
             ds.make_splits(dict(recipe["splits"]), seed=int(recipe.get("split_seed", 0)))
     return out

@@ -32,7 +32,9 @@ carrying hand slower than ``REST_SPEED``: ``rest_below_m``, ``rest_ahead_m``,
 (the blade's, rad; azimuth 0 is ahead). Means over the run.
 
 Per stream: ``hands_together``, the share of frames with the two controllers less than
-``TOGETHER_M`` apart. :func:`speed_profiles` gives each strike's tip speed over its progress,
+``TOGETHER_M`` apart; ``fast_between``, the share of the frames between the first strike and
+the last, outside every strike, with the tip faster than ``BETWEEN_FAST`` (raises, returns,
+thrusts: ``collector.player_moves``). :func:`speed_profiles` gives each strike's tip speed over its progress,
 divided by its peak.
 """
 
@@ -59,7 +61,8 @@ from touche.geometry import head_reference_frames, relative_pose, smoothing_alph
 MEASURES = ("duration_s", "peak_speed", "mean_speed", "peak_hand_speed", "peak_at", "path_m", "curvature",
             "windup_s", "windup_height_m", "fast_s", "hand_below_m", "hand_ahead_m", "blade_elevation")
 REST_MEASURES = ("rest_below_m", "rest_ahead_m", "rest_across_m", "rest_elevation", "rest_azimuth")
-STREAM_MEASURES = ("hands_together",)
+STREAM_MEASURES = ("hands_together", "fast_between")
+BETWEEN_FAST = 3.0  # m/s: the tip this fast between strikes is moving as fast as a wind-up
 TOGETHER_M = 0.25
 WINDUP_FRAC = 0.15
 WINDUP_MAX_S = 1.5
@@ -100,13 +103,19 @@ class StrikeTable:
             m.update(_place(place[a:b], blade[a:b]), fast_s=_fast_phase(hand_sp[a:b]) / stream.fps)
             for k in MEASURES:
                 self.strikes[k].append(m[k])
-            self.profiles.append(np.interp(np.linspace(0, 1, PROFILE_POINTS), np.linspace(0, 1, b - a), sp[a:b] / sp[a:b].max()))
+            self.profiles.append(np.interp(np.linspace(0, 1, PROFILE_POINTS), np.linspace(0, 1, b - a),
+                                           sp[a:b] / max(float(sp[a:b].max()), 1e-9)))  # a still "strike": zeros
             self.labels.append(int(row["label"]))
         for a, b in _runs(~in_strike & (hand_sp < REST_SPEED), int(round(REST_MIN_S * stream.fps))):
             for k, x in _rest(place[a:b], blade[a:b]).items():
                 self.rests[k].append(x)
         gap = np.linalg.norm(stream.left[:, :3].astype(np.float64) - stream.right[:, :3], axis=1)
         self.streams["hands_together"].append(float(np.mean(gap < TOGETHER_M)))
+        between = ~in_strike
+        if len(seg):
+            between[:int(seg["start"].min())] = False
+            between[int(seg["stop"].max()):] = False
+        self.streams["fast_between"].append(float(np.mean(sp[between] > BETWEEN_FAST)) if between.any() else float("nan"))
 
     def values(self, measure: str) -> np.ndarray:
         group = next(g for g in (self.strikes, self.rests, self.streams) if measure in g)

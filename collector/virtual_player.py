@@ -27,12 +27,14 @@ motion.
 from __future__ import annotations
 
 import bisect
+import dataclasses
 import math
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from collector.player_moves import Move, MoveRanges, plan_moves
 from touche.data.schema import CLASS_DIRECTIONS, HANDEDNESS, SegmentFlag
 from touche.geometry import DEFAULT_BLADE_M, continuous_quaternions, turn_ahead_to
 
@@ -113,6 +115,7 @@ class Strike:
     release: float
     tap: tuple[float, float] | None = None
     flags: int = 0
+    after: tuple[Move, ...] = ()  # the moves that follow the follow-through (collector.player_moves)
 
     @property
     def t_strike(self) -> float:
@@ -135,8 +138,13 @@ class Strike:
         return min(self.t0, self.press, self.tap[0] if self.tap else self.press)
 
     @property
+    def free_at(self) -> float:
+        """When the player may wind up again: back in guard and done with its moves."""
+        return max(self.t_end, self.after[-1].t_end if self.after else -math.inf)
+
+    @property
     def last_event(self) -> float:
-        return max(self.t_end, self.release)
+        return max(self.free_at, self.release)
 
 
 def _min_jerk(x: np.ndarray) -> np.ndarray:
@@ -174,6 +182,7 @@ class VirtualPlayer:
         seed: int = 0,
         style: PlayerStyle | None = None,
         ranges: StrikeRanges | None = None,
+        moves: MoveRanges | None = None,
     ) -> None:
         if handedness not in HANDEDNESS:
             raise ValueError(f"handedness must be one of {HANDEDNESS}, not {handedness!r}")
@@ -208,6 +217,12 @@ class VirtualPlayer:
         self._roll = _Wobble(rng, 2, 0.06, (0.1, 0.5))
         self.one_hand = 0.0 if rng.random() < r.two_handed_players else float(rng.uniform(*r.one_hand))
         self.wind_tempo = float(rng.uniform(*r.wind_tempo))
+        # the moves between strikes and the tempo of the return to the guard: drawn from a
+        # generator of their own, so that a player without moves strikes as it always did
+        self.move_ranges = mr = moves or MoveRanges()
+        self._move_rng = np.random.default_rng([seed, 1])
+        self.move_rate = float(self._move_rng.uniform(*mr.rate))
+        self.recover_tempo = float(self._move_rng.uniform(*mr.recover_tempo))
         self.strikes: list[Strike] = []
         self._ends: list[float] = []  # last_event of each strike, for bisect
 
@@ -238,7 +253,7 @@ class VirtualPlayer:
         reaction = float(np.clip(self.rng.lognormal(math.log(0.55), 0.3), *self.style.reaction_s))
         t0 = t + reaction
         if last is not None:
-            t0 = max(t0, last.t_end + 0.15, last.release + 0.1)
+            t0 = max(t0, last.free_at + 0.15, last.release + 0.1)
         strike = self._plan(label, t0)
         self.strikes.append(strike)
         self._ends.append(strike.last_event)
@@ -273,11 +288,22 @@ class VirtualPlayer:
         if rng.random() < self.one_hand:  # the lower hand lets go, out to its side
             out = float(rng.uniform(*self.ranges.free_hand_m))
             free = np.array([-s * out, 0.55 * h + rng.normal(0, 0.05), -0.15 * self.reach])
-        return Strike(
+        planned = Strike(
             prompted=prompted, label=label, t0=t0, durations=(wind, strike, follow, recover), **arc,
             roll=float(rng.normal(0, 0.25)), hesitation=hesitation, free=free, press=press, release=release,
             tap=tap, flags=int(flags),
         )
+        return self._with_moves(planned)
+
+    def _with_moves(self, k: Strike) -> Strike:
+        """``k`` with the moves that follow its follow-through, instead of a plain return to the guard."""
+        mrng = self._move_rng
+        start = max(k.t_recover + float(mrng.uniform(0.0, 0.15)), k.release + 0.02)
+        end_of_cut = k.E + (k.E - k.S) * 0.15
+        after = plan_moves(mrng, self.move_ranges, self.move_rate, start, end_of_cut, side=self.side, eyes=self.eyes,
+                           guard_P=self.guard_P, centre=self.centre, height_m=self.height_m, reach=self.reach,
+                           tip_m=TIP_TARGET_M)
+        return dataclasses.replace(k, after=tuple(after)) if after else k
 
     def _arc_of(self, label: int) -> dict:
         """The geometry of a strike of class ``label`` (body frame), as Strike fields."""
@@ -303,7 +329,8 @@ class VirtualPlayer:
         S, E = arc["S"], arc["E"]
         way_in = float(np.linalg.norm(S - self.guard_T))
         way_out = float(np.linalg.norm(E + 0.15 * (E - S) - self.guard_T))
-        return wind * self.wind_tempo * float(np.clip(way_in, 0.25, 2.5)), strike, follow, recover * float(np.clip(way_out, 0.5, 2.5))
+        recover *= self.recover_tempo * float(np.clip(way_out, 0.5, 2.5))
+        return wind * self.wind_tempo * float(np.clip(way_in, 0.25, 2.5)), strike, follow, recover
 
     def take_truth(self, t_start: float, t_stop: float) -> tuple[int, int] | None:
         """(label actually struck, flags) of the strike whose press lies in [t_start, t_stop)."""
@@ -338,6 +365,8 @@ class VirtualPlayer:
             self._apply(strike, t, T, P, roll, lean, button)
             if strike.free is not None:
                 self._let_go(strike, t, free_w, free_p)
+            for move in strike.after:
+                move.apply(t, T, P, roll, free_w, free_p)
         # two hands on the hilt: the upper one carries the blade
         D = T - P
         D /= np.linalg.norm(D, axis=1, keepdims=True)

@@ -29,6 +29,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from collector.devices.base import Sample
+from collector.player_moves import NO_MOVES
 from collector.virtual_player import QuaternionContinuity, VirtualPlayer
 from touche.data.schema import CLASS_DIRECTIONS
 from touche.geometry import DEFAULT_BLADE_M, yaw_of, yaw_rotation
@@ -65,7 +66,9 @@ class SparringPlayer:
     def __init__(self, style: SparringStyle | None = None, *, seed: int = 0, height_m: float = 1.75,
                  handedness: str = "right", blade_m: float = DEFAULT_BLADE_M, chunk_s: float = 1.0) -> None:
         self.style = style or SparringStyle()
-        self.player = VirtualPlayer(height_m=height_m, handedness=handedness, seed=seed, blade_m=blade_m)
+        # no moves between strikes: the fight's figures (blocks, counters) count strikes and
+        # parries, and stay comparable with the runs before the moves (collector.player_moves)
+        self.player = VirtualPlayer(height_m=height_m, handedness=handedness, seed=seed, blade_m=blade_m, moves=NO_MOVES)
         self.blade_m = float(blade_m)
         self._upper = 2 if handedness == "right" else 1  # device index carrying the blade
         self._rng = np.random.default_rng([seed, 7])  # strike times and directions, parries

@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from collector.devices.base import DeviceLost, Sample
+from collector.player_moves import MoveRanges
 from collector.virtual_player import PlayerStyle, QuaternionContinuity, StrikeRanges, VirtualPlayer
 from touche.geometry import DEFAULT_BLADE_M
 
@@ -37,13 +38,14 @@ class SimulatedDevice:
         arm_length_m: float | None = None,
         style: PlayerStyle | None = None,
         ranges: StrikeRanges | None = None,
+        moves: MoveRanges | None = None,
         disconnect_at: float | None = None,
         lost_for_s: float = 2.0,
         tracking_loss: tuple[tuple[float, float, int], ...] = (),
     ) -> None:
         self.player = VirtualPlayer(
             height_m=height_m, handedness=handedness, seed=seed, blade_m=blade_m,
-            arm_length_m=arm_length_m, style=style, ranges=ranges,
+            arm_length_m=arm_length_m, style=style, ranges=ranges, moves=moves,
         )
         self.disconnect_at = disconnect_at
         self.lost_for_s = float(lost_for_s)

@@ -70,3 +70,23 @@ def test_small_recipe_and_bad_recipes(tmp_path):
     with pytest.raises(RecipeError, match="not valid JSON"):
         load_recipe(bad)
     assert RECIPE_PATH.exists()
+
+
+def test_a_recipe_sets_the_players_moves(tmp_path):
+    """``moves`` in a recipe (or one player's) sets the moves between strikes; bad ones are refused."""
+    player = {"name": "p", "height_m": 1.8, "handedness": "right", "seed": 1}
+    calm = write_sample(tmp_path / "calm", {"reps": 1, "moves": {"rate": [0, 0], "recover_tempo": [1, 1]}, "players": [player]})
+    restless = write_sample(tmp_path / "busy", {"reps": 1, "players": [dict(player, moves={"rate": [3, 3]})]})
+    with Dataset.open(calm) as a, Dataset.open(restless) as b:
+        sa, sb = a.read_stream("p"), b.read_stream("p")
+    assert sb.duration > sa.duration  # the moves after the strikes take time
+    np.testing.assert_array_equal(sa.segments["label"], sb.segments["label"])  # the same strikes
+    bad = tmp_path / "bad.json"
+    for moves, problem in (({"rate": [2, 1]}, "moves: move rate"), ({"speeed": [1, 2]}, "moves: unknown setting 'speeed'"),
+                           ([1, 2], "moves: must be a JSON object")):
+        bad.write_text(json.dumps({"players": [player], "moves": moves}))
+        with pytest.raises(RecipeError, match=rf"bad\.json: {problem}"):
+            load_recipe(bad)
+    bad.write_text(json.dumps({"players": [dict(player, moves={"rate": [-1, 1]})]}))
+    with pytest.raises(RecipeError, match=r"bad\.json: player 0 moves: move rate"):
+        load_recipe(bad)

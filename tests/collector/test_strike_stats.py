@@ -94,3 +94,14 @@ def test_the_calibrated_player_overlaps_the_real_strikes(shared_data):
     assert len(judged) >= len(result) - 3, judged
     missed = {m: (d["virtual"], d["real"]) for m, d in result.items() if d["judged"] and not d["overlap"]}
     assert not missed, missed
+
+
+def test_fast_motion_between_strikes_is_measured():
+    s, (a, b) = arc_stream()
+    two = GestureStream.from_segments("arc", s.t, s.head, s.left, s.right, [(int(0.2 * FPS), int(0.5 * FPS), 3), (a, b, 3)])
+    table = StrikeTable()
+    table.add(two, two.segments)
+    assert 0.2 < table.streams["fast_between"][0] < 0.45  # the 0.3 s wind-up, of the 0.8 s between the two
+    one = StrikeTable()
+    one.add(s, s.segments)
+    assert np.isnan(one.streams["fast_between"][0])  # one strike: nothing between

@@ -7,6 +7,7 @@ import itertools
 import numpy as np
 import pytest
 
+from collector.player_moves import NO_MOVES
 from collector.sample import generate_stream
 from collector.virtual_player import PlayerStyle, StrikeRanges, VirtualPlayer
 from tests.collector.helpers import follows_schema, segment_directions
@@ -68,7 +69,8 @@ def test_grip_two_hands_on_the_hilt_and_plausible_heights(stream):
 @pytest.mark.parametrize("two_handed, apart", [(1.0, False), (0.0, True)])
 def test_one_handed_strikes_follow_the_players_habit(two_handed, apart):
     ranges = StrikeRanges(two_handed_players=two_handed, one_hand=(1.0, 1.0))
-    s = generate_stream("vp", subject="vp", height_m=1.75, handedness="right", reps=1, seed=4, ranges=ranges)
+    s = generate_stream("vp", subject="vp", height_m=1.75, handedness="right", reps=1, seed=4, ranges=ranges,
+                        moves=NO_MOVES)  # the strikes alone (a jab between strikes lets go too)
     gap = np.linalg.norm(s.right[:, :3] - s.left[:, :3], axis=1)
     if not apart:
         assert np.ptp(gap) < 1e-3  # never lets go

@@ -83,10 +83,11 @@ class GestureConfig(Config):
 PRESETS: dict[str, dict[str, Any]] = {
     # reaches the recogniser's quality bar (tests/trainers/test_gesture_quality.py) on the embedded sample (x6 augmented) in minutes on 2 cores
     # (one thread: on a shared 2-core machine two torch threads contend and run ~5x slower);
-    # the early-detection loss (early_weight 3, guard_weight 3, class_balance none,
-    # event_latency_cost 0.5) needs 1600 steps and is a choice, not the default: it cut the
-    # latency 178 -> 133 ms but held-out mid accuracy fell to 0.85-0.93 over three runs, under the bar
-    "quick": {"preset": "quick", "steps": 800, "batch_size": 16, "window": 256, "lr": 3e-3, "eval_every": 100, "threads": 1},
+    # 1600 steps since the sample's players move between their strikes (collector.player_moves):
+    # held-out mid accuracy 0.940/0.942 (two seeds) against 0.933/0.931 at 800, MAE 0.115 vs 0.136.
+    # The early-detection loss (early_weight 3, guard_weight 3, class_balance none,
+    # event_latency_cost 0.5) is a choice, not the default: held-out mid accuracy 0.85-0.93 over five runs
+    "quick": {"preset": "quick", "steps": 1600, "batch_size": 16, "window": 256, "lr": 3e-3, "eval_every": 100, "threads": 1},
     # the paper: batches of 175 sequences of 2000 frames, 6200 epochs (~one batch per epoch
     # on the paper's 7x augmented 11 minutes)
     "paper": {"preset": "paper", "steps": 6200, "batch_size": 175, "window": 2000, "lr": 1e-3, "eval_every": 200, "checkpoint_every": 100},
