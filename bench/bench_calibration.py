@@ -32,7 +32,7 @@ from touche.skeleton import JOINTS, PARENTS
 
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "data"
 UNITS = {"duration_s": "s", "peak_speed": "m/s", "mean_speed": "m/s", "peak_hand_speed": "m/s", "peak_at": "",
-         "path_m": "m", "curvature": "", "windup_s": "s", "windup_height_m": "m", "hands_together": "", "fast_between": "",
+         "path_m": "m", "curvature": "", "early_turn": "rad", "windup_s": "s", "windup_height_m": "m", "hands_together": "", "fast_between": "",
          "fast_s": "s", "hand_below_m": "m", "hand_ahead_m": "m", "blade_elevation": "rad", "rest_below_m": "m",
          "rest_ahead_m": "m", "rest_across_m": "m", "rest_elevation": "rad", "rest_azimuth": "rad"}
 
@@ -98,7 +98,11 @@ def plot(result: dict, virt, real, out: Path) -> None:
 
     out.mkdir(parents=True, exist_ok=True)
     names = list(MEASURES) + list(REST_MEASURES) + list(STREAM_MEASURES)
-    fig, axs = plt.subplots(4, 5, figsize=(13, 9.5))
+    cols = 5
+    rows = -(-(len(names) + 1) // cols)  # every measure, then the speed profile
+    fig, axs = plt.subplots(rows, cols, figsize=(13, 2.4 * rows))
+    for ax in axs.flat[len(names) + 1:]:
+        ax.set_visible(False)
     for ax, m in zip(axs.flat, names):
         data = [virt.values(m), real.values(m)]
         ax.boxplot(data, whis=(5, 95), widths=0.6, showfliers=False)

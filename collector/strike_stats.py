@@ -16,6 +16,7 @@ Per strike (``MEASURES``):
 | ``peak_at`` | where the peak falls, as a share of the strike (0 start, 1 end) |
 | ``path_m`` | the length of the tip's path |
 | ``curvature`` | how far the path bulges from its chord, per metre of chord |
+| ``early_turn`` | which way the path bends: the angle (rad) from the chord to the tip's travel over the strike's first third, in the view plane, counterclockwise as the player sees it positive (mirrored for left-handers) |
 | ``windup_s`` | how long the wind-up lasted: the run, just before the strike (through a turn of at most ``WINDUP_DIP_S``), in which the tip moved against the strike's direction faster than ``WINDUP_FRAC`` of the strike's peak, at most ``WINDUP_MAX_S``; NaN when there is none (the strike starts from rest) |
 | ``windup_height_m`` | how far that wind-up raised the blade's tip, for strikes that go down (classes with a downward part); NaN otherwise |
 | ``fast_s`` | how long the carrying hand is faster than ``FAST_SPEED`` around its peak within the strike (the fast phase) |
@@ -40,6 +41,7 @@ divided by its peak.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -58,7 +60,7 @@ from touche.data import GestureStream
 from touche.data.schema import CLASS_DIRECTIONS
 from touche.geometry import head_reference_frames, relative_pose, smoothing_alpha
 
-MEASURES = ("duration_s", "peak_speed", "mean_speed", "peak_hand_speed", "peak_at", "path_m", "curvature",
+MEASURES = ("duration_s", "peak_speed", "mean_speed", "peak_hand_speed", "peak_at", "path_m", "curvature", "early_turn",
             "windup_s", "windup_height_m", "fast_s", "hand_below_m", "hand_ahead_m", "blade_elevation")
 REST_MEASURES = ("rest_below_m", "rest_ahead_m", "rest_across_m", "rest_elevation", "rest_azimuth")
 STREAM_MEASURES = ("hands_together", "fast_between")
@@ -99,7 +101,7 @@ class StrikeTable:
             in_strike[a:b] = True
             if b - a < 3:
                 continue
-            m = _strike(tip, v, hand, hand_sp, a, b, int(row["label"]), stream.fps)
+            m = _strike(tip, v, hand, hand_sp, a, b, int(row["label"]), stream.fps, -1.0 if stream.handedness == "left" else 1.0)
             m.update(_place(place[a:b], blade[a:b]), fast_s=_fast_phase(hand_sp[a:b]) / stream.fps)
             for k in MEASURES:
                 self.strikes[k].append(m[k])
@@ -127,7 +129,15 @@ class StrikeTable:
         return len(self.labels)
 
 
-def _strike(tip, v, hand, hand_sp, a: int, b: int, label: int, fps: float) -> dict[str, float]:
+def _early_turn(path: np.ndarray, mirror: float) -> float:
+    chord, early = path[-1, :2] - path[0, :2], path[(len(path) - 1) // 3, :2] - path[0, :2]
+    if min(np.linalg.norm(chord), np.linalg.norm(early)) < 1e-6:
+        return float("nan")
+    turn = math.atan2(chord[0] * early[1] - chord[1] * early[0], float(chord @ early))
+    return mirror * turn
+
+
+def _strike(tip, v, hand, hand_sp, a: int, b: int, label: int, fps: float, mirror: float = 1.0) -> dict[str, float]:
     sp = np.linalg.norm(v, axis=1)
     path = tip[a:b]
     chord = path[-1] - path[0]
@@ -147,6 +157,7 @@ def _strike(tip, v, hand, hand_sp, a: int, b: int, label: int, fps: float) -> di
         "peak_at": float(np.argmax(sp[a:b])) / max(b - a - 1, 1),
         "path_m": float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1))),
         "curvature": float(np.linalg.norm(off, axis=1).max()) / max(length, 1e-9),
+        "early_turn": _early_turn(path, mirror),
         "windup_s": (a - windup) / fps if windup is not None else np.nan,
         "windup_height_m": float(tip[a, 1] - tip[windup, 1]) if windup is not None and goes_down else np.nan,
     }

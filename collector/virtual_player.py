@@ -83,7 +83,8 @@ class StrikeRanges:
     lead: tuple[float, float] = (0.32, 0.53)  # ... this share of it before pointing ahead ...
     lead_down: tuple[float, float] = (0.35, 0.65)  # ... and this much more for a cut straight down (it starts over the top)
     lift: tuple[float, float] = (0.125, 0.825)  # ... raised by this share of the blade (square to the class direction)
-    curvature: float = 0.4  # sideways bend of the turn, |share of the blade| below this
+    curvature: float = 0.4  # sideways bend of the turn, |share of the blade| below this ...
+    bend_habit: tuple[float, float] = (0.8, 1.0)  # ... per player: the share of strikes bent counterclockwise as it sees them (mirrored for left-handers)
     skew: tuple[float, float] = (0.75, 1.45)  # time warp of the strike (u ** skew): < 1 peaks early
     one_hand: tuple[float, float] = (0.3, 1.0)  # per player: share of strikes struck one-handed ...
     two_handed_players: float = 0.35  # ... except this share of players, who never let go
@@ -223,6 +224,8 @@ class VirtualPlayer:
         self._move_rng = np.random.default_rng([seed, 1])
         self.move_rate = float(self._move_rng.uniform(*mr.rate))
         self.recover_tempo = float(self._move_rng.uniform(*mr.recover_tempo))
+        self._bend_rng = np.random.default_rng([seed, 2])  # the bend's side: the other draws as without a habit
+        self.bend_habit = float(self._bend_rng.uniform(*r.bend_habit))
         self.strikes: list[Strike] = []
         self._ends: list[float] = []  # last_event of each strike, for bisect
 
@@ -315,10 +318,16 @@ class VirtualPlayer:
         sweep = float(rng.uniform(*r.sweep))
         lead = float(rng.uniform(*r.lead)) + max(-dy, 0.0) * float(rng.uniform(*r.lead_down))
         arc = {"PS": Pc - travel, "PE": Pc + travel, "sweep": sweep, "lead": min(lead, 1.0 - MIN_END_RAD / sweep, MAX_BACK_RAD / sweep),
-               "curvature": float(rng.uniform(-r.curvature, r.curvature)), "hand_bulge": float(rng.uniform(*r.hand_bulge_m)),
+               "curvature": self._bend(float(rng.uniform(-r.curvature, r.curvature))), "hand_bulge": float(rng.uniform(*r.hand_bulge_m)),
                "skew": float(rng.uniform(*r.skew)), "lift": float(rng.uniform(*r.lift))}
         (arc["S"], arc["E"]), _ = _blade_arc(d, arc, np.array([0.0, 1.0]))
         return arc
+
+    def _bend(self, curvature: float) -> float:
+        """The drawn bend on the player's habitual side (positive: counterclockwise as a
+        right-hander sees it) with its habit's odds."""
+        habitual = self._bend_rng.random() < self.bend_habit
+        return abs(curvature) * (self.side if habitual else -self.side)
 
     def _durations(self, arc: dict) -> tuple[float, float, float, float]:
         """Wind-up, strike, follow-through, recovery (s): the player's tempo, a per-strike

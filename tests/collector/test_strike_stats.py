@@ -53,6 +53,7 @@ def test_measures_of_a_half_circle():
     assert m["mean_speed"] == pytest.approx(np.pi / 0.5, rel=0.06)  # smoothing spills a little out
     assert m["peak_speed"] == pytest.approx(1.875 * np.pi / 0.5, rel=0.1)  # min-jerk; the 30 ms smoothing takes ~8 %
     assert m["peak_at"] == pytest.approx(0.5, abs=0.03)
+    assert 1.0 < m["early_turn"] < 1.45  # the first third goes up (~71 deg) from the chord to the right: counterclockwise
     assert m["peak_hand_speed"] < 1e-6  # the hand only turns
     assert m["windup_s"] == pytest.approx(0.3, abs=0.06)
     assert np.isnan(m["windup_height_m"])  # a strike to the right: no wind-up height

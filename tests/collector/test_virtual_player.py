@@ -122,3 +122,16 @@ def test_height_and_arm_length_scale_the_motion():
     long_arms, _ = reach(height_m=1.55, arm_length_m=0.9)
     assert tall_eye - short_eye > 0.3
     assert tall_reach > short_reach and long_arms > 1.15 * short_reach
+
+
+@pytest.mark.parametrize("handedness", ["right", "left"])
+def test_the_bend_habit_sets_which_way_the_strikes_curve(handedness):
+    """``bend_habit`` 1: every strike bends counterclockwise as a right-hander sees it (the
+    mirrored way for a left-hander), as the real strikes do; 0: the other way."""
+    from collector.calibration import table_of
+    turns = {}
+    for habit in (0.0, 1.0):
+        s = generate_stream("vp", subject="vp", height_m=1.75, handedness=handedness, reps=2, seed=6,
+                            ranges=StrikeRanges(bend_habit=(habit, habit)), moves=NO_MOVES)
+        turns[habit] = np.median(table_of([s], takes_only=True).values("early_turn"))
+    assert turns[1.0] > 0.1 and turns[0.0] < -0.1, turns
