@@ -12,6 +12,9 @@ planned as a *tip target* T(t) and a *hand centre* P(t):
 
     guard --wind-up--> S --strike--> E --follow-through--> F --recovery--> guard
 
+and after the follow-through a few fast moves that are no strikes (raises, returns, thrusts,
+jabs: ``collector.player_moves``) may run over the recovery, with the button up.
+
 In the strike the hands travel along the class direction d (right, up as the player sees it)
 while the blade turns about them through ``sweep`` in the plane of d and ahead: from pointing
 against d, through the target, on along d (``_blade_arc``), so the tip sweeps a wide curved
@@ -57,7 +60,7 @@ class StrikeRanges:
     ``bench/bench_calibration.py`` measures the virtual player and the real clips of
     ``../shared/data`` the same way (``collector.calibration``) and prints both; the fit and its
     plots are in ``docs/virtual-player.md``. Per player: the tempo, the wind-up tempo, the
-    guard, and whether and how often the lower hand lets go; per strike the rest. Durations
+    guard, whether and how often the lower hand lets go, and the bend habit; per strike the rest. Durations
     are seconds before the tempos and the per-strike jitter scale them.
     """
 
