@@ -57,12 +57,12 @@ class MoveRanges:
     recover_tempo: tuple[float, float] = (0.35, 1.0)  # per player: the return to the guard, x the strike ranges' recover_s
 
     def __post_init__(self) -> None:
-        for name in RANGE_FIELDS:
+        for name, top in RANGE_LIMITS.items():
             span = getattr(self, name)
             if (not isinstance(span, (tuple, list)) or len(span) != 2
                     or not all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in span)
-                    or not 0.0 <= span[0] <= span[1]):
-                raise ValueError(f"move {name} must be two numbers with 0 <= low <= high, not {span!r}")
+                    or not 0.0 <= span[0] <= span[1] <= top):
+                raise ValueError(f"move {name} must be two numbers with 0 <= low <= high <= {top:g}, not {span!r}")
         if not isinstance(self.max_moves, int) or isinstance(self.max_moves, bool) or not 0 <= self.max_moves <= 10:
             raise ValueError(f"move max_moves must be an integer in 0..10, not {self.max_moves!r}")
         if not isinstance(self.roll, (int, float)) or not 0.0 <= self.roll <= math.pi:
@@ -75,7 +75,8 @@ class MoveRanges:
             raise ValueError(f"move weights must be {len(MOVE_KINDS)} non-negative odds ({', '.join(MOVE_KINDS)})")
 
 
-RANGE_FIELDS = ("rate", "speed", "back", "hold_s", "pause_s", "recover_tempo")
+# the ranges and their largest values: a move held for an hour would stall a session forever
+RANGE_LIMITS = {"rate": 10.0, "speed": 20.0, "back": 2.0, "hold_s": 5.0, "pause_s": 5.0, "recover_tempo": 3.0}
 NO_MOVES = MoveRanges(rate=(0.0, 0.0), recover_tempo=(1.0, 1.0))  # strikes and slow returns only, as before moves
 
 

@@ -80,7 +80,8 @@ def test_turn_goes_over_the_top_between_opposite_directions():
     assert abs(d[2] @ u[0]) < 1e-9 and d[2, 1] > 0.79  # halfway: square to both, as high as that goes
 
 
-@pytest.mark.parametrize("bad", [{"rate": (1.0, 0.5)}, {"rate": (-1.0, 1.0)}, {"weights": (1.0, 2.0)},
+@pytest.mark.parametrize("bad", [{"rate": (1.0, 0.5)}, {"rate": (-1.0, 1.0)}, {"hold_s": (0.0, 3600.0)},
+                                 {"speed": (0.0, 2.0)}, {"rate": (0.0, float("nan"))}, {"rate": (0, "1")}, {"weights": (1.0, 2.0)},
                                  {"weights": (0.0,) * len(MOVE_KINDS)}])
 def test_bad_move_ranges_are_refused(bad):
     with pytest.raises(ValueError, match="move"):
