@@ -60,7 +60,8 @@ class StrikeRanges:
     ``bench/bench_calibration.py`` measures the virtual player and the real clips of
     ``../shared/data`` the same way (``collector.calibration``) and prints both; the fit and its
     plots are in ``docs/virtual-player.md``. Per player: the tempo, the wind-up tempo, the
-    guard, whether and how often the lower hand lets go, and the bend habit; per strike the rest. Durations
+    guard, whether and how often the lower hand lets go, the bend habit and the raise the cuts
+    down start from; per strike the rest. Durations
     are seconds before the tempos and the per-strike jitter scale them.
     """
 
@@ -92,6 +93,11 @@ class StrikeRanges:
     one_hand: tuple[float, float] = (0.3, 1.0)  # per player: share of strikes struck one-handed ...
     two_handed_players: float = 0.35  # ... except this share of players, who never let go
     free_hand_m: tuple[float, float] = (0.35, 0.6)  # the free hand's distance out to its side
+    # per player: the one place its cuts down start from, the blade back over the lower hand's
+    # shoulder (rad from straight back, and up), and how far a cut's start is pulled there
+    raise_back: tuple[float, float] = (0.35, 0.75)
+    raise_up: tuple[float, float] = (0.6, 1.0)
+    raise_pull: tuple[float, float] = (0.4, 0.9)
 
 
 @dataclass
@@ -119,6 +125,7 @@ class Strike:
     release: float
     tap: tuple[float, float] | None = None
     flags: int = 0
+    raise_offset: np.ndarray | None = None  # a cut down: the blade's start pulled towards the player's raise (fades over the cut)
     after: tuple[Move, ...] = ()  # the moves that follow the follow-through (collector.player_moves)
 
     @property
@@ -229,6 +236,10 @@ class VirtualPlayer:
         self.recover_tempo = float(self._move_rng.uniform(*mr.recover_tempo))
         self._bend_rng = np.random.default_rng([seed, 2])  # the bend's side: the other draws as without a habit
         self.bend_habit = float(self._bend_rng.uniform(*r.bend_habit))
+        back, up = float(self._bend_rng.uniform(*r.raise_back)), float(self._bend_rng.uniform(*r.raise_up))
+        az = -math.pi + back
+        self.raise_dir = np.array([self.side * math.sin(az) * math.cos(up), math.sin(up), -math.cos(az) * math.cos(up)])
+        self.raise_pull = float(self._bend_rng.uniform(*r.raise_pull))
         self.strikes: list[Strike] = []
         self._ends: list[float] = []  # last_event of each strike, for bisect
 
@@ -323,6 +334,10 @@ class VirtualPlayer:
         arc = {"PS": Pc - travel, "PE": Pc + travel, "sweep": sweep, "lead": min(lead, 1.0 - MIN_END_RAD / sweep, MAX_BACK_RAD / sweep),
                "curvature": self._bend(float(rng.uniform(-r.curvature, r.curvature))), "hand_bulge": float(rng.uniform(*r.hand_bulge_m)),
                "skew": float(rng.uniform(*r.skew)), "lift": float(rng.uniform(*r.lift))}
+        if dy < -0.1:  # a cut down starts from the player's raise
+            start = _blade_arc(d, arc, np.array([0.0]))
+            D0 = start[0][0] - start[1][0]
+            arc["raise_offset"] = self.raise_pull * (self.raise_dir - D0 / np.linalg.norm(D0))
         (arc["S"], arc["E"]), _ = _blade_arc(d, arc, np.array([0.0, 1.0]))
         return arc
 
@@ -481,7 +496,7 @@ class VirtualPlayer:
     @staticmethod
     def _arc(k: Strike, sp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         dx, dy = CLASS_DIRECTIONS[k.label]
-        arc = {f: getattr(k, f) for f in ("sweep", "lead", "curvature", "hand_bulge", "lift", "PS", "PE")}
+        arc = {f: getattr(k, f) for f in ("sweep", "lead", "curvature", "hand_bulge", "lift", "PS", "PE", "raise_offset")}
         return _blade_arc(np.array([dx, dy, 0.0]), arc, sp)
 
 
@@ -498,13 +513,17 @@ def _blade_arc(d: np.ndarray, arc: dict, sp: np.ndarray) -> tuple[np.ndarray, np
     class direction ``d`` and ahead (-Z): from pointing against ``d`` (``lead`` of the turn),
     through ahead, on along ``d``,
     raised by ``lift`` square to ``d`` and bent sideways by ``curvature``; the hands bow
-    forward by ``hand_bulge``. Body frame; ``arc`` holds the Strike's fields of those names."""
+    forward by ``hand_bulge``. A cut down starts pulled towards the player's raise
+    (``raise_offset``, fading over the cut). Body frame; ``arc`` holds the Strike's fields of
+    those names."""
     n = np.array([-d[1], d[0], 0.0])
     h = (1.0 - HAND_WHIP) * sp + HAND_WHIP * _min_jerk(sp)  # the hands lead in the middle, the blade whips at the ends
     bump = np.sin(math.pi * h)[:, None]
     phi = (arc["sweep"] * (sp - arc["lead"]))[:, None]
     up = np.array([0.0, 1.0, 0.0]) - d[1] * d  # up, square to d: a cut across keeps its blade up, one down or up not
     D = np.cos(phi) * np.array([0.0, 0.0, -1.0]) + np.sin(phi) * d + arc["lift"] * up + arc["curvature"] * bump * n
+    if arc.get("raise_offset") is not None:
+        D = D + arc["raise_offset"] * (np.linalg.norm(D, axis=1) * (1.0 - sp) ** 2)[:, None]  # a unit direction's pull
     PS, PE = arc["PS"], arc["PE"]
     P = PS + h[:, None] * (PE - PS) + bump * (0.3 * arc["curvature"] * n + np.array([0.0, 0.0, -arc["hand_bulge"]]))
     return P + TIP_TARGET_M * D / np.linalg.norm(D, axis=1, keepdims=True), P

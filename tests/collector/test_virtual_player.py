@@ -135,3 +135,18 @@ def test_the_bend_habit_sets_which_way_the_strikes_curve(handedness):
                             ranges=StrikeRanges(bend_habit=(habit, habit)), moves=NO_MOVES)
         turns[habit] = np.median(table_of([s], takes_only=True).values("early_turn"))
     assert turns[1.0] > 0.1 and turns[0.0] < -0.1, turns
+
+
+@pytest.mark.parametrize("handedness", ["right", "left"])
+def test_cuts_down_start_from_the_players_raise(handedness):
+    """A cut down starts with the blade pulled to the player's one raise (back over the lower
+    hand's shoulder); the other cuts start against their own direction."""
+    vp = VirtualPlayer(seed=4, handedness=handedness, ranges=StrikeRanges(raise_pull=(1.0, 1.0)), moves=NO_MOVES)
+    assert vp.raise_dir[0] * vp.side < 0 and vp.raise_dir[1] > 0.5 and vp.raise_dir[2] > 0  # up, back, the other side
+    for i, label in enumerate((4, 5, 6, 1, 3, 7)):
+        k = vp.prompt(label, 1.0 + 5.0 * i)
+        start = (k.S - k.PS) / np.linalg.norm(k.S - k.PS)
+        if label in (4, 5, 6):
+            assert np.allclose(start, vp.raise_dir, atol=1e-6)
+        else:
+            assert k.raise_offset is None and start @ vp.raise_dir < 0.99
