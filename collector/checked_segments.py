@@ -13,6 +13,15 @@ third-party files gives the checked streams again without shipping the files
 ``strikes`` are ``[start, stop, class]`` (frames of the converted stream, ``stop``
 exclusive); ``rejected`` records the proposals the curator threw out and why (documentation
 only). ``frames`` guards against applying the file to another conversion.
+
+The bounds are the segmenter's cut, the fast part of a strike (from 30 % of the tip's peak
+speed). A collector's button is held for more of it: the virtual player presses it as the
+strike starts and lets go as it ends. ``bounds="button"`` widens each strike by
+``BUTTON_LEAD`` of its length before and ``BUTTON_LAG`` after (never over a neighbour), so
+that real strikes are labelled as the recogniser's training data are. On the virtual players
+the segmenter's cut runs from 0.22-0.23 to 0.81-0.82 of the button press (medians over 208
+and 282 takes of the held-out and sample recipes); ``tests/collector/test_checked_segments.py``
+measures it again.
 """
 
 from __future__ import annotations
@@ -27,6 +36,9 @@ from touche.data import CLASSES, GestureStream
 from touche.data.gestures import make_segments
 
 MAX_BYTES = 1 << 20  # a checked-segments file is small; refuse anything larger before reading it
+BUTTON_LEAD = 0.37  # a press starts this share of the segmenter's cut before it (0.225 / 0.595) ...
+BUTTON_LAG = 0.31  # ... and ends this share after it (0.185 / 0.595)
+BOUNDS = ("checked", "button")
 
 
 class CheckedSegmentsError(ToucheError):
@@ -76,13 +88,32 @@ def _stream(path: Path, name: str, entry) -> CheckedStream:
     return CheckedStream(int(entry["frames"]), tuple(strikes))
 
 
-def apply_checked(stream: GestureStream, checked: dict[str, CheckedStream], source: str | os.PathLike = "") -> GestureStream:
-    """``stream`` with its checked strikes (no flags: a curator has checked them); a stream
-    the file does not name, or one of another length than the file's, is refused."""
+def button_bounds(strikes: tuple[tuple[int, int, int], ...], n_frames: int) -> list[tuple[int, int, int]]:
+    """``strikes`` (start, stop, class) widened to what a button press spans: ``BUTTON_LEAD``
+    and ``BUTTON_LAG`` of each one's length, within the stream, each side at most to halfway
+    to its neighbour."""
+    order = sorted(strikes)
+    out = []
+    for i, (a, b, k) in enumerate(order):
+        lo = 0 if i == 0 else (order[i - 1][1] + a + 1) // 2
+        hi = n_frames if i == len(order) - 1 else (b + order[i + 1][0]) // 2
+        n = b - a
+        out.append((max(lo, min(a, a - round(BUTTON_LEAD * n))), min(hi, max(b, b + round(BUTTON_LAG * n))), k))
+    return out
+
+
+def apply_checked(stream: GestureStream, checked: dict[str, CheckedStream], source: str | os.PathLike = "",
+                  bounds: str = "checked") -> GestureStream:
+    """``stream`` with its checked strikes (no flags: a curator has checked them), their
+    bounds as checked or widened to a button press's (``button_bounds``); a stream the file
+    does not name, or one of another length than the file's, is refused."""
+    if bounds not in BOUNDS:
+        raise ValueError(f"bounds must be one of {', '.join(BOUNDS)}, not {bounds!r}")
     entry = checked.get(stream.name)
     if entry is None:
         raise CheckedSegmentsError(f"{source}: has no checked segments for stream {stream.name!r} (it names {', '.join(checked)})")
     if entry.frames != stream.n_frames:
         raise CheckedSegmentsError(f"{source}: stream {stream.name!r} has {stream.n_frames} frames here, the checked segments "
                                    f"were made on {entry.frames} (another conversion?)")
-    return stream.with_segments(make_segments([(a, b, k, 0, 0) for a, b, k in entry.strikes]))
+    strikes = button_bounds(entry.strikes, stream.n_frames) if bounds == "button" else entry.strikes
+    return stream.with_segments(make_segments([(a, b, k, 0, 0) for a, b, k in strikes]))

@@ -107,12 +107,17 @@ def real_motion_steps(out: Path, shared: Path) -> list[tuple[str, list[str]]]:
         ("Real motion: CMU swordplay as gesture streams, with the checked strikes",
          ["mocap-to-stream", *clips, "--mapping", "character_creator", "--segments", str(CHECKED_STRIKES),
           "--out", str(real / "cmu_swordplay.h5")]),
+        ("... the same strikes with a button press's bounds (as the collector labels a strike)",
+         ["mocap-to-stream", *clips, "--mapping", "character_creator", "--segments", str(CHECKED_STRIKES),
+          "--bounds", "button", "--out", str(real / "cmu_swordplay_button.h5")]),
         ("Real motion without strikes: CMU punches",
          ["mocap-to-stream", str(cmu / "002_05.bvh"), "--mapping", "character_creator", "--segment", "none",
           "--out", str(real / "cmu_punches.h5")]),
         ("Evaluate the recogniser on the real swordplay",
          ["evaluate", "gesture", str(run), str(real / "cmu_swordplay.h5"), "--out", str(out / "real_swordplay_report.json"),
           "--plots", str(out / "plots" / "real_swordplay")]),
+        ("... on the same strikes with a button press's bounds",
+         ["evaluate", "gesture", str(run), str(real / "cmu_swordplay_button.h5"), "--out", str(out / "real_swordplay_button_report.json")]),
         ("... and on the punches",
          ["evaluate", "gesture", str(run), str(real / "cmu_punches.h5"), "--out", str(out / "real_punches_report.json")]),
     ]
@@ -123,15 +128,20 @@ def summarise_real(out: Path) -> dict:
     sword, punch = out / "real_swordplay_report.json", out / "real_punches_report.json"
     if not sword.exists():
         return {"skipped": f"not evaluated: no CMU swordplay in the third-party data (--shared-data, default {SHARED_DATA})"}
-    r = json.loads(sword.read_text())
-    events = r.get("events") or {}
-    res = {"swordplay": {"strikes": events.get("segments"), "begins_before_half": events.get("before_half"),
-                         "recall_before_half": events.get("recall_before_half"), "none_kept": r.get("none_kept"),
-                         **_headline(r)}}
+    res = {"swordplay": _real(json.loads(sword.read_text()))}
+    button = out / "real_swordplay_button_report.json"
+    if button.exists():
+        res["swordplay_button_bounds"] = _real(json.loads(button.read_text()))
     if punch.exists():
         p = json.loads(punch.read_text())
         res["punches"] = {"none_kept": p.get("none_kept"), "false_per_minute": (p.get("events") or {}).get("false_per_minute")}
     return res
+
+
+def _real(r: dict) -> dict:
+    events = r.get("events") or {}
+    return {"strikes": events.get("segments"), "begins_before_half": events.get("before_half"),
+            "recall_before_half": events.get("recall_before_half"), "none_kept": r.get("none_kept"), **_headline(r)}
 
 
 def _headline(report: dict) -> dict:

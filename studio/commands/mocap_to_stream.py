@@ -7,7 +7,9 @@ blade from the mapping's sword. --segment auto (the default) proposes the strike
 the blade's motion, labelled with its direction as the player sees it, each flagged PROPOSED
 for a curator to check in the Labeler. --segments CHECKED.json gives a curator's checked
 strikes instead (kept as a small JSON file, e.g. datasets/cmu_swordplay_strikes.json; the
-stream names and lengths must match). See docs/collector.md ("Mocap as a gesture stream").
+stream names and lengths must match); --bounds button widens them to what a collector's button
+press spans (the segmenter cuts only the fast part), so that they are labelled as recorded
+training data are. See docs/collector.md ("Mocap as a gesture stream").
 """
 
 from __future__ import annotations
@@ -20,6 +22,8 @@ def register(sub) -> None:
     p.add_argument("--out", required=True, metavar="OUT.h5", help="the gestures dataset to write")
     p.add_argument("--segment", choices=["auto", "none"], default="auto", help="propose strike segments (default auto)")
     p.add_argument("--segments", metavar="CHECKED.json", help="a curator's checked strikes for these streams (replaces --segment)")
+    p.add_argument("--bounds", choices=["checked", "button"], default="checked",
+                   help="with --segments: the strikes' bounds as checked (the fast part) or widened to a button press's (default checked)")
     p.add_argument("--eye-offset", nargs=3, type=float, metavar=("X", "Y", "Z"), default=[0.0, 0.08, 0.10],
                    help="eyes from the head joint in its frame, metres (+Y up, +Z forward; default 0 0.08 0.10)")
     p.add_argument("--grip", type=float, default=0.08, metavar="M", help="controller origin this far along the hand from the wrist (default 0.08)")
@@ -38,11 +42,13 @@ def run(args) -> int:
 
     mapping = load_mapping(args.mapping) if args.mapping else None
     rig = StreamRig(eye_offset=tuple(args.eye_offset), grip_m=args.grip)
+    if args.bounds != "checked" and not args.segments:
+        raise ToucheError("--bounds needs --segments (the checked strikes it widens)")
     checked = read_checked(args.segments) if args.segments else None
     converted = [convert_file(f, mapping, rig, segment="none" if checked else args.segment) for f in args.files]
     for c in converted:
         if checked is not None:
-            c.streams = [apply_checked(s, checked, args.segments) for s in c.streams]
+            c.streams = [apply_checked(s, checked, args.segments, args.bounds) for s in c.streams]
         if c.error:
             print(f"touche mocap-to-stream: error: {c.error}", file=sys.stderr)
         for s in c.streams:

@@ -88,3 +88,44 @@ def test_mocap_to_stream_applies_the_checked_cmu_strikes(shared_data, tmp_path, 
             seg = c.read_stream(name).segments
             assert {(int(r["start"]), int(r["stop"]), CLASSES[int(r["label"])]) for r in seg} == kept
             assert np.all(seg["flags"] == 0)
+
+
+def test_button_bounds_widen_the_cut_as_a_press_would(tmp_path):
+    """``bounds="button"``: 0.37 of a strike's length before it, 0.31 after; never past the
+    stream, never over halfway to a neighbour."""
+    path = _write(tmp_path, {"s1": {"frames": 200, "strikes": [[5, 45, "left"], [60, 90, "down"], [150, 195, "up"]]}})
+    out = apply_checked(_stream(), read_checked(path), path, bounds="button")
+    bounds = [(int(a), int(b)) for a, b in zip(out.segments["start"], out.segments["stop"])]
+    assert bounds == [(0, 52), (53, 99), (133, 200)]  # 5-15 clipped at 0; 45+12 and 60-11 meet halfway; 195+14 clipped at 200
+    assert out.segments["label"].tolist() == [CLASSES.index(c) for c in ("left", "down", "up")]
+    with pytest.raises(ValueError, match="bounds must be one of checked, button"):
+        apply_checked(_stream(), read_checked(path), path, bounds="wide")
+
+
+def test_the_button_shares_still_hold_for_the_virtual_player():
+    """The shares are measured: on the virtual player the segmenter's cut runs from ~0.22 to
+    ~0.82 of the button press. A player that changes how it strikes must have them measured again."""
+    from collector.checked_segments import BUTTON_LAG, BUTTON_LEAD
+    from collector.sample import generate_stream
+    from collector.strike_segments import find_strikes
+
+    starts, stops = [], []
+    for seed, hand in ((21, "right"), (22, "left")):
+        s = generate_stream("vp", subject="vp", height_m=1.75, handedness=hand, reps=3, seed=seed)
+        for f in find_strikes(s):
+            mid = (int(f["start"]) + int(f["stop"])) // 2
+            take = s.segments[(s.segments["start"] <= mid) & (mid < s.segments["stop"])]
+            if len(take) == 1:
+                a, n = int(take["start"][0]), int(take["stop"][0] - take["start"][0])
+                starts.append((int(f["start"]) - a) / n)
+                stops.append((int(f["stop"]) - a) / n)
+    start, stop = np.median(starts), np.median(stops)
+    cut = stop - start
+    assert len(starts) > 30
+    assert abs(BUTTON_LEAD - start / cut) < 0.1 and abs(BUTTON_LAG - (1.0 - stop) / cut) < 0.1, (start, stop)
+
+
+def test_bounds_without_checked_segments_is_refused(tmp_path, capsys):
+    assert main(["mocap-to-stream", str(tmp_path / "x.bvh"), "--out", str(tmp_path / "o.h5"), "--bounds", "button"]) == 2
+    assert "--bounds needs --segments" in capsys.readouterr().err
+    assert not (tmp_path / "o.h5").exists()
