@@ -112,6 +112,17 @@ def test_events_debounce_lost_gestures_and_late_detections():
     assert _feed(det, frames) == [("begin", 1, 1, True), ("end", 1, 3, False), ("begin", 5, 3, True), ("end", 5, 4, True)]
 
 
+def test_a_strike_first_seen_before_the_split_begins_though_its_hold_ends_past_it():
+    """The hold debounces; whether a class is a begin or merely seen is decided by the progress
+    when its run began (fast real strikes pass the split within the hold)."""
+    det = EventDetector(EventConfig(hold_frames=3))
+    assert _feed(det, [(0, 0.0), (5, 0.4), (5, 0.46), (5, 0.53), (5, 0.6)]) == [("begin", 5, 3, True), ("end", 5, 4, True)]
+    det.reset()
+    assert _feed(det, [(0, 0.0), (5, 0.52), (5, 0.56), (5, 0.6), (5, 0.7)]) == []  # first seen past it: seen, no begin
+    det.reset()  # a blip restarts the run, and its progress with it
+    assert _feed(det, [(5, 0.3), (0, 0.0), (5, 0.55), (5, 0.6), (5, 0.65)]) == []
+
+
 def test_the_swing_back_after_a_strike_does_not_begin_within_the_rebound():
     strike = [(3, 0.1 * i) for i in range(8)]  # right
     back = [(7, 0.1), (7, 0.2), (7, 0.3)]  # left, the opposite: the blade swinging back

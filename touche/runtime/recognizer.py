@@ -299,7 +299,9 @@ class GestureEvent:
 class EventDetector:
     """The paper's begin / end events over per-frame class and progress.
 
-    - idle, class c detected (``hold_frames`` in a row) with progress < split: **begin** c;
+    - idle, class c detected (``hold_frames`` in a row) with progress < split when its run
+      began: **begin** c (the hold only debounces: a strike first seen before the split
+      begins even when the hold ends just past it, as it does on fast real strikes);
     - c active and detected with progress > split: **end** c (complete);
     - c active, then "none" or another class detected before its end: **end** c, incomplete
       (and another class under split begins at once);
@@ -319,6 +321,7 @@ class EventDetector:
         self.ended = True
         self._cand = 0
         self._count = 0
+        self._cand_progress = 0.0  # the progress when the candidate's run began
         self._lost = (0, -(10**9))  # the last gesture followed and the frame it was lost
 
     def update(self, label: int, confidence: float, progress: float) -> list[GestureEvent]:
@@ -329,7 +332,7 @@ class EventDetector:
         if label == self._cand:
             self._count += 1
         else:
-            self._cand, self._count = label, 1
+            self._cand, self._count, self._cand_progress = label, 1, progress
         if self._count < cfg.hold_frames:
             return []
         events: list[GestureEvent] = []
@@ -344,7 +347,7 @@ class EventDetector:
                 events.append(GestureEvent("end", self.active, self.frame, progress, confidence, complete=False))
             self._lost = (self.active, self.frame)
         self.active, self.ended = label, True
-        if label and progress < cfg.split and not self._rebound(label):
+        if label and self._cand_progress < cfg.split and not self._rebound(label):
             events.append(GestureEvent("begin", label, self.frame, progress, confidence))
             self.ended = False
         return events
