@@ -23,6 +23,7 @@ from collector.mocap.import_display import RECORDED
 from collector.mocap.import_session import ImportSession
 from touche import ToucheError
 from touche.data.schema import CLASSES, CLIP_KINDS
+from touche.ui.forms import bare_column
 from touche.ui.page import Page
 
 AXIS_COLORS = ((255, 110, 90), (110, 220, 120), (90, 150, 255))  # x y z, as touche.ui.live_plots
@@ -138,9 +139,7 @@ class ImportPage(Page):
 
     # --- building ----------------------------------------------------------------------------
     def _build_files(self) -> QtWidgets.QWidget:
-        left = QtWidgets.QWidget()
-        lv = QtWidgets.QVBoxLayout(left)
-        lv.setContentsMargins(0, 0, 0, 0)
+        left, lv = bare_column()
         self.file_list = QtWidgets.QListWidget()
         self.file_list.setToolTip("Del removes the selected file from the list")
         lv.addWidget(QtWidgets.QLabel("Files"))
@@ -181,9 +180,7 @@ class ImportPage(Page):
         return left
 
     def _build_view(self, with_3d: bool) -> QtWidgets.QWidget:
-        box = QtWidgets.QWidget()
-        v = QtWidgets.QVBoxLayout(box)
-        v.setContentsMargins(0, 0, 0, 0)
+        box, v = bare_column()
         self.scene = None
         if with_3d:
             from touche.ui.scene import SceneView
@@ -199,9 +196,7 @@ class ImportPage(Page):
         return box
 
     def _build_plot(self) -> QtWidgets.QWidget:
-        box = QtWidgets.QWidget()
-        v = QtWidgets.QVBoxLayout(box)
-        v.setContentsMargins(0, 0, 0, 0)
+        box, v = bare_column()
         self.marker_box = QtWidgets.QComboBox()
         self.marker_box.setToolTip("the marker plotted; the bar shows its gaps by fill method")
         self.marker_box.setSizeAdjustPolicy(QtWidgets.QComboBox.SizeAdjustPolicy.AdjustToMinimumContentsLengthWithIcon)

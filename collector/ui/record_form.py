@@ -15,7 +15,7 @@ from PySide6 import QtWidgets
 
 from collector.record_model import RecordModel
 from collector.session import SessionConfig, SessionError, Subject
-from touche.ui.forms import REASON_ROLE, reason_label, sources_combo, tip, with_chooser
+from touche.ui.forms import REASON_ROLE, bare_column, reason_label, sources_combo, tip, with_chooser
 
 CAMERAS = (("none", None), ("camera 0", "0"), ("camera 1", "1"), ("test pattern (no camera)", "pattern"))
 HID_HINT = "VID:PID[:BYTE.BIT], e.g. 05f3:00ff:0.0"
@@ -31,8 +31,7 @@ class RecordForm(QtWidgets.QWidget):
         super().__init__(parent)
         self.model = model
         self.setMaximumWidth(340)
-        v = QtWidgets.QVBoxLayout(self)
-        v.setContentsMargins(0, 0, 0, 0)
+        _, v = bare_column(self)
         v.addWidget(self._device_box())
         v.addWidget(self._subject_box())
         v.addWidget(self._session_box())

@@ -31,6 +31,7 @@ from labeler.video import video_index
 from touche import ToucheError
 from touche.data import CLASSES
 from touche.geometry import blade_from_controller
+from touche.ui.forms import bare_column
 from touche.ui.page import Page
 from touche.ui.timeline import TimelineView
 
@@ -81,8 +82,7 @@ class LabelPage(SegmentCommands, Page):
     # --- building ------------------------------------------------------------------------
     def _build_browser_holder(self) -> QtWidgets.QWidget:
         """Where each file's ``BrowserView`` goes; a "no file open" label until then."""
-        self.browser_holder = QtWidgets.QWidget()
-        QtWidgets.QVBoxLayout(self.browser_holder).setContentsMargins(0, 0, 0, 0)
+        self.browser_holder, _ = bare_column()
         self.no_streams = QtWidgets.QLabel("no file open")
         self.no_streams.setAlignment(QtCore.Qt.AlignmentFlag.AlignTop | QtCore.Qt.AlignmentFlag.AlignHCenter)
         self.browser_holder.layout().addWidget(self.no_streams)
@@ -96,8 +96,7 @@ class LabelPage(SegmentCommands, Page):
         self.splitter = QtWidgets.QSplitter(QtCore.Qt.Orientation.Vertical)
         self._central_layout.addWidget(self.splitter)
         self.splitter.addWidget(self._build_views(with_3d))
-        self._timeline_holder = QtWidgets.QWidget()
-        QtWidgets.QVBoxLayout(self._timeline_holder).setContentsMargins(0, 0, 0, 0)
+        self._timeline_holder, _ = bare_column()
         self.empty_hint = self._build_empty_hint()
         self._timeline_holder.layout().addWidget(self.empty_hint)
         self.splitter.addWidget(self._timeline_holder)

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from PySide6 import QtCore, QtGui, QtWidgets
 
+from touche.ui.forms import bare_column
+
 SPEEDS = (0.125, 0.25, 0.5, 1.0, 2.0, 4.0)
 
 
@@ -47,8 +49,7 @@ class Readout(QtWidgets.QLabel):
 class Transport(QtWidgets.QWidget):
     def __init__(self, parent: QtWidgets.QWidget | None = None) -> None:
         super().__init__(parent)
-        rows = QtWidgets.QVBoxLayout(self)
-        rows.setContentsMargins(0, 0, 0, 0)
+        _, rows = bare_column(self)
         rows.setSpacing(1)
         bar = QtWidgets.QHBoxLayout()
         rows.addLayout(bar)

@@ -17,7 +17,7 @@ from play.hud import PARAMS
 from play.presets import BUILTIN, load_preset
 from play.session import PlaySession
 from touche import ToucheError
-from touche.ui.forms import REASON_ROLE, reason_label, sources_combo, tip, with_chooser
+from touche.ui.forms import REASON_ROLE, bare_column, reason_label, sources_combo, tip, with_chooser
 
 PRESET_TEXT = {"A": "A aggressive", "D": "D defensive", "C": "C control"}
 CUSTOM = "custom"
@@ -93,8 +93,7 @@ class PlayControls(QtWidgets.QWidget):
         super().__init__(parent)
         self.session = session
         self.setMaximumWidth(330)
-        v = QtWidgets.QVBoxLayout(self)
-        v.setContentsMargins(0, 0, 0, 0)
+        _, v = bare_column(self)
         self._fixed = [self._models_box(), self._player_box(), self._fight_box()]  # fixed while a fight runs
         for box in (self._fixed[0], self._preset_box(), *self._fixed[1:]):
             v.addWidget(box)

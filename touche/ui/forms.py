@@ -14,6 +14,15 @@ def tip(widget: QtWidgets.QWidget, text: str) -> QtWidgets.QWidget:
     return widget
 
 
+def bare_column(widget: QtWidgets.QWidget | None = None) -> tuple[QtWidgets.QWidget, QtWidgets.QVBoxLayout]:
+    """``widget`` (a new one when None) with a vertical layout without margins, as a page's
+    panes nest: (the widget, its layout)."""
+    widget = widget if widget is not None else QtWidgets.QWidget()
+    layout = QtWidgets.QVBoxLayout(widget)
+    layout.setContentsMargins(0, 0, 0, 0)
+    return widget, layout
+
+
 def with_chooser(field: QtWidgets.QLineEdit, text: str, choose) -> QtWidgets.QHBoxLayout:
     """A text field with a "…" button beside it (tooltip ``text``) that calls ``choose``."""
     button = tip(QtWidgets.QToolButton(), text)

@@ -14,6 +14,8 @@ import numpy as np
 import pyqtgraph as pg
 from PySide6 import QtWidgets
 
+from touche.ui.forms import bare_column
+
 PALETTE = ((255, 110, 90), (110, 220, 120), (90, 150, 255), (240, 210, 80), (200, 120, 255), (160, 160, 160))
 
 
@@ -28,8 +30,7 @@ class LivePlots(QtWidgets.QWidget):
                  parent: QtWidgets.QWidget | None = None) -> None:
         super().__init__(parent)
         self.window_s = float(window_s)
-        layout = QtWidgets.QVBoxLayout(self)
-        layout.setContentsMargins(0, 0, 0, 0)
+        _, layout = bare_column(self)
         self.graphics = pg.GraphicsLayoutWidget()
         self.graphics.setBackground((24, 26, 32))
         layout.addWidget(self.graphics)

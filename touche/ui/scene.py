@@ -19,6 +19,8 @@ import pyqtgraph.opengl as gl
 from PySide6 import QtCore, QtGui, QtWidgets
 from scipy.spatial.transform import Rotation
 
+from touche.ui.forms import bare_column
+
 HEAD_COLOR = (0.95, 0.85, 0.30, 1.0)
 LEFT_COLOR = (0.30, 0.65, 1.00, 1.0)
 RIGHT_COLOR = (1.00, 0.45, 0.35, 1.0)
@@ -112,8 +114,7 @@ class SceneView(QtWidgets.QWidget):
 
     def __init__(self, parent: QtWidgets.QWidget | None = None, *, show_grid: bool = True) -> None:
         super().__init__(parent)
-        layout = QtWidgets.QVBoxLayout(self)
-        layout.setContentsMargins(0, 0, 0, 0)
+        _, layout = bare_column(self)
         self.view = gl.GLViewWidget()
         self.view.setBackgroundColor((24, 26, 32))
         layout.addWidget(self.view)

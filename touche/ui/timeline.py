@@ -30,6 +30,8 @@ import numpy as np
 import pyqtgraph as pg
 from PySide6 import QtCore, QtGui, QtWidgets
 
+from touche.ui.forms import bare_column
+
 AXIS_W = 56  # left margin shared by every row so that their time axes line up
 CLASS_COLORS = (
     (60, 60, 66),  # none
@@ -451,8 +453,7 @@ class TimelineView(QtWidgets.QWidget):
                  show_progress: bool = True) -> None:
         super().__init__(parent)
         self.source = source
-        layout = QtWidgets.QVBoxLayout(self)
-        layout.setContentsMargins(0, 0, 0, 0)
+        _, layout = bare_column(self)
         layout.setSpacing(1)
         n = len(source.signals)
         self.plots = [SignalPlot(source, k, time_axis=k == n - 1) for k in range(n)]  # one time axis, at the bottom
