@@ -34,6 +34,7 @@ from collector.mocap.importer import ImportOptions, Take, import_take, resample_
 from collector.mocap.mapping import Mapped, Mapping
 from touche import ToucheError
 from touche.data import Dataset, DatasetError, GestureStream, MocapClip
+from touche.data.paths import same_file
 from touche.data.schema import GESTURE_FPS
 from touche.geometry import turn_ahead_to
 from touche.skeleton import JOINTS, default_skeleton
@@ -206,12 +207,18 @@ def convert_file(path: str | os.PathLike, mapping: Mapping | None, rig: StreamRi
         return Converted(path, [], str(e) if str(path) in str(e) or path.name in str(e) else f"{path}: {e}")
 
 
+def refuse_input_as_output(out: str | os.PathLike, inputs) -> None:
+    """:class:`MocapStreamError` when ``out`` is one of ``inputs`` (None skipped; the same file
+    by any spelling or link, ``touche.data.paths.same_file``)."""
+    for p in inputs:
+        if p is not None and same_file(out, p):
+            raise MocapStreamError(f"{out}: is one of the inputs; choose another --out")
+
+
 def write_streams(converted: list[Converted], out: str | os.PathLike, *, overwrite: bool = False) -> int:
     """Every converted stream into one gestures dataset (atomically); returns how many."""
     out = Path(out)
-    for c in converted:
-        if c.path.resolve() == out.resolve():
-            raise MocapStreamError(f"{out}: is one of the inputs; choose another --out")
+    refuse_input_as_output(out, [c.path for c in converted])
     streams = [s for c in converted for s in c.streams]
     names = [s.name for s in streams]
     dup = next((n for n in names if names.count(n) > 1), None)

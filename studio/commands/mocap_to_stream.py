@@ -36,10 +36,12 @@ def run(args) -> int:
 
     from collector.checked_segments import apply_checked, read_checked
     from collector.mocap.mapping import load_mapping
-    from collector.mocap.to_stream import StreamRig, convert_file, write_streams
+    from collector.mocap.to_stream import StreamRig, convert_file, refuse_input_as_output, write_streams
     from touche import ToucheError
     from touche.data.schema import CLASSES
 
+    # before any conversion (a large C3D takes a while): the output is none of the inputs
+    refuse_input_as_output(args.out, [*args.files, args.segments, args.mapping])
     mapping = load_mapping(args.mapping) if args.mapping else None
     rig = StreamRig(eye_offset=tuple(args.eye_offset), grip_m=args.grip)
     if args.bounds != "checked" and not args.segments:

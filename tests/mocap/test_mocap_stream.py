@@ -203,3 +203,16 @@ def test_real_bandai_slash_converts(shared_data):
     assert not conv.error
     (s,) = conv.streams
     assert [CLASSES[k] for k in s.segments["label"]] == ["down", "down", "down"]  # three slashes, by eye
+
+
+def test_an_input_by_another_name_is_refused_before_anything_is_converted(tmp_path, capsys):
+    bvh = tmp_path / "swordplay.bvh"
+    swordplay_bvh(bvh, [5])
+    mapping = sword_joint_mapping(tmp_path)
+    before = bvh.read_bytes()
+    (tmp_path / "link.h5").hardlink_to(bvh)  # the same file under another name
+    for out in (tmp_path / "link.h5", mapping):
+        assert main(["mocap-to-stream", str(bvh), "--mapping", str(mapping), "--out", str(out), "--overwrite"]) == 2
+        captured = capsys.readouterr()
+        assert "is one of the inputs" in captured.err and captured.out == ""  # refused before converting
+    assert bvh.read_bytes() == before
