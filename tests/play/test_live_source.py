@@ -6,6 +6,8 @@ import os
 import subprocess
 import sys
 
+import numpy as np
+
 from collector.devices.udp import UdpDevice
 from play.model import Play
 from play.presets import load_preset
@@ -36,5 +38,9 @@ def test_a_fight_over_udp_runs_in_real_time_and_ends_when_the_engine_stops():
     assert end["type"] == "end" and end["reason"].startswith("device lost")  # the engine stopped sending
     assert 150 <= stats["frames"] <= 2.5 * 90 + 60  # its stream plus the silence before it counts as lost
     assert stats["realtime_factor"] < 1.5  # paced by the clock, not run flat out
-    heads = {tuple(r.to_dict()["player_blade"][0]) for r in frames}
-    assert len(heads) > 50  # the poses came from the stream
+    tips = np.array([r.to_dict()["player_blade"][0] for r in frames])
+    # the poses came from the stream: they change and the strike moves the tip. How many distinct
+    # poses arrive depends on the machine's load (a starved sender catches up in bursts, and the
+    # receiver keeps the latest of each burst; CI saw 41), so only a floor far above a still pose.
+    assert len({tuple(t) for t in tips}) > 10
+    assert np.ptp(tips, axis=0).max() > 0.3
