@@ -155,17 +155,21 @@ def c3d(folder: Path) -> Path:
     return path
 
 
-def gesture_tensors(seed: int, channels: int, dilations, kernel: int) -> dict[str, np.ndarray]:
-    """Random weights of the gesture network, as the trainer's state dict names them."""
+def gesture_tensors(seed: int, channels: int, dilations, kernel: int, progress_dilations=(),
+                    progress_channels: int = 0) -> dict[str, np.ndarray]:
+    """Random weights of the gesture network, as the trainer's state dict names them; with
+    ``progress_dilations``, the progress head's own stack (``pconvs``) too."""
     rng = np.random.default_rng(seed)
-    t, c_in = {}, N_FEATURES
-    for i, _ in enumerate(dilations):
-        t[f"convs.{i}.weight"] = rng.normal(0, 0.4, (channels, c_in, kernel)).astype(np.float32)
-        t[f"convs.{i}.bias"] = rng.normal(0, 0.1, channels).astype(np.float32)
-        c_in = channels
+    t: dict[str, np.ndarray] = {}
+    for prefix, c, ds in (("convs", channels, dilations), ("pconvs", progress_channels, progress_dilations)):
+        c_in = N_FEATURES
+        for i, _ in enumerate(ds):
+            t[f"{prefix}.{i}.weight"] = rng.normal(0, 0.4, (c, c_in, kernel)).astype(np.float32)
+            t[f"{prefix}.{i}.bias"] = rng.normal(0, 0.1, c).astype(np.float32)
+            c_in = c
     t["class_head.weight"] = rng.normal(0, 0.4, (len(CLASSES), channels)).astype(np.float32)
     t["class_head.bias"] = rng.normal(0, 0.1, len(CLASSES)).astype(np.float32)
-    t["progress_head.weight"] = rng.normal(0, 0.4, (1, channels)).astype(np.float32)
+    t["progress_head.weight"] = rng.normal(0, 0.4, (1, progress_channels if progress_dilations else channels)).astype(np.float32)
     t["progress_head.bias"] = np.zeros(1, np.float32)
     return t
 

@@ -25,15 +25,21 @@ from touche.runtime.recognizer import (
 C = 12  # small channels keep the tests fast; the maths is the same for 100
 
 
-def _tensors(seed=0, channels=C, dilations=(4, 1), kernel=4):
-    return gesture_tensors(seed, channels, dilations, kernel)
+def _tensors(seed=0, channels=C, dilations=(4, 1), kernel=4, progress=()):
+    return gesture_tensors(seed, channels, dilations, kernel, progress, P)
 
 
-def _meta(dilations=(4, 1), mean=0.0, std=1.0):
+P = 7  # the progress layers' channels, where the network has them
+
+
+def _meta(dilations=(4, 1), mean=0.0, std=1.0, progress=()):
     norm = FeatureNormalizer(np.full(N_FEATURES, mean), np.full(N_FEATURES, std))
+    arch = {"dilations": list(dilations), "channels": C, "kernel_size": 4}
+    if progress:
+        arch.update(progress_dilations=list(progress), progress_channels=P)
     return {
         "model": "gesture-conv1d",
-        "architecture": {"dilations": list(dilations), "channels": C, "kernel_size": 4},
+        "architecture": arch,
         "classes": list(CLASSES),
         "features": FeatureSpec().to_dict(),
         "normalization": norm.to_dict(),
@@ -43,10 +49,12 @@ def _meta(dilations=(4, 1), mean=0.0, std=1.0):
 
 
 @pytest.mark.parametrize("compiled", [False, pytest.param(True, marks=pytest.mark.skipif(not HAVE_NUMBA, reason="numba is not installed"))])
-@pytest.mark.parametrize("dilations", [(4, 1), (2, 2, 1), (1,)])
-def test_streaming_equals_batch_and_reset_restarts(compiled, dilations, monkeypatch):
+@pytest.mark.parametrize(("dilations", "progress"), [((4, 1), ()), ((2, 2, 1), ()), ((1,), ()), ((4, 1), (8, 4, 1)), ((1,), (2,))])
+def test_streaming_equals_batch_and_reset_restarts(compiled, dilations, progress, monkeypatch):
     monkeypatch.setattr(StreamingConvNet, "compiled", compiled)
-    net = ConvNet.from_tensors(_tensors(dilations=dilations), _meta(dilations=dilations, mean=0.3, std=2.0))
+    net = ConvNet.from_tensors(_tensors(dilations=dilations, progress=progress),
+                               _meta(dilations=dilations, mean=0.3, std=2.0, progress=progress))
+    assert len(net.stacks) == 1 + bool(progress)
     x = np.random.default_rng(1).normal(0, 1, (200, N_FEATURES))
     logits, prog = net.forward(x)
     st = StreamingConvNet(net, dtype=np.float64)  # the same maths exactly
@@ -72,6 +80,20 @@ def test_the_window_is_16_causal_frames():
     assert not moved[:30].any()  # causal: the past does not see the future
     assert not moved[46:].any()  # 16 frames: frame 30 is out of the window from frame 46 on
     assert moved[30] and moved[45]
+
+
+def test_the_progress_layers_see_further_back_than_the_class_layers():
+    net = ConvNet.from_tensors(_tensors(progress=(8, 4, 1)), _meta(progress=(8, 4, 1)))
+    assert net.receptive_field == 1 + 3 * 13  # the wider stack's
+    x = np.random.default_rng(2).normal(0, 1, (120, N_FEATURES))
+    logits, prog = net.forward(x)
+    x2 = x.copy()
+    x2[30] += 5.0
+    logits2, prog2 = net.forward(x2)
+    class_moved = np.any(np.abs(logits2 - logits) > 1e-12, axis=1)
+    progress_moved = np.abs(prog2 - prog) > 1e-12
+    assert class_moved[30] and class_moved[45] and not class_moved[46:].any()  # the class: 16 frames
+    assert not progress_moved[:30].any() and progress_moved[69] and not progress_moved[70:].any()  # progress: 40
 
 
 def test_layers_that_do_not_chain_are_refused():

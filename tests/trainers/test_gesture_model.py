@@ -36,17 +36,24 @@ def test_default_config_is_the_papers_network():
     with pytest.raises(ToucheError, match="dilations"):
         GestureConfig(dilations=(4, 0))
     assert preset_config("quick", dilations=[2, 2]).receptive_field == 13
+    assert GestureConfig(progress_dilations=(8, 4, 1)).receptive_field == 40  # the wider stack's
+    with pytest.raises(ToucheError, match="progress_dilations"):
+        GestureConfig(progress_dilations=(0,))
     m = GestureNet(cfg)
     logits, prog = m.eval()(torch.zeros(2, 40, 14))
     assert logits.shape == (2, 40, 9) and prog.shape == (2, 40)
 
 
-def _trained_like_model(seed=0):
-    """The paper's network with random weights and real normalisation (no training needed)."""
+# the paper's network, and the one whose progress head has layers of its own
+NETWORKS = {"paper": {}, "progress layers": {"progress_dilations": (8, 4, 1), "progress_channels": 24}}
+
+
+def _trained_like_model(seed=0, network="paper"):
+    """The network with random weights and real normalisation (no training needed)."""
     torch.manual_seed(seed)
     stream = toy_stream(seed=seed, n_gestures=5)
     x = stream_features(stream, GestureConfig().features)
-    model = GestureNet(GestureConfig())
+    model = GestureNet(GestureConfig(**NETWORKS[network]))
     model.set_normalizer(FeatureNormalizer.fit([x]))
     with torch.no_grad():  # larger weights than the initialisation make the parity test sharper
         for p in model.parameters():
@@ -54,14 +61,16 @@ def _trained_like_model(seed=0):
     return model.eval(), stream, x
 
 
-def test_numpy_streaming_equals_torch_on_a_stream(tmp_path):
-    model, stream, x = _trained_like_model()
+@pytest.mark.parametrize("network", list(NETWORKS))
+def test_numpy_streaming_equals_torch_on_a_stream(tmp_path, network):
+    model, stream, x = _trained_like_model(network=network)
     probs_t, prog_t = predict(model, x)
     with torch.no_grad():
         logits_t = model(torch.from_numpy(x)[None])[0][0].numpy()
     save_model(tmp_path, "gesture", bundle_tensors(model), bundle_meta(model))
     tensors, meta = load_model(tmp_path, "gesture")
     net = ConvNet.from_tensors(tensors, meta)
+    assert net.receptive_field == model.cfg.receptive_field == (40 if network != "paper" else 16)
     st = StreamingConvNet(net)
     out = [st.step(x[i]) for i in range(len(x))]
     logits_s = np.array([o[0] for o in out])
@@ -79,11 +88,12 @@ def test_numpy_streaming_equals_torch_on_a_stream(tmp_path):
     np.testing.assert_allclose(predict(again, x)[0], probs_t, atol=1e-7)
 
 
-def test_onnx_equals_torch(tmp_path):
+@pytest.mark.parametrize("network", list(NETWORKS))
+def test_onnx_equals_torch(tmp_path, network):
     ort = pytest.importorskip("onnxruntime")
     from trainers.gesture.export import export_onnx
 
-    model, _, x = _trained_like_model(1)
+    model, _, x = _trained_like_model(1, network)
     path = export_onnx(model, tmp_path)
     assert path == tmp_path / "gesture.onnx"
     sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])

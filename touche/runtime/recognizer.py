@@ -55,7 +55,11 @@ class ConvLayer:
 
 
 class ConvNet:
-    """Causal dilated 1-D convolutions with ReLU, then a class head and a progress head."""
+    """Causal dilated 1-D convolutions with ReLU, then a class head and a progress head.
+
+    ``progress_layers``: the progress head's own stack over the same normalised features (the
+    trainer's ``progress_dilations``); empty, both heads read ``layers`` (the paper's network).
+    """
 
     def __init__(
         self,
@@ -65,57 +69,85 @@ class ConvNet:
         progress_w: np.ndarray,
         progress_b: np.ndarray,
         normalizer: FeatureNormalizer,
+        progress_layers: list[ConvLayer] | None = None,
     ) -> None:
         self.layers = layers
+        self.progress_layers = list(progress_layers or [])
         self.class_w, self.class_b = class_w, class_b  # (L, C), (L,)
         self.progress_w, self.progress_b = progress_w.reshape(-1), float(np.ravel(progress_b)[0])  # (C,), scalar
         self.normalizer = normalizer
-        c_in = N_FEATURES
-        for i, layer in enumerate(layers):
-            if layer.weight.ndim != 3 or layer.weight.shape[1] != c_in or layer.bias.shape != (layer.weight.shape[0],):
-                raise ToucheError(f"gesture model layer {i} has weights {layer.weight.shape} that do not chain")
-            c_in = layer.weight.shape[0]
-        if class_w.shape != (len(CLASSES), c_in) or self.progress_w.shape != (c_in,):
-            raise ToucheError(f"gesture model heads {class_w.shape} / {progress_w.shape} do not fit {c_in} channels")
+        c_out = _chain(layers, "layer")
+        c_progress = _chain(self.progress_layers, "progress layer") if self.progress_layers else c_out
+        if class_w.shape != (len(CLASSES), c_out) or self.progress_w.shape != (c_progress,):
+            raise ToucheError(f"gesture model heads {class_w.shape} / {progress_w.shape} do not fit {c_out} / {c_progress} channels")
+
+    @property
+    def stacks(self) -> list[list[ConvLayer]]:
+        """The class layers, then the progress layers where they have their own."""
+        return [self.layers, self.progress_layers] if self.progress_layers else [self.layers]
 
     @property
     def receptive_field(self) -> int:
-        return 1 + sum(layer.span - 1 for layer in self.layers)
+        return 1 + max(sum(layer.span - 1 for layer in stack) for stack in self.stacks)
 
     @classmethod
     def from_tensors(cls, tensors: dict[str, np.ndarray], meta: dict[str, Any], where: str = "gesture model") -> ConvNet:
         """The network of a bundle, every number of its description checked against the tensors."""
-        channels, kernel, dilations = _architecture(tensors, meta, where)
-        layers, c_in = [], N_FEATURES
-        for i, d in enumerate(dilations):
-            weight = tensor(tensors, f"convs.{i}.weight", (channels, c_in, kernel), where)
-            bias = tensor(tensors, f"convs.{i}.bias", (channels,), where)
-            layers.append(ConvLayer(weight.astype(np.float64), bias.astype(np.float64), d))
-            c_in = channels
+        channels, kernel, dilations, p_channels, p_dilations = _architecture(tensors, meta, where)
+        layers = _layers(tensors, "convs", channels, kernel, dilations, where)
+        progress_layers = _layers(tensors, "pconvs", p_channels, kernel, p_dilations, where)
+        head = p_channels if p_dilations else channels
         norm = meta_dict(meta, "normalization", where)
         normalizer = FeatureNormalizer(meta_vector(norm, "mean", N_FEATURES, where), meta_vector(norm, "std", N_FEATURES, where, positive=True))
         return cls(
             layers,
             tensor(tensors, "class_head.weight", (len(CLASSES), channels), where).astype(np.float64),
             tensor(tensors, "class_head.bias", (len(CLASSES),), where).astype(np.float64),
-            tensor(tensors, "progress_head.weight", (1, channels), where).astype(np.float64),
+            tensor(tensors, "progress_head.weight", (1, head), where).astype(np.float64),
             tensor(tensors, "progress_head.bias", (1,), where).astype(np.float64),
             normalizer,
+            progress_layers,
         )
 
     def forward(self, features: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Whole sequence: (T, F) raw features -> logits (T, L), progress (T,)."""
-        h = self.normalizer.apply(np.asarray(features, dtype=np.float64))  # (T, F)
-        T = h.shape[0]
-        for layer in self.layers:
-            K, d = layer.weight.shape[2], layer.dilation
-            pad = np.concatenate([np.zeros((layer.span - 1, h.shape[1])), h])  # causal zero padding
-            taps = np.concatenate([pad[k * d : k * d + T] for k in range(K)], axis=1)  # (T, K*C_in)
-            w = layer.weight.transpose(0, 2, 1).reshape(layer.weight.shape[0], -1)  # (C_out, K*C_in)
-            h = np.maximum(taps @ w.T + layer.bias, 0.0)
+        x = self.normalizer.apply(np.asarray(features, dtype=np.float64))  # (T, F)
+        h = _forward_stack(self.layers, x)
+        hp = _forward_stack(self.progress_layers, x) if self.progress_layers else h
         logits = h @ self.class_w.T + self.class_b
-        progress = _sigmoid(h @ self.progress_w + self.progress_b)
+        progress = _sigmoid(hp @ self.progress_w + self.progress_b)
         return logits, progress
+
+
+def _chain(layers: list[ConvLayer], what: str) -> int:
+    """The channels out of a stack that starts from the features; refused where they do not chain."""
+    c_in = N_FEATURES
+    for i, layer in enumerate(layers):
+        if layer.weight.ndim != 3 or layer.weight.shape[1] != c_in or layer.bias.shape != (layer.weight.shape[0],):
+            raise ToucheError(f"gesture model {what} {i} has weights {layer.weight.shape} that do not chain")
+        c_in = layer.weight.shape[0]
+    return c_in
+
+
+def _layers(tensors: dict[str, np.ndarray], prefix: str, channels: int, kernel: int, dilations: list[int], where: str) -> list[ConvLayer]:
+    layers, c_in = [], N_FEATURES
+    for i, d in enumerate(dilations):
+        weight = tensor(tensors, f"{prefix}.{i}.weight", (channels, c_in, kernel), where)
+        bias = tensor(tensors, f"{prefix}.{i}.bias", (channels,), where)
+        layers.append(ConvLayer(weight.astype(np.float64), bias.astype(np.float64), d))
+        c_in = channels
+    return layers
+
+
+def _forward_stack(layers: list[ConvLayer], h: np.ndarray) -> np.ndarray:
+    T = h.shape[0]
+    for layer in layers:
+        K, d = layer.weight.shape[2], layer.dilation
+        pad = np.concatenate([np.zeros((layer.span - 1, h.shape[1])), h])  # causal zero padding
+        taps = np.concatenate([pad[k * d : k * d + T] for k in range(K)], axis=1)  # (T, K*C_in)
+        w = layer.weight.transpose(0, 2, 1).reshape(layer.weight.shape[0], -1)  # (C_out, K*C_in)
+        h = np.maximum(taps @ w.T + layer.bias, 0.0)
+    return h
 
 
 class StreamingConvNet:
@@ -124,11 +156,12 @@ class StreamingConvNet:
     Layer i keeps its last ``span_i`` inputs as a (span_i, C_in) block, shifted by one row a
     frame, and its weights laid out over the whole block (zeros between dilated taps), so a
     frame costs one contiguous matrix-vector product per layer. Each block is followed by a
-    constant 1 that carries the bias, the normalisation is folded into the first layer, and each
-    layer writes its output straight into the next layer's newest row: about ten numpy calls a
-    frame. The first ring starts at the feature means (= 0 after normalisation) and the others
-    at 0, exactly the batch model's causal zero padding. With numba (:attr:`compiled`) a frame
-    is instead one compiled loop per layer that reads only the K taps' rows of its ring
+    constant 1 that carries the bias, the normalisation is folded into each stack's first layer,
+    and each layer writes its output straight into the next layer's newest row (the last layer
+    of a stack into its part of the heads' input): about ten numpy calls a frame and stack. A
+    stack's first ring starts at the feature means (= 0 after normalisation) and the others at 0,
+    exactly the batch model's causal zero padding. With numba (:attr:`compiled`) a frame is
+    instead one compiled loop per layer that reads only the K taps' rows of its ring
     (:func:`touche.runtime.kernels.dilated_layer`); the numpy path stays as its twin.
     """
 
@@ -136,12 +169,35 @@ class StreamingConvNet:
 
     def __init__(self, net: ConvNet, dtype: type = np.float32) -> None:
         self.net = net
-        norm = net.normalizer
         self.dtype = np.dtype(dtype)  # float32: the torch model's precision, twice as fast here
-        self._flats: list[np.ndarray] = []
-        self._rings: list[np.ndarray] = []
-        self._weights: list[np.ndarray] = []
-        for i, layer in enumerate(net.layers):
+        stacks = net.stacks
+        widths = [stack[-1].weight.shape[0] for stack in stacks]
+        self._hidden = np.zeros(sum(widths) + 1, dtype=dtype)  # the stacks' outputs side by side, then 1
+        self._hidden[-1] = 1.0
+        c, L = widths[0], len(CLASSES)
+        heads = np.zeros((L + 1, len(self._hidden)))
+        heads[:L, :c], heads[:L, -1] = net.class_w, net.class_b
+        p0 = c if len(stacks) > 1 else 0  # where the progress head's input starts
+        heads[L, p0 : p0 + len(net.progress_w)], heads[L, -1] = net.progress_w, net.progress_b
+        self._heads = np.ascontiguousarray(heads, dtype=dtype)  # (L + 1, H + 1)
+        self._out = np.zeros(self._heads.shape[0], dtype=dtype)
+        self._first_rings: list[np.ndarray] = []
+        self._other_rings: list[np.ndarray] = []
+        self._plans: list[list[tuple]] = []  # per stack: (shift source, target, weights, block, output)
+        self._compiled_plans: list[list[tuple]] = []
+        offset = 0
+        for stack, width in zip(stacks, widths):
+            plan, compiled = self._build(stack, self._hidden[offset : offset + width], dtype)
+            self._plans.append(plan)
+            self._compiled_plans.append(compiled)
+            offset += width
+        self.reset()
+
+    def _build(self, layers: list[ConvLayer], output: np.ndarray, dtype) -> tuple[list[tuple], list[tuple]]:
+        """One stack's rings and weights: its numpy plan and its compiled plan."""
+        norm = self.net.normalizer
+        rings, weights, flats = [], [], []
+        for i, layer in enumerate(layers):
             c_out, c_in, _ = layer.weight.shape
             w = np.zeros((c_out, layer.span, c_in))
             w[:, :: layer.dilation, :] = layer.weight.transpose(0, 2, 1)  # taps oldest first
@@ -149,88 +205,88 @@ class StreamingConvNet:
             if i == 0:  # fold (x - mean) / std into the first layer
                 w = w / norm.std
                 b = b - np.einsum("osc,c->o", w, norm.mean)
-            self._weights.append(np.ascontiguousarray(np.concatenate([w.reshape(c_out, -1), b[:, None]], axis=1), dtype=dtype))
+            weights.append(np.ascontiguousarray(np.concatenate([w.reshape(c_out, -1), b[:, None]], axis=1), dtype=dtype))
             flat = np.zeros(layer.span * c_in + 1, dtype=dtype)
             flat[-1] = 1.0
-            self._flats.append(flat)
-            self._rings.append(flat[:-1].reshape(layer.span, c_in))
-        self._hidden = np.zeros(net.class_w.shape[1] + 1, dtype=dtype)
-        self._hidden[-1] = 1.0
-        self._heads = np.ascontiguousarray(np.vstack([
-            np.concatenate([net.class_w, net.class_b[:, None]], axis=1),
-            np.concatenate([net.progress_w, [net.progress_b]])[None],
-        ]), dtype=dtype)  # (L + 1, C + 1)
-        self._out = np.zeros(self._heads.shape[0], dtype=dtype)
-        # (shift source, shift target, where this layer's output goes) as persistent views
-        targets = [r[-1] for r in self._rings[1:]] + [self._hidden[:-1]]
-        self._plan = [
-            (ring[1:], ring[:-1], w, flat, target)
-            for ring, w, flat, target in zip(self._rings, self._weights, self._flats, targets)
-        ]
-        self._first_row = self._rings[0][-1]
+            flats.append(flat)
+            rings.append(flat[:-1].reshape(layer.span, c_in))
+        self._first_rings.append(rings[0])
+        self._other_rings += rings[1:]
+        # (shift source, shift target, weights, block, where this layer's output goes) as persistent views
+        targets = [r[-1] for r in rings[1:]] + [output]
+        plan = [(ring[1:], ring[:-1], w, flat, target) for ring, w, flat, target in zip(rings, weights, flats, targets)]
         # the compiled path (touche.runtime.kernels): per layer only the K taps' rows, as
         # (K, C_in, C_out) taps oldest first and the bias, both taken from the folded weights;
         # each layer writes its output row into the next ring (shifted first) or the heads' input
-        self._compiled_plan = []
-        outs = self._rings[1:] + [self._hidden[:-1].reshape(1, -1)]
-        for i, (layer, w) in enumerate(zip(net.layers, self._weights)):
+        compiled = []
+        outs = rings[1:] + [output.reshape(1, -1)]
+        for i, (layer, w) in enumerate(zip(layers, weights)):
             c_out, c_in, _ = layer.weight.shape
             full = w[:, :-1].reshape(c_out, layer.span, c_in)
             taps = np.ascontiguousarray(full[:, :: layer.dilation, :].transpose(1, 2, 0))
-            self._compiled_plan.append((self._rings[i], taps, np.ascontiguousarray(w[:, -1]), layer.dilation,
-                                        outs[i], i + 1 < len(net.layers)))
-        self.reset()
+            compiled.append((rings[i], taps, np.ascontiguousarray(w[:, -1]), layer.dilation, outs[i], i + 1 < len(layers)))
+        return plan, compiled
 
     def reset(self) -> None:
-        self._rings[0][:] = self.net.normalizer.mean  # normalises to the zero padding
-        for ring in self._rings[1:]:
+        for ring in self._first_rings:
+            ring[:] = self.net.normalizer.mean  # normalises to the zero padding
+        for ring in self._other_rings:
             ring[:] = 0.0
 
     def step(self, features: np.ndarray) -> tuple[np.ndarray, float]:
         """One frame: (F,) raw features -> logits (L,), progress."""
         if self.compiled and HAVE_NUMBA:
-            push_row(self._rings[0], features)
-            for ring, taps, bias, dilation, out, shift in self._compiled_plan:
-                dilated_layer(ring, taps, bias, dilation, out, shift)
-            out = np.dot(self._heads, self._hidden, out=self._out)
-            return out[:-1].astype(np.float64), 0.5 + 0.5 * math.tanh(0.5 * float(out[-1]))
-        plan = self._plan
-        src, dst = plan[0][0], plan[0][1]
-        np.copyto(dst, src)  # overlapping shift by one row (numpy buffers overlaps)
-        self._first_row[:] = features
-        for i, (_src, _dst, w, flat, target) in enumerate(plan):
-            if i + 1 < len(plan):
-                np.copyto(plan[i + 1][1], plan[i + 1][0])  # make room in the next ring first
-            np.dot(w, flat, out=target)
-            np.maximum(target, 0.0, out=target)
+            for ring, plan in zip(self._first_rings, self._compiled_plans):
+                push_row(ring, features)
+                for ring_i, taps, bias, dilation, out, shift in plan:
+                    dilated_layer(ring_i, taps, bias, dilation, out, shift)
+        else:
+            for ring, plan in zip(self._first_rings, self._plans):
+                np.copyto(plan[0][1], plan[0][0])  # overlapping shift by one row (numpy buffers overlaps)
+                ring[-1] = features
+                for i, (_src, _dst, w, flat, target) in enumerate(plan):
+                    if i + 1 < len(plan):
+                        np.copyto(plan[i + 1][1], plan[i + 1][0])  # make room in the next ring first
+                    np.dot(w, flat, out=target)
+                    np.maximum(target, 0.0, out=target)
         out = np.dot(self._heads, self._hidden, out=self._out)
         return out[:-1].astype(np.float64), 0.5 + 0.5 * math.tanh(0.5 * float(out[-1]))
 
 
-_CONV_KEY = re.compile(r"convs\.(\d+)\.")
+_CONV_KEY = re.compile(r"(p?convs)\.(\d+)\.")
 MAX_CHANNELS = 4096
 
 
-def _architecture(tensors: dict[str, np.ndarray], meta: dict[str, Any], where: str) -> tuple[int, int, list[int]]:
-    """(channels, kernel size, dilations) of a bundle, checked before anything is allocated."""
+def _architecture(tensors: dict[str, np.ndarray], meta: dict[str, Any], where: str) -> tuple[int, int, list[int], int, list[int]]:
+    """(channels, kernel size, dilations, progress channels, progress dilations) of a bundle,
+    checked before anything is allocated; no progress dilations: the heads share the layers."""
     arch = meta_dict(meta, "architecture", where)
     for key, n in (("in_features", N_FEATURES), ("n_classes", len(CLASSES))):
         if key in arch:  # written by the trainer; the tensors' shapes are checked either way
             meta_int(arch, key, n, n, where)
     channels = meta_int(arch, "channels", 1, MAX_CHANNELS, where)
     kernel = meta_int(arch, "kernel_size", 1, limit("max_kernel_size"), where)
-    raw = arch.get("dilations")
-    if not isinstance(raw, list) or not 1 <= len(raw) <= limit("max_layers"):
-        raise BundleError(where, f"dilations must be a list of 1..{limit('max_layers')} integers")
-    dilations = [meta_int({"dilation": d}, "dilation", 1, limit("max_dilation"), where) for d in raw]
-    layers = {int(m.group(1)) for k in tensors if (m := _CONV_KEY.match(k))}
-    if layers != set(range(len(dilations))):
-        raise BundleError(where, f"the weights hold {len(layers)} convolution layers but dilations lists {len(dilations)}")
+    dilations = _dilations(arch, "dilations", 1, where)
+    p_dilations = _dilations(arch, "progress_dilations", 0, where) if "progress_dilations" in arch else []
+    p_channels = meta_int(arch, "progress_channels", 1, MAX_CHANNELS, where) if p_dilations else 0
+    for prefix, what, key, n in (("convs", "", "dilations", len(dilations)),
+                                 ("pconvs", "progress ", "progress_dilations", len(p_dilations))):
+        layers = {int(m.group(2)) for k in tensors if (m := _CONV_KEY.match(k)) and m.group(1) == prefix}
+        if layers != set(range(n)):
+            raise BundleError(where, f"the weights hold {len(layers)} {what}convolution layers but {key} lists {n}")
     # the streaming rings hold span x C_in x C_out weights per layer: bound them before building
-    cells = sum(((kernel - 1) * d + 1) * (N_FEATURES if i == 0 else channels) * channels for i, d in enumerate(dilations))
+    cells = sum(((kernel - 1) * d + 1) * (N_FEATURES if i == 0 else c) * c
+                for c, ds in ((channels, dilations), (p_channels, p_dilations)) for i, d in enumerate(ds))
     if cells > limit("max_streaming_weights"):
         raise BundleError(where, f"the streaming network would hold {cells:,} weights ({hint('max_streaming_weights')})")
-    return channels, kernel, dilations
+    return channels, kernel, dilations, p_channels, p_dilations
+
+
+def _dilations(arch: dict[str, Any], key: str, fewest: int, where: str) -> list[int]:
+    raw = arch.get(key)
+    if not isinstance(raw, list) or not fewest <= len(raw) <= limit("max_layers"):
+        raise BundleError(where, f"{key} must be a list of {fewest}..{limit('max_layers')} integers")
+    return [meta_int({"dilation": d}, "dilation", 1, limit("max_dilation"), where) for d in raw]
 
 
 def _events(meta: dict[str, Any], where: str) -> EventConfig:

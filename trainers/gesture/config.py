@@ -28,6 +28,10 @@ class GestureConfig(Config):
     dilations: tuple[int, ...] = (4, 1)
     dropout: float = 0.5
     n_classes: int = N_CLASSES
+    # the progress head's own causal convolutions (kernel_size, these dilations, progress_channels);
+    # empty: the paper's network, both heads on the layers above
+    progress_dilations: tuple[int, ...] = ()
+    progress_channels: int = 100
     # features
     fps: float = 90.0
     head_time_constant_s: float = 0.5
@@ -59,7 +63,8 @@ class GestureConfig(Config):
 
     def check(self) -> None:
         self.require(bool(self.dilations) and all(d >= 1 for d in self.dilations), "dilations", "positive integers")
-        self.at_least(1, "channels", "kernel_size", "n_classes", "steps", "batch_size", "window", "threads",
+        self.require(all(d >= 1 for d in self.progress_dilations), "progress_dilations", "positive integers (or none)")
+        self.at_least(1, "channels", "progress_channels", "kernel_size", "n_classes", "steps", "batch_size", "window", "threads",
                       "eval_every", "checkpoint_every")
         self.at_least(0, "weight_decay", "progress_weight", "grad_clip", "head_time_constant_s", "early_weight",
                       "guard_s", "guard_weight", "event_latency_cost")
@@ -73,7 +78,8 @@ class GestureConfig(Config):
 
     @property
     def receptive_field(self) -> int:
-        return 1 + sum((self.kernel_size - 1) * d for d in self.dilations)
+        """Frames each output sees: the wider of the class layers and the progress layers."""
+        return 1 + (self.kernel_size - 1) * max(sum(self.dilations), sum(self.progress_dilations))
 
     @property
     def features(self) -> FeatureSpec:

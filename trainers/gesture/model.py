@@ -4,6 +4,9 @@ Network (defaults = the paper): raw features (B, T, 14) are normalised inside th
 two causal convolutions of 100 channels, kernel 4, the first dilated by 4 (receptive field
 1 + 3*4 + 3*1 = 16 frames), ReLU and dropout 0.5 after each, then two heads per frame: 9 class
 logits ("none" + 8 directions) and progress (sigmoid, in [0, 1]). Sequence to sequence: any T.
+With ``progress_dilations`` the progress head reads a stack of its own (``pconvs``, the same
+kernel) over the same normalised features instead: a strike's progress needs more of its past
+than its class does (docs/gesture-recogniser.md).
 ``touche.runtime.recognizer`` runs the same maths in numpy, frame by frame.
 """
 
@@ -49,16 +52,11 @@ class GestureNet(nn.Module):
         self.cfg = cfg
         self.register_buffer("feature_mean", torch.zeros(N_FEATURES))
         self.register_buffer("feature_std", torch.ones(N_FEATURES))
-        c_in = N_FEATURES
-        convs = []
-        for d in cfg.dilations:
-            convs.append(nn.Conv1d(c_in, cfg.channels, cfg.kernel_size, dilation=d))
-            c_in = cfg.channels
-        self.convs = nn.ModuleList(convs)
-        self.pads = [(cfg.kernel_size - 1) * d for d in cfg.dilations]
+        self.convs = _conv_stack(cfg.dilations, cfg.channels, cfg.kernel_size)
+        self.pconvs = _conv_stack(cfg.progress_dilations, cfg.progress_channels, cfg.kernel_size)
         self.drop = Dropout(cfg.dropout)
-        self.class_head = nn.Linear(c_in, cfg.n_classes)
-        self.progress_head = nn.Linear(c_in, 1)
+        self.class_head = nn.Linear(cfg.channels, cfg.n_classes)
+        self.progress_head = nn.Linear(cfg.progress_channels if cfg.progress_dilations else cfg.channels, 1)
 
     def set_normalizer(self, norm: FeatureNormalizer) -> None:
         self.feature_mean.copy_(torch.as_tensor(norm.mean, dtype=torch.float32))
@@ -68,11 +66,24 @@ class GestureNet(nn.Module):
         return FeatureNormalizer(self.feature_mean.double().cpu().numpy().copy(), self.feature_std.double().cpu().numpy().copy())
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        h = ((x - self.feature_mean) / self.feature_std).transpose(1, 2)  # (B, F, T)
-        for conv, pad in zip(self.convs, self.pads):
-            h = self.drop(F.relu(conv(F.pad(h, (pad, 0)))))  # causal: pad the past only
-        h = h.transpose(1, 2)  # (B, T, C)
-        return self.class_head(h), torch.sigmoid(self.progress_head(h)).squeeze(-1)
+        x = ((x - self.feature_mean) / self.feature_std).transpose(1, 2)  # (B, F, T)
+        h = self._run(self.convs, x)
+        hp = self._run(self.pconvs, x) if len(self.pconvs) else h
+        return self.class_head(h), torch.sigmoid(self.progress_head(hp)).squeeze(-1)
+
+    def _run(self, convs: nn.ModuleList, h: torch.Tensor) -> torch.Tensor:
+        """(B, F, T) -> (B, T, C) through one stack, causal: each layer pads the past only."""
+        for conv in convs:
+            h = self.drop(F.relu(conv(F.pad(h, ((conv.kernel_size[0] - 1) * conv.dilation[0], 0)))))
+        return h.transpose(1, 2)
+
+
+def _conv_stack(dilations: tuple[int, ...], channels: int, kernel: int) -> nn.ModuleList:
+    convs, c_in = [], N_FEATURES
+    for d in dilations:
+        convs.append(nn.Conv1d(c_in, channels, kernel, dilation=d))
+        c_in = channels
+    return nn.ModuleList(convs)
 
 
 def predict(model: GestureNet, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -98,6 +109,8 @@ def bundle_meta(model: GestureNet, extra: dict[str, Any] | None = None) -> dict[
             "channels": cfg.channels,
             "kernel_size": cfg.kernel_size,
             "dilations": list(cfg.dilations),
+            **({"progress_dilations": list(cfg.progress_dilations), "progress_channels": cfg.progress_channels}
+               if cfg.progress_dilations else {}),
             "n_classes": cfg.n_classes,
             "receptive_field": cfg.receptive_field,
             "outputs": {"logits": "per-frame class logits (softmax = probabilities)", "progress": "sigmoid, 0..1"},
