@@ -35,7 +35,7 @@ def test_default_config_is_the_papers_network():
         preset_config("quick", dropout=1.0)
     with pytest.raises(ToucheError, match="dilations"):
         GestureConfig(dilations=(4, 0))
-    assert preset_config("quick", dilations=[2, 2]).receptive_field == 13
+    assert preset_config("quick", dilations=[2, 2], progress_dilations=[]).receptive_field == 13
     assert GestureConfig(progress_dilations=(8, 4, 1)).receptive_field == 40  # the wider stack's
     with pytest.raises(ToucheError, match="progress_dilations"):
         GestureConfig(progress_dilations=(0,))

@@ -9,10 +9,12 @@ import torch
 from studio.cli import main
 from touche.data import CLASSES, Dataset, SegmentFlag
 from touche.features.gesture import IGNORE
-from touche.runtime.recognizer import GestureEvent
+from touche.features.gesture import stream_features
+from touche.runtime.recognizer import GestureEvent, GestureRecognizer
 from trainers.gesture.config import GestureConfig, preset_config
 from trainers.gesture.data import WindowSampler, class_weights, prepare_stream
 from trainers.gesture.evaluate import HEADLINE, event_metrics, frame_metrics
+from trainers.gesture.model import load_trained, predict
 from trainers.gesture.toy import toy_stream
 from trainers.gesture.train import train
 from trainers.rundir import RunDir
@@ -54,6 +56,23 @@ def test_smoke_training_writes_a_bundle_and_resumes(toy_file, tmp_path):
     # a finished run run again trains nothing and still reports where it stands
     third = train(preset_config("smoke", steps=6, tune_events=False), toy_file, run)
     assert third["steps"] == 6 and set(third["val"]) == set(first["val"])
+
+
+def test_a_run_whose_progress_head_has_layers_of_its_own_loads_and_streams(toy_file, tmp_path):
+    run = tmp_path / "run"
+    cfg = preset_config("smoke", steps=3, tune_events=False, progress_dilations=[8, 1], progress_channels=8)
+    train(cfg, toy_file, run)
+    meta = json.loads((run / "gesture.json").read_text())
+    arch = meta["architecture"]
+    assert (arch["progress_dilations"], arch["progress_channels"], arch["receptive_field"]) == ([8, 1], 8, 1 + 3 * 9)
+    rec = GestureRecognizer.load(run)
+    assert rec.net.receptive_field == 28 and len(rec.net.stacks) == 2
+    stream = toy_stream("other", seed=9, n_gestures=3)
+    probs, prog = predict(load_trained(run), stream_features(stream, cfg.features))
+    got = [rec.update(stream.head[i], stream.left[i], stream.right[i]) for i in range(stream.n_frames)]
+    np.testing.assert_allclose([g.probs for g in got], probs, atol=1e-5)
+    np.testing.assert_allclose([g.progress for g in got], prog, atol=1e-5)
+    assert preset_config("quick").progress_dilations  # the preset the demo and the Train page use
 
 
 def test_skipped_segments_are_neither_gesture_nor_none(toy_file):

@@ -93,7 +93,13 @@ PRESETS: dict[str, dict[str, Any]] = {
     # held-out mid accuracy 0.940/0.942 (two seeds) against 0.933/0.931 at 800, MAE 0.115 vs 0.136.
     # The early-detection loss (early_weight 3, guard_weight 3, class_balance none,
     # event_latency_cost 0.5) is a choice, not the default: held-out mid accuracy 0.85-0.93 over five runs
-    "quick": {"preset": "quick", "steps": 1600, "batch_size": 16, "window": 256, "lr": 3e-3, "eval_every": 100, "threads": 1},
+    # The progress head reads three layers of its own (48 channels, dilations 8, 4, 1: 40 frames,
+    # 0.44 s, a whole fast strike) while the class head keeps the paper's 16 frames: held-out
+    # progress MAE 0.077 against 0.111-0.118 over three seeds, the rest unchanged
+    # (docs/notes/issue-15-strikes.md, part 4). A 40-frame class head was better on the virtual
+    # players but worse on the real strikes.
+    "quick": {"preset": "quick", "steps": 1600, "batch_size": 16, "window": 256, "lr": 3e-3, "eval_every": 100, "threads": 1,
+              "progress_dilations": (8, 4, 1), "progress_channels": 48},
     # the paper: batches of 175 sequences of 2000 frames, 6200 epochs (~one batch per epoch
     # on the paper's 7x augmented 11 minutes)
     "paper": {"preset": "paper", "steps": 6200, "batch_size": 175, "window": 2000, "lr": 1e-3, "eval_every": 200, "checkpoint_every": 100},
