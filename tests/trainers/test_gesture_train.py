@@ -8,8 +8,7 @@ import torch
 
 from studio.cli import main
 from touche.data import CLASSES, Dataset, SegmentFlag
-from touche.features.gesture import IGNORE
-from touche.features.gesture import stream_features
+from touche.features.gesture import IGNORE, stream_features
 from touche.runtime.recognizer import GestureEvent, GestureRecognizer
 from trainers.gesture.config import GestureConfig, preset_config
 from trainers.gesture.data import WindowSampler, class_weights, prepare_stream
