@@ -39,6 +39,8 @@ def test_default_config_is_the_papers_network():
     assert GestureConfig(progress_dilations=(8, 4, 1)).receptive_field == 40  # the wider stack's
     with pytest.raises(ToucheError, match="progress_dilations"):
         GestureConfig(progress_dilations=(0,))
+    with pytest.raises(ToucheError, match="progress_dropout"):
+        GestureConfig(progress_dropout=1.0)
     m = GestureNet(cfg)
     logits, prog = m.eval()(torch.zeros(2, 40, 14))
     assert logits.shape == (2, 40, 9) and prog.shape == (2, 40)

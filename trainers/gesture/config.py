@@ -32,6 +32,7 @@ class GestureConfig(Config):
     # empty: the paper's network, both heads on the layers above
     progress_dilations: tuple[int, ...] = ()
     progress_channels: int = 100
+    progress_dropout: float = 0.5  # dropout after each of those layers
     # features
     fps: float = 90.0
     head_time_constant_s: float = 0.5
@@ -71,6 +72,7 @@ class GestureConfig(Config):
         self.require(0.0 <= self.mirror <= 1.0, "mirror", "in [0, 1]")
         self.require(0.0 < self.early_span <= 1.0, "early_span", "in (0, 1]")
         self.require(0.0 <= self.dropout < 1.0, "dropout", "in [0, 1)")
+        self.require(0.0 <= self.progress_dropout < 1.0, "progress_dropout", "in [0, 1)")
         self.require(self.lr > 0, "lr", "positive")
         self.require(self.fps > 0, "fps", "positive")
         self.require(0.0 <= self.lr_min_frac <= 1.0, "lr_min_frac", "in [0, 1]")
@@ -94,12 +96,12 @@ PRESETS: dict[str, dict[str, Any]] = {
     # The early-detection loss (early_weight 3, guard_weight 3, class_balance none,
     # event_latency_cost 0.5) is a choice, not the default: held-out mid accuracy 0.85-0.93 over five runs
     # The progress head reads three layers of its own (48 channels, dilations 8, 4, 1: 40 frames,
-    # 0.44 s, a whole fast strike) while the class head keeps the paper's 16 frames: held-out
-    # progress MAE 0.077 against 0.111-0.118 over three seeds, the rest unchanged
-    # (docs/notes/issue-15-strikes.md, part 4). A 40-frame class head was better on the virtual
-    # players but worse on the real strikes.
+    # 0.44 s, a whole fast strike; dropout 0.1) while the class head keeps the paper's 16 frames:
+    # held-out progress MAE 0.072-0.075 over three seeds against 0.111-0.118, the rest unchanged
+    # within the seeds' spread (docs/notes/issue-15-strikes.md, part 4). A 40-frame class head
+    # was better on the virtual players but worse on the real strikes.
     "quick": {"preset": "quick", "steps": 1600, "batch_size": 16, "window": 256, "lr": 3e-3, "eval_every": 100, "threads": 1,
-              "progress_dilations": (8, 4, 1), "progress_channels": 48},
+              "progress_dilations": (8, 4, 1), "progress_channels": 48, "progress_dropout": 0.1},
     # the paper: batches of 175 sequences of 2000 frames, 6200 epochs (~one batch per epoch
     # on the paper's 7x augmented 11 minutes)
     "paper": {"preset": "paper", "steps": 6200, "batch_size": 175, "window": 2000, "lr": 1e-3, "eval_every": 200, "checkpoint_every": 100},

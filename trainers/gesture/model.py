@@ -55,6 +55,7 @@ class GestureNet(nn.Module):
         self.convs = _conv_stack(cfg.dilations, cfg.channels, cfg.kernel_size)
         self.pconvs = _conv_stack(cfg.progress_dilations, cfg.progress_channels, cfg.kernel_size)
         self.drop = Dropout(cfg.dropout)
+        self.pdrop = Dropout(cfg.progress_dropout)
         self.class_head = nn.Linear(cfg.channels, cfg.n_classes)
         self.progress_head = nn.Linear(cfg.progress_channels if cfg.progress_dilations else cfg.channels, 1)
 
@@ -67,14 +68,15 @@ class GestureNet(nn.Module):
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         x = ((x - self.feature_mean) / self.feature_std).transpose(1, 2)  # (B, F, T)
-        h = self._run(self.convs, x)
-        hp = self._run(self.pconvs, x) if len(self.pconvs) else h
+        h = self._run(self.convs, x, self.drop)
+        hp = self._run(self.pconvs, x, self.pdrop) if len(self.pconvs) else h
         return self.class_head(h), torch.sigmoid(self.progress_head(hp)).squeeze(-1)
 
-    def _run(self, convs: nn.ModuleList, h: torch.Tensor) -> torch.Tensor:
+    @staticmethod
+    def _run(convs: nn.ModuleList, h: torch.Tensor, drop: Dropout) -> torch.Tensor:
         """(B, F, T) -> (B, T, C) through one stack, causal: each layer pads the past only."""
         for conv in convs:
-            h = self.drop(F.relu(conv(F.pad(h, ((conv.kernel_size[0] - 1) * conv.dilation[0], 0)))))
+            h = drop(F.relu(conv(F.pad(h, ((conv.kernel_size[0] - 1) * conv.dilation[0], 0)))))
         return h.transpose(1, 2)
 
 
