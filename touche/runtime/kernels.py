@@ -3,7 +3,7 @@
 The loops: the defence network's blended hidden layers (:func:`blended_layer`), the decoding
 of its output into a pose (:func:`decode_output`, twin of the definition in
 :mod:`touche.features.defence`), the gesture recogniser's streaming dilated convolution
-(:func:`dilated_layer`, :func:`push_row`), and the fight's collision query of a blade against
+(:func:`conv_stack`), and the fight's collision query of a blade against
 every capsule of a body (:func:`segment_capsules`) and its bone-keeping interpolation between
 animation frames (:func:`interpolate_bones`).
 
@@ -139,43 +139,55 @@ def decode_output(y: np.ndarray, n_joints: int, blade_length: float, *, compiled
 if HAVE_NUMBA:
 
     @njit(cache=True, nogil=True)
-    def dilated_layer(ring_in, taps, bias, dilation, ring_out, shift):
-        """One causal dilated convolution with ReLU for the newest frame, in place.
+    def _shift_in(ring, row, relu):
+        """Shift ``ring`` (R, C) up by one row and write ``row`` (C,) as its newest, ReLU'd if asked."""
+        last = ring.shape[0] - 1
+        for r in range(last):
+            ring[r, :] = ring[r + 1, :]
+        for c in range(ring.shape[1]):
+            v = row[c]
+            ring[last, c] = v if not relu or v > 0.0 else 0.0
 
-        ``ring_in`` (span, C_in) holds the layer's last ``span = (K - 1)·dilation + 1`` inputs,
-        oldest first; ``taps`` (K, C_in, C_out) the kernel, oldest tap first; ``bias`` (C_out,).
-        The output row goes into the newest row of ``ring_out`` (R, C_out), after shifting
-        ``ring_out`` up by one row when ``shift`` (the next layer's ring; the last layer writes
-        a (1, C) row with ``shift`` off). Only the K taps' rows are read and zero inputs (after
-        the previous ReLU) are skipped; sums are float64.
-        """
-        k, c_in, c_out = taps.shape
-        if shift:
-            for r in range(ring_out.shape[0] - 1):
-                ring_out[r, :] = ring_out[r + 1, :]
-        acc = bias.astype(np.float64)
+    @njit(cache=True, nogil=True)
+    def _dilated_taps(ring_in, w, bias, dilation):
+        """(C_out,) float64: one causal dilated convolution of the newest frame, before the ReLU."""
+        k, c_in, c_out = w.shape
+        acc = np.empty(c_out, np.float64)
+        for o in range(c_out):
+            acc[o] = bias[o]
         for t in range(k):
             r = t * dilation
             for c in range(c_in):
                 v = ring_in[r, c]
                 if v != 0.0:
                     for o in range(c_out):
-                        acc[o] += v * taps[t, c, o]
-        last = ring_out.shape[0] - 1
-        for o in range(c_out):
-            ring_out[last, o] = acc[o] if acc[o] > 0.0 else 0.0
+                        acc[o] += v * w[t, c, o]
+        return acc
 
     @njit(cache=True, nogil=True)
-    def push_row(ring, row):
-        """Shift ``ring`` (R, C) up by one row and write ``row`` (C,) as its newest row."""
-        n = ring.shape[0]
-        for r in range(n - 1):
-            ring[r, :] = ring[r + 1, :]
-        for c in range(ring.shape[1]):
-            ring[n - 1, c] = row[c]
+    def conv_stack(row, rings, taps, biases, dilations, out):
+        """A whole stack of causal dilated convolutions with ReLU for the newest frame, in one call.
+
+        ``row`` (C,) is the newest input, pushed into ``rings[0]`` (each ring shifts up by one row
+        before its newest row is written). ``rings``, ``taps`` and ``biases`` are tuples with one
+        entry per layer: ring i (span_i, C_in) holds layer i's last ``span = (K - 1)·dilation + 1``
+        inputs, oldest first; taps i (K, C_in, C_out) its kernel, oldest tap first; bias i
+        (C_out,); ``dilations`` (n,) int64. Layer i writes into the newest row of
+        ``rings[i + 1]``, the last layer into ``out`` (C_out,). Only the K taps' rows are read
+        and zero inputs (after the previous ReLU) are skipped; sums are float64.
+        """
+        _shift_in(rings[0], row, False)
+        n_layers = len(rings)
+        for i in range(n_layers):
+            acc = _dilated_taps(rings[i], taps[i], biases[i], dilations[i])
+            if i + 1 < n_layers:
+                _shift_in(rings[i + 1], acc, True)
+            else:
+                for o in range(acc.shape[0]):
+                    out[o] = acc[o] if acc[o] > 0.0 else 0.0
 
 else:
-    dilated_layer = push_row = None
+    conv_stack = None
 
 
 # --- collision: one segment against many capsules -------------------------------------------

@@ -37,7 +37,7 @@ from touche.features.gesture import (
     stream_features,
 )
 from touche.runtime.bundle import BundleError, load_model, meta_dict, meta_float, meta_int, meta_vector, tensor
-from touche.runtime.kernels import HAVE_NUMBA, dilated_layer, push_row
+from touche.runtime.kernels import HAVE_NUMBA, conv_stack
 
 MODEL_NAME = "gesture"
 
@@ -161,8 +161,8 @@ class StreamingConvNet:
     of a stack into its part of the heads' input): about ten numpy calls a frame and stack. A
     stack's first ring starts at the feature means (= 0 after normalisation) and the others at 0,
     exactly the batch model's causal zero padding. With numba (:attr:`compiled`) a frame is
-    instead one compiled loop per layer that reads only the K taps' rows of its ring
-    (:func:`touche.runtime.kernels.dilated_layer`); the numpy path stays as its twin.
+    instead one compiled call per stack whose loops read only the K taps' rows of each ring
+    (:func:`touche.runtime.kernels.conv_stack`); the numpy path stays as its twin.
     """
 
     compiled: bool = HAVE_NUMBA  # step through the compiled loops of touche.runtime.kernels
@@ -184,7 +184,7 @@ class StreamingConvNet:
         self._first_rings: list[np.ndarray] = []
         self._other_rings: list[np.ndarray] = []
         self._plans: list[list[tuple]] = []  # per stack: (shift source, target, weights, block, output)
-        self._compiled_plans: list[list[tuple]] = []
+        self._compiled_plans: list[tuple] = []  # per stack: conv_stack's arguments after the row
         offset = 0
         for stack, width in zip(stacks, widths):
             plan, compiled = self._build(stack, self._hidden[offset : offset + width], dtype)
@@ -193,7 +193,7 @@ class StreamingConvNet:
             offset += width
         self.reset()
 
-    def _build(self, layers: list[ConvLayer], output: np.ndarray, dtype) -> tuple[list[tuple], list[tuple]]:
+    def _build(self, layers: list[ConvLayer], output: np.ndarray, dtype) -> tuple[list[tuple], tuple]:
         """One stack's rings and weights: its numpy plan and its compiled plan."""
         norm = self.net.normalizer
         rings, weights, flats = [], [], []
@@ -215,17 +215,17 @@ class StreamingConvNet:
         # (shift source, shift target, weights, block, where this layer's output goes) as persistent views
         targets = [r[-1] for r in rings[1:]] + [output]
         plan = [(ring[1:], ring[:-1], w, flat, target) for ring, w, flat, target in zip(rings, weights, flats, targets)]
-        # the compiled path (touche.runtime.kernels): per layer only the K taps' rows, as
-        # (K, C_in, C_out) taps oldest first and the bias, both taken from the folded weights;
+        # the compiled path (touche.runtime.kernels.conv_stack): per layer only the K taps' rows,
+        # as (K, C_in, C_out) taps oldest first and the bias, both taken from the folded weights;
         # each layer writes its output row into the next ring (shifted first) or the heads' input
-        compiled = []
-        outs = rings[1:] + [output.reshape(1, -1)]
-        for i, (layer, w) in enumerate(zip(layers, weights)):
+        taps, biases = [], []
+        for layer, w in zip(layers, weights):
             c_out, c_in, _ = layer.weight.shape
             full = w[:, :-1].reshape(c_out, layer.span, c_in)
-            taps = np.ascontiguousarray(full[:, :: layer.dilation, :].transpose(1, 2, 0))
-            compiled.append((rings[i], taps, np.ascontiguousarray(w[:, -1]), layer.dilation, outs[i], i + 1 < len(layers)))
-        return plan, compiled
+            taps.append(np.ascontiguousarray(full[:, :: layer.dilation, :].transpose(1, 2, 0)))
+            biases.append(np.ascontiguousarray(w[:, -1]))
+        dilations = np.array([layer.dilation for layer in layers], dtype=np.int64)
+        return plan, (tuple(rings), tuple(taps), tuple(biases), dilations, output)
 
     def reset(self) -> None:
         for ring in self._first_rings:
@@ -236,10 +236,8 @@ class StreamingConvNet:
     def step(self, features: np.ndarray) -> tuple[np.ndarray, float]:
         """One frame: (F,) raw features -> logits (L,), progress."""
         if self.compiled and HAVE_NUMBA:
-            for ring, plan in zip(self._first_rings, self._compiled_plans):
-                push_row(ring, features)
-                for ring_i, taps, bias, dilation, out, shift in plan:
-                    dilated_layer(ring_i, taps, bias, dilation, out, shift)
+            for rings, taps, biases, dilations, output in self._compiled_plans:
+                conv_stack(features, rings, taps, biases, dilations, output)
         else:
             for ring, plan in zip(self._first_rings, self._plans):
                 np.copyto(plan[0][1], plan[0][0])  # overlapping shift by one row (numpy buffers overlaps)
