@@ -3,11 +3,13 @@
     .venv/bin/python bench/bench_recognizer.py [--run RUN] [--frames N]
 
 Streaming numpy (per-layer ring buffers, one frame in) against the two ways to run the same
-network without a streaming state: torch on the last 16-frame window every frame, and
+network without a streaming state: torch on the last window (the receptive field) every frame, and
 onnxruntime on the same window. All on one thread, in one process, on the same frames.
 Prints microseconds per frame and ratios; asserts nothing (timings vary with the machine).
-Without --run it uses the paper's network with random weights (the cost does not depend on
-the weight values).
+Without --run it uses the paper's network with random weights (the weights change the cost
+only through the inputs that are 0 after a ReLU, which the compiled loops skip). With --run it also times the paper's network (random weights) streaming
+in the same process, the two interleaved, best of nine each: the baseline the 10 us target
+was set for, beside the run's network (the quick preset's has progress layers of its own).
 """
 
 from __future__ import annotations
@@ -32,6 +34,32 @@ def _best_of(fn, n_frames: int, repeats: int = 3) -> float:
         fn()
         best = min(best, (time.perf_counter() - t0) / n_frames * 1e6)
     return best
+
+
+def _best_interleaved(fns: dict, n_frames: int, rounds: int = 9) -> dict[str, float]:
+    """Best of ``rounds`` per function, the functions taking turns (a busy moment hits all alike)."""
+    best = dict.fromkeys(fns, float("inf"))
+    for _ in range(rounds):
+        for name, fn in fns.items():
+            best[name] = min(best[name], _best_of(fn, n_frames, repeats=1))
+    return best
+
+
+def _paper_network(x: np.ndarray, folder: str):
+    """The paper's network with random weights, saved and loaded as a bundle (its streaming net)."""
+    import torch
+
+    from touche.features.gesture import FeatureNormalizer
+    from touche.runtime.bundle import save_model
+    from touche.runtime.recognizer import GestureRecognizer
+    from trainers.gesture.config import GestureConfig
+    from trainers.gesture.model import GestureNet, bundle_meta, bundle_tensors
+
+    torch.manual_seed(0)
+    model = GestureNet(GestureConfig())
+    model.set_normalizer(FeatureNormalizer.fit([x]))
+    save_model(Path(folder), "gesture", bundle_tensors(model.eval()), bundle_meta(model))
+    return GestureRecognizer.load(folder).stream
 
 
 def main() -> int:
@@ -131,8 +159,8 @@ def main() -> int:
         "numpy streaming, network only": _best_of(numpy_net, n),
         "numpy streaming, network only, without compiled loops": _best_of(numpy_net_plain, n),
         "numpy streaming, poses in (features + network + events)": _best_of(numpy_full, n),
-        "torch, 16-frame window each frame": _best_of(torch_window, n),
-        "onnxruntime, 16-frame window each frame": _best_of(onnx_window, n),
+        f"torch, {rf}-frame window each frame": _best_of(torch_window, n),
+        f"onnxruntime, {rf}-frame window each frame": _best_of(onnx_window, n),
         "onnxruntime, whole sequence at once (offline)": _best_of(onnx_sequence, n),
     }
     base = results["numpy streaming, network only"]
@@ -141,7 +169,20 @@ def main() -> int:
     print(f"{'':58} {'us/frame':>9} {'x numpy':>8}")
     for name, us in results.items():
         print(f"{name:58} {us:9.2f} {us / base:8.2f}")
-    print("target: <= 10 us per frame for the streaming network")
+    print("target: <= 10 us per frame for the streaming network (the paper's)")
+    if args.run:
+        with tempfile.TemporaryDirectory() as folder:
+            paper = _paper_network(x, folder)
+
+            def paper_net():
+                paper.reset()
+                for i in range(n):
+                    paper.step(x[i])
+
+            both = _best_interleaved({"the run's network": numpy_net, "the paper's network": paper_net}, n)
+        ours, theirs = both["the run's network"], both["the paper's network"]
+        print(f"streaming, interleaved, best of 9: the run's network {ours:.2f} us/frame, the paper's {theirs:.2f} "
+              f"(x {ours / theirs:.2f})")
     if tmp is not None:
         tmp.cleanup()
     return 0
