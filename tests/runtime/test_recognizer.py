@@ -129,6 +129,11 @@ def test_events_debounce_lost_gestures_and_late_detections():
     # first seen already past 50 %: no begin and no end
     assert _feed(det, [(4, 0.7), (4, 0.8), (4, 0.9), (0, 0), (0, 0)]) == []
     det.reset()
+    # first seen past 50 % by a progress that still reads the motion before the strike, which
+    # then falls under 50 % while the class is held: it begins there, and ends past 50 %
+    frames = [(6, 0.97), (6, 0.85), (6, 0.57), (6, 0.43), (6, 0.45), (6, 0.6), (0, 0), (0, 0)]
+    assert _feed(det, frames) == [("begin", 6, 3, True), ("end", 6, 5, True)]
+    det.reset()
     # another class takes over before the end: the first ends incomplete, the second begins
     frames = [(1, 0.1), (1, 0.2), (5, 0.25), (5, 0.3), (5, 0.6)]
     assert _feed(det, frames) == [("begin", 1, 1, True), ("end", 1, 3, False), ("begin", 5, 3, True), ("end", 5, 4, True)]
@@ -151,6 +156,8 @@ def test_the_swing_back_after_a_strike_does_not_begin_within_the_rebound():
     frames = strike + [(0, 0.0)] * 5 + back
     det = EventDetector(EventConfig(hold_frames=1, rebound_frames=10))
     assert _feed(det, frames) == [("begin", 3, 0, True), ("end", 3, 6, True)]
+    det.reset()  # a swing back held on past the rebound's frames still does not begin
+    assert _feed(det, strike + [(0, 0.0)] * 5 + [(7, 0.2)] * 20) == [("begin", 3, 0, True), ("end", 3, 6, True)]
     det = EventDetector(EventConfig(hold_frames=1, rebound_frames=4))  # lost at frame 8, back at 13: too late to be a rebound
     assert _feed(det, frames)[-1] == ("begin", 7, 13, True)
     det = EventDetector(EventConfig(hold_frames=1))  # no rebound: the paper's events

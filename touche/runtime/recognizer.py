@@ -359,7 +359,10 @@ class EventDetector:
     - c active and detected with progress > split: **end** c (complete);
     - c active, then "none" or another class detected before its end: **end** c, incomplete
       (and another class under split begins at once);
-    - a class first detected already past the split is taken as seen: no begin, no end;
+    - a class first detected already past the split is taken as seen: no begin, no end; unless,
+      still held, its progress falls under the split: then it begins there. A strike's first
+      frames can still read the motion before it (on a real fast cut the progress read 0.85-0.97
+      where the class was first seen and 0.43 six frames on);
     - so is, less than ``rebound_frames`` after a gesture was lost (to "none" or another class),
       its own class or the opposite one (``opposite_class``): the blade swinging back through
       the follow-through and the recovery is no new strike.
@@ -377,6 +380,7 @@ class EventDetector:
         self._count = 0
         self._cand_progress = 0.0  # the progress when the candidate's run began
         self._lost = (0, -(10**9))  # the last gesture followed and the frame it was lost
+        self._seen = False  # the class followed was taken as seen past the split (it may still begin)
 
     def update(self, label: int, confidence: float, progress: float) -> list[GestureEvent]:
         cfg = self.config
@@ -394,16 +398,22 @@ class EventDetector:
             if label and not self.ended and progress > cfg.split:
                 events.append(GestureEvent("end", label, self.frame, progress, confidence))
                 self.ended = True
+            elif label and self._seen and progress < cfg.split:  # seen too late after all: it begins now
+                events.append(GestureEvent("begin", label, self.frame, progress, confidence))
+                self.ended, self._seen = False, False
             return events
         # "none" or a new class: the gesture followed is lost
         if self.active:
             if not self.ended:
                 events.append(GestureEvent("end", self.active, self.frame, progress, confidence, complete=False))
             self._lost = (self.active, self.frame)
-        self.active, self.ended = label, True
-        if label and self._cand_progress < cfg.split and not self._rebound(label):
-            events.append(GestureEvent("begin", label, self.frame, progress, confidence))
-            self.ended = False
+        self.active, self.ended, self._seen = label, True, False
+        if label and not self._rebound(label):
+            if self._cand_progress < cfg.split:
+                events.append(GestureEvent("begin", label, self.frame, progress, confidence))
+                self.ended = False
+            else:
+                self._seen = True
         return events
 
     def _rebound(self, label: int) -> bool:
