@@ -361,9 +361,10 @@ class EventDetector:
       (and another class under split begins at once);
     - a class first detected already past the split is taken as seen: no begin, no end; unless,
       still held, its progress falls under the split: then it begins there. A strike's first
-      frames can still read the motion before it (on a real fast cut the progress read 0.85-0.97
-      where the class was first seen and 0.43 six frames on);
-    - so is, less than ``rebound_frames`` after a gesture was lost (to "none" or another class),
+      frames can still read the stillness before it as a strike's end (on a real fast cut the
+      progress read 0.85 where the class was first seen and 0.43 six frames on);
+    - so is, for good (it does not begin later), less than ``rebound_frames`` after a gesture was
+      lost (to "none" or another class),
       its own class or the opposite one (``opposite_class``): the blade swinging back through
       the follow-through and the recovery is no new strike.
     """
