@@ -364,9 +364,8 @@ class EventDetector:
       frames can still read the stillness before it as a strike's end (on a real fast cut the
       progress read 0.85 where the class was first seen and 0.43 six frames on);
     - so is, for good (it does not begin later), less than ``rebound_frames`` after a gesture was
-      lost (to "none" or another class),
-      its own class or the opposite one (``opposite_class``): the blade swinging back through
-      the follow-through and the recovery is no new strike.
+      lost (to "none" or another class), its own class or the opposite one (``opposite_class``):
+      the blade swinging back through the follow-through and the recovery is no new strike.
     """
 
     def __init__(self, config: EventConfig | None = None) -> None:
