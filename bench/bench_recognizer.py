@@ -45,21 +45,22 @@ def _best_interleaved(fns: dict, n_frames: int, rounds: int = 9) -> dict[str, fl
     return best
 
 
-def _paper_network(x: np.ndarray, folder: str):
-    """The paper's network with random weights, saved and loaded as a bundle (its streaming net)."""
+def _paper_bundle(x: np.ndarray, folder: str):
+    """The paper's network with random weights (normalised on ``x``), saved as a bundle in
+    ``folder``: (the torch model, the folder)."""
     import torch
 
     from touche.features.gesture import FeatureNormalizer
     from touche.runtime.bundle import save_model
-    from touche.runtime.recognizer import GestureRecognizer
     from trainers.gesture.config import GestureConfig
     from trainers.gesture.model import GestureNet, bundle_meta, bundle_tensors
 
     torch.manual_seed(0)
     model = GestureNet(GestureConfig())
     model.set_normalizer(FeatureNormalizer.fit([x]))
-    save_model(Path(folder), "gesture", bundle_tensors(model.eval()), bundle_meta(model))
-    return GestureRecognizer.load(folder).stream
+    model.eval()
+    save_model(Path(folder), "gesture", bundle_tensors(model), bundle_meta(model))
+    return model, Path(folder)
 
 
 def main() -> int:
@@ -72,13 +73,12 @@ def main() -> int:
     import onnxruntime as ort
     import torch
 
-    from touche.features.gesture import FeatureNormalizer, stream_features
-    from touche.runtime.bundle import save_model
+    from touche.features.gesture import stream_features
     from touche.runtime.kernels import HAVE_NUMBA
     from touche.runtime.recognizer import GestureRecognizer
     from trainers.gesture.config import GestureConfig
     from trainers.gesture.export import export_onnx
-    from trainers.gesture.model import GestureNet, bundle_meta, bundle_tensors, load_trained
+    from trainers.gesture.model import load_trained
     from trainers.gesture.toy import toy_stream
 
     torch.set_num_threads(1)
@@ -95,13 +95,8 @@ def main() -> int:
             tmp = tempfile.TemporaryDirectory()
             onnx_path = export_onnx(model, tmp.name)
     else:
-        torch.manual_seed(0)
-        model = GestureNet(cfg)
-        model.set_normalizer(FeatureNormalizer.fit([x]))
-        model.eval()
         tmp = tempfile.TemporaryDirectory()
-        run = Path(tmp.name)
-        save_model(run, "gesture", bundle_tensors(model), bundle_meta(model))
+        model, run = _paper_bundle(x, tmp.name)
         onnx_path = export_onnx(model, run)
     rec = GestureRecognizer.load(run)
     rf = rec.net.receptive_field
@@ -172,7 +167,7 @@ def main() -> int:
     print("target: <= 10 us per frame for the streaming network (the paper's)")
     if args.run:
         with tempfile.TemporaryDirectory() as folder:
-            paper = _paper_network(x, folder)
+            paper = GestureRecognizer.load(_paper_bundle(x, folder)[1]).stream
 
             def paper_net():
                 paper.reset()
