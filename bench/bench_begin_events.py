@@ -3,21 +3,31 @@ just before its own strike's onset (the paper's matching rule counts those as fa
 another class's strike, just after a strike (a rebound), or elsewhere.
 
     .venv/bin/python bench/bench_begin_events.py RUN DATA.h5
+
+``--frontier``: the best begin F1 each latency allows. Every event setting of the trainer's
+grid (``trainers.gesture.train.EVENT_GRID``) is scored on DATA itself, and for each bound on
+the median latency the best F1 under it is printed with its setting, beside the run's own
+setting. Chosen on the file it scores, the frontier is a ceiling for this network, not a
+result: if a latency target is not on it, no event setting reaches it and only the network can.
 """
 
 from __future__ import annotations
 
 import argparse
 import collections
+import itertools
 
 import numpy as np
 
 from touche.data import Dataset
-from touche.runtime.recognizer import GestureRecognizer, opposite_class
+from touche.runtime.recognizer import EventConfig, GestureRecognizer, detect_events, opposite_class
 from trainers.gesture.config import GestureConfig
-from trainers.gesture.data import prepare_stream
+from trainers.gesture.data import StreamData, prepare_stream
+from trainers.gesture.evaluate import event_metrics
+from trainers.gesture.train import EVENT_GRID
 
 BEFORE_S, AFTER_S = 0.2, 0.5
+LATENCY_BOUNDS_MS = (100, 150, 200, 250, 300, float("inf"))
 
 
 def kind_of(y: np.ndarray, frame: int, label: int, fps: float) -> str:
@@ -39,18 +49,54 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("run")
     p.add_argument("data")
+    p.add_argument("--frontier", action="store_true", help="the best F1 under each median latency, over the trainer's event grid")
     args = p.parse_args()
     rec = GestureRecognizer.load(args.run)
     cfg = GestureConfig.from_dict(rec.meta["config"])
     kinds: collections.Counter[str] = collections.Counter()
+    runs: list[tuple[StreamData, np.ndarray, np.ndarray]] = []
     with Dataset.open(args.data, kind="gestures") as ds:
         for name in ds.names():
             stream = ds.read_stream(name)
-            y = prepare_stream(stream, cfg).y
+            s = prepare_stream(stream, cfg)
             rec.reset()
-            kinds.update(kind_of(y, e.frame, e.label, stream.fps) for e in rec.run(stream)["events"] if e.kind == "begin")
+            out = rec.run(stream)
+            kinds.update(kind_of(s.y, e.frame, e.label, stream.fps) for e in out["events"] if e.kind == "begin")
+            runs.append((s, out["probs"], out["progress"]))
     for kind, n in kinds.most_common():
         print(f"{n:5d}  {kind}")
+    if args.frontier:
+        print_frontier(runs, rec.events.config)
+
+
+def frontier(runs: list[tuple[StreamData, np.ndarray, np.ndarray]]) -> list[tuple[float, dict, EventConfig | None]]:
+    """(latency bound ms, the best metrics with a median latency under it, their setting) for
+    each of :data:`LATENCY_BOUNDS_MS`, over :data:`EVENT_GRID`; (bound, {}, None) where none is."""
+    scored = []
+    for values in itertools.product(*EVENT_GRID.values()):
+        ec = EventConfig(**dict(zip(EVENT_GRID, values)))
+        m = event_metrics([(s, detect_events(probs, prog, ec)) for s, probs, prog in runs])
+        if np.isfinite(m["f1"]) and np.isfinite(m["median_latency_ms"]):
+            scored.append((m, ec))
+    out = []
+    for bound in LATENCY_BOUNDS_MS:
+        under = [(m, ec) for m, ec in scored if m["median_latency_ms"] <= bound]
+        best = max(under, key=lambda r: (r[0]["f1"], -r[0]["median_latency_ms"]), default=({}, None))
+        out.append((bound, *best))
+    return out
+
+
+def print_frontier(runs: list[tuple[StreamData, np.ndarray, np.ndarray]], own: EventConfig) -> None:
+    def row(label: str, m: dict, ec: EventConfig | None) -> str:
+        if ec is None:
+            return f"{label:>12s}  no setting"
+        return (f"{label:>12s}  F1 {m['f1']:.3f} at {m['median_latency_ms']:4.0f} ms  precision {m['precision']:.3f} "
+                f"recall {m['recall']:.3f}  before half {m['before_half']}/{m['segments']}  (hold {ec.hold_frames}, confidence {ec.min_confidence}, rebound {ec.rebound_frames})")
+
+    print("\nbegin F1 against median latency, every setting of the trainer's grid scored on this file (a ceiling):")
+    print(row("run's own", event_metrics([(s, detect_events(probs, prog, own)) for s, probs, prog in runs]), own))
+    for bound, m, ec in frontier(runs):
+        print(row("any" if bound == float("inf") else f"<= {bound:.0f} ms", m, ec))
 
 
 if __name__ == "__main__":
