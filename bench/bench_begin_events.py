@@ -69,9 +69,10 @@ def main() -> None:
         print_frontier(runs, rec.events.config)
 
 
-def frontier(runs: list[tuple[StreamData, np.ndarray, np.ndarray]]) -> list[tuple[float, dict, EventConfig | None]]:
-    """(latency bound ms, the best metrics with a median latency under it, their setting) for
-    each of :data:`LATENCY_BOUNDS_MS`, over :data:`EVENT_GRID`; (bound, {}, None) where none is."""
+def frontier(runs: list[tuple[StreamData, np.ndarray, np.ndarray]]) -> tuple[list[tuple[float, dict, EventConfig | None]], tuple]:
+    """Over :data:`EVENT_GRID`: (latency bound ms, the best metrics with a median latency under
+    it, their setting) for each of :data:`LATENCY_BOUNDS_MS`, (bound, {}, None) where none is;
+    and (metrics, setting) of the most strikes begun before half their progress."""
     scored = []
     for values in itertools.product(*EVENT_GRID.values()):
         ec = EventConfig(**dict(zip(EVENT_GRID, values)))
@@ -83,7 +84,7 @@ def frontier(runs: list[tuple[StreamData, np.ndarray, np.ndarray]]) -> list[tupl
         under = [(m, ec) for m, ec in scored if m["median_latency_ms"] <= bound]
         best = max(under, key=lambda r: (r[0]["f1"], -r[0]["median_latency_ms"]), default=({}, None))
         out.append((bound, *best))
-    return out
+    return out, max(scored, key=lambda r: (r[0]["before_half"], r[0]["f1"]), default=({}, None))
 
 
 def print_frontier(runs: list[tuple[StreamData, np.ndarray, np.ndarray]], own: EventConfig) -> None:
@@ -95,8 +96,10 @@ def print_frontier(runs: list[tuple[StreamData, np.ndarray, np.ndarray]], own: E
 
     print("\nbegin F1 against median latency, every setting of the trainer's grid scored on this file (a ceiling):")
     print(row("run's own", event_metrics([(s, detect_events(probs, prog, own)) for s, probs, prog in runs]), own))
-    for bound, m, ec in frontier(runs):
+    bounds, most = frontier(runs)
+    for bound, m, ec in bounds:
         print(row("any" if bound == float("inf") else f"<= {bound:.0f} ms", m, ec))
+    print(row("most begun", *most), "(the most strikes begun before half their progress)")
 
 
 if __name__ == "__main__":
