@@ -19,6 +19,7 @@ import itertools
 
 import numpy as np
 
+from touche import ToucheError
 from touche.data import Dataset
 from touche.runtime.recognizer import EventConfig, GestureRecognizer, detect_events, opposite_class
 from trainers.gesture.config import GestureConfig
@@ -65,7 +66,9 @@ def main() -> None:
             runs.append((s, out["probs"], out["progress"]))
     for kind, n in kinds.most_common():
         print(f"{n:5d}  {kind}")
-    if args.frontier:
+    if args.frontier and not any(len(s.segments) for s, _, _ in runs):
+        print(f"\n{args.data}: no strikes, so no begins to score (the frontier needs labelled strikes)")
+    elif args.frontier:
         print_frontier(runs, rec.events.config)
 
 
@@ -103,4 +106,7 @@ def print_frontier(runs: list[tuple[StreamData, np.ndarray, np.ndarray]], own: E
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except ToucheError as e:  # a bad run folder or gestures file: one line naming it
+        raise SystemExit(f"bench_begin_events: {e}") from None
