@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import collections
-import itertools
 
 import numpy as np
 
@@ -25,7 +24,7 @@ from touche.runtime.recognizer import EventConfig, GestureRecognizer, detect_eve
 from trainers.gesture.config import GestureConfig
 from trainers.gesture.data import StreamData, prepare_stream
 from trainers.gesture.evaluate import event_metrics
-from trainers.gesture.train import EVENT_GRID
+from trainers.gesture.train import grid_scores
 
 BEFORE_S, AFTER_S = 0.2, 0.5
 LATENCY_BOUNDS_MS = (100, 150, 200, 250, 300, float("inf"))
@@ -76,12 +75,7 @@ def frontier(runs: list[tuple[StreamData, np.ndarray, np.ndarray]]) -> tuple[lis
     """Over :data:`EVENT_GRID`: (latency bound ms, the best metrics with a median latency under
     it, their setting) for each of :data:`LATENCY_BOUNDS_MS`, (bound, {}, None) where none is;
     and (metrics, setting) of the most strikes begun before half their progress."""
-    scored = []
-    for values in itertools.product(*EVENT_GRID.values()):
-        ec = EventConfig(**dict(zip(EVENT_GRID, values)))
-        m = event_metrics([(s, detect_events(probs, prog, ec)) for s, probs, prog in runs])
-        if np.isfinite(m["f1"]) and np.isfinite(m["median_latency_ms"]):
-            scored.append((m, ec))
+    scored = [(m, ec) for ec, m in grid_scores(runs) if np.isfinite(m["f1"]) and np.isfinite(m["median_latency_ms"])]
     out = []
     for bound in LATENCY_BOUNDS_MS:
         under = [(m, ec) for m, ec in scored if m["median_latency_ms"] <= bound]

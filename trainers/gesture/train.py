@@ -13,6 +13,7 @@ import itertools
 import math
 import os
 import time
+from collections.abc import Iterator
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
@@ -108,6 +109,14 @@ def event_score(metrics: dict[str, Any], cfg: GestureConfig) -> tuple[float, flo
     return f1 - cfg.event_latency_cost * lat, -lat
 
 
+def grid_scores(items: list[tuple[StreamData, np.ndarray, np.ndarray]]) -> Iterator[tuple[EventConfig, dict[str, Any]]]:
+    """Each setting of :data:`EVENT_GRID` with its begin-event metrics (:func:`event_metrics`)
+    on ``items``: (stream, class probabilities (T, L), progress (T,)) each."""
+    for values in itertools.product(*EVENT_GRID.values()):
+        ec = EventConfig(**dict(zip(EVENT_GRID, values)))
+        yield ec, event_metrics([(s, detect_events(probs, prog, ec)) for s, probs, prog in items])
+
+
 def tune_events(model: GestureNet, streams: list[StreamData], cfg: GestureConfig) -> dict[str, Any]:
     """The event settings of :data:`EVENT_GRID` that score best on ``streams`` (:func:`event_score`).
 
@@ -116,11 +125,8 @@ def tune_events(model: GestureNet, streams: list[StreamData], cfg: GestureConfig
     the paper's matching rule (a begin inside its segment) counts as false. After a strike the
     blade swings back (the recovery), which looks like a strike the other way: the rebound.
     """
-    preds = [predict(model, s.x) for s in streams]
     best: tuple[tuple[float, float], dict[str, Any], dict[str, Any]] | None = None
-    for values in itertools.product(*EVENT_GRID.values()):
-        ec = EventConfig(**dict(zip(EVENT_GRID, values)))
-        m = event_metrics([(s, detect_events(pr, pg, ec)) for s, (pr, pg) in zip(streams, preds)])
+    for ec, m in grid_scores([(s, *predict(model, s.x)) for s in streams]):
         key = event_score(m, cfg)
         if best is None or key > best[0]:
             best = (key, asdict(ec), {k: m[k] for k in ("precision", "recall", "f1", "median_latency_ms", "false_per_minute")})
