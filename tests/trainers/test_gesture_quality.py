@@ -1,4 +1,4 @@
-"""The recogniser's quality bar, end to end (slow, ~3-4 min on 2 cores): sample -> augment x6 -> quick ->
+"""The recogniser's quality bar, end to end (slow, ~4-5 min on 2 cores): sample -> augment x6 -> quick ->
 mid accuracy >= 0.90 on virtual players the training never saw (other seeds and heights), and
 the same players mirrored (left <-> right) recognised as the mirrored classes."""
 

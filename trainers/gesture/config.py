@@ -91,8 +91,12 @@ class GestureConfig(Config):
 PRESETS: dict[str, dict[str, Any]] = {
     # reaches the recogniser's quality bar (tests/trainers/test_gesture_quality.py) on the embedded sample (x6 augmented) in minutes on 2 cores
     # (one thread: on a shared 2-core machine two torch threads contend and run ~5x slower);
-    # 1600 steps since the sample's players move between their strikes (collector.player_moves):
-    # held-out mid accuracy 0.940/0.942 (two seeds) against 0.933/0.931 at 800, MAE 0.115 vs 0.136.
+    # 2800 steps: the sample's players move between their strikes (collector.player_moves), and the
+    # network goes on learning when a strike starts. Three seeds against 1600 steps: held-out begin F1
+    # 0.929-0.951 against 0.927-0.935, "none" kept 0.88-0.89 against 0.86, real mid accuracy
+    # 0.56-0.63 against 0.47-0.68, real "none" kept 0.54-0.59 against ~0.50. 3200 and 6400 steps
+    # gave more (F1 0.942-0.946, 0.948-0.957) but would break train all's 4 minutes (docs/training.md);
+    # docs/notes/issue-15-strikes.md, part 5. 800 -> 1600 had given mid 0.933 -> 0.940.
     # The early-detection loss (early_weight 3, guard_weight 3, class_balance none,
     # event_latency_cost 0.5) is a choice, not the default: held-out mid accuracy 0.85-0.93 over five runs
     # The progress head reads three layers of its own (48 channels, dilations 8, 4, 1: 40 frames,
@@ -100,7 +104,7 @@ PRESETS: dict[str, dict[str, Any]] = {
     # held-out progress MAE 0.072-0.075 over three seeds against 0.111-0.118, the rest unchanged
     # within the seeds' spread (docs/notes/issue-15-strikes.md, part 4). A 40-frame class head
     # was better on the virtual players but worse on the real strikes.
-    "quick": {"preset": "quick", "steps": 1600, "batch_size": 16, "window": 256, "lr": 3e-3, "eval_every": 100, "threads": 1,
+    "quick": {"preset": "quick", "steps": 2800, "batch_size": 16, "window": 256, "lr": 3e-3, "eval_every": 100, "threads": 1,
               "progress_dilations": (8, 4, 1), "progress_channels": 48, "progress_dropout": 0.1},
     # the paper: batches of 175 sequences of 2000 frames, 6200 epochs (~one batch per epoch
     # on the paper's 7x augmented 11 minutes)
