@@ -20,7 +20,7 @@ import numpy as np
 
 from touche import ToucheError
 from touche.data import Dataset
-from touche.runtime.recognizer import EventConfig, GestureRecognizer, detect_events, opposite_class
+from touche.runtime.recognizer import EventConfig, GestureRecognizer, opposite_class
 from trainers.gesture.config import GestureConfig
 from trainers.gesture.data import StreamData, prepare_stream
 from trainers.gesture.evaluate import event_metrics
@@ -55,6 +55,7 @@ def main() -> None:
     cfg = GestureConfig.from_dict(rec.meta["config"])
     kinds: collections.Counter[str] = collections.Counter()
     runs: list[tuple[StreamData, np.ndarray, np.ndarray]] = []
+    own: list[tuple[StreamData, list]] = []  # each stream with the run's own events
     with Dataset.open(args.data, kind="gestures") as ds:
         for name in ds.names():
             stream = ds.read_stream(name)
@@ -63,12 +64,13 @@ def main() -> None:
             out = rec.run(stream)
             kinds.update(kind_of(s.y, e.frame, e.label, stream.fps) for e in out["events"] if e.kind == "begin")
             runs.append((s, out["probs"], out["progress"]))
+            own.append((s, out["events"]))
     for kind, n in kinds.most_common():
         print(f"{n:5d}  {kind}")
     if args.frontier and not any(len(s.segments) for s, _, _ in runs):
         print(f"\n{args.data}: no strikes, so no begins to score (the frontier needs labelled strikes)")
     elif args.frontier:
-        print_frontier(runs, rec.events.config)
+        print_frontier(runs, event_metrics(own), rec.events.config)
 
 
 def frontier(runs: list[tuple[StreamData, np.ndarray, np.ndarray]]) -> tuple[list[tuple[float, dict, EventConfig | None]], tuple]:
@@ -84,7 +86,7 @@ def frontier(runs: list[tuple[StreamData, np.ndarray, np.ndarray]]) -> tuple[lis
     return out, max(scored, key=lambda r: (r[0]["before_half"], r[0]["f1"]), default=({}, None))
 
 
-def print_frontier(runs: list[tuple[StreamData, np.ndarray, np.ndarray]], own: EventConfig) -> None:
+def print_frontier(runs: list[tuple[StreamData, np.ndarray, np.ndarray]], own: dict, own_config: EventConfig) -> None:
     def row(label: str, m: dict, ec: EventConfig | None) -> str:
         if ec is None:
             return f"{label:>12s}  no setting"
@@ -92,7 +94,7 @@ def print_frontier(runs: list[tuple[StreamData, np.ndarray, np.ndarray]], own: E
                 f"recall {m['recall']:.3f}  before half {m['before_half']}/{m['segments']}  (hold {ec.hold_frames}, confidence {ec.min_confidence}, rebound {ec.rebound_frames})")
 
     print("\nbegin F1 against median latency, every setting of the trainer's grid scored on this file (a ceiling):")
-    print(row("run's own", event_metrics([(s, detect_events(probs, prog, own)) for s, probs, prog in runs]), own))
+    print(row("run's own", own, own_config))
     bounds, most = frontier(runs)
     for bound, m, ec in bounds:
         print(row("any" if bound == float("inf") else f"<= {bound:.0f} ms", m, ec))
