@@ -9,6 +9,7 @@ from touche.data import GestureStream, SegmentFlag
 from touche.features.gesture import (
     IGNORE,
     N_FEATURES,
+    RATE_NAMES,
     FeatureNormalizer,
     FeatureSpec,
     GestureFeatureStream,
@@ -99,6 +100,27 @@ def test_streaming_features_equal_the_batch(turns):
     np.testing.assert_allclose(fs.update(head[0], left[0], right[0]), batch[0], atol=1e-12)
 
 
+@pytest.mark.parametrize("turns", [0.0, 1.5])
+def test_rates_are_each_features_change_per_second_streaming_as_in_batch(turns):
+    head, left, right = _poses(500, seed=2, head_turns=turns)
+    right[::7, 3:] *= -1  # sign flips the features undo: the rates see no jump there
+    spec = FeatureSpec(fps=90.0, head_time_constant_s=0.3, rates=True)
+    assert spec.n_features == 2 * N_FEATURES and spec.names[N_FEATURES:] == RATE_NAMES
+    s = GestureStream.from_segments("s", np.arange(500) / 90.0, head, left, right, [], fps=90.0)
+    x = stream_features(s, spec)
+    assert x.shape == (500, 28) and x.dtype == np.float32
+    poses = hand_features(head, left, right, spec)
+    np.testing.assert_allclose(x[:, :N_FEATURES], poses, atol=1e-6)  # the poses come first, as without rates
+    np.testing.assert_allclose(x[0, N_FEATURES:], 0.0)  # nothing before the first frame
+    np.testing.assert_allclose(x[1:, N_FEATURES:], np.diff(poses, axis=0) * 90.0, rtol=1e-5, atol=1e-4)
+    assert np.abs(x[:, N_FEATURES:]).max() < 50  # no jump where a quaternion's sign was flipped
+    fs = GestureFeatureStream(spec)
+    stream = np.array([fs.update(head[i], left[i], right[i]) for i in range(len(head))])
+    np.testing.assert_allclose(stream, x, rtol=1e-5, atol=1e-4)
+    fs.reset()  # a fresh start: no rate from the last frame before the reset
+    np.testing.assert_allclose(fs.update(head[7], left[7], right[7])[N_FEATURES:], 0.0)
+
+
 def _stream(fps=90.0, flags=0):
     head, left, right = _poses(300)
     return GestureStream.from_segments(
@@ -134,6 +156,9 @@ def test_normalizer_round_trip_and_validation():
     np.testing.assert_allclose(back.apply(x), z)
     with pytest.raises(ToucheError):
         FeatureNormalizer.from_dict({"mean": [0.0] * 3, "std": [1.0] * 3})
+    with pytest.raises(ToucheError):  # as many stds as means
+        FeatureNormalizer.from_dict({"mean": [0.0] * 28, "std": [1.0] * 14})
+    assert len(FeatureNormalizer.from_dict({"mean": [0.0] * 28, "std": [1.0] * 28}).mean) == 28  # with rates
     with pytest.raises(ToucheError):
         FeatureNormalizer.fit([np.zeros((0, N_FEATURES))])
 
@@ -144,3 +169,12 @@ def test_spec_round_trip_and_feature_names_guard():
     d["names"] = d["names"][::-1]
     with pytest.raises(ToucheError, match="features"):
         FeatureSpec.from_dict(d)
+    rates = FeatureSpec(rates=True)
+    assert FeatureSpec.from_dict(rates.to_dict()) == rates
+    old = SPEC.to_dict()
+    del old["rates"]  # a bundle written before the rates: the 14 poses
+    assert FeatureSpec.from_dict(old) == SPEC
+    with pytest.raises(ToucheError, match="differ"):  # rates claimed, the 14 names listed
+        FeatureSpec.from_dict({**SPEC.to_dict(), "rates": True})
+    with pytest.raises(ToucheError, match="rates must be true or false"):
+        FeatureSpec.from_dict({**SPEC.to_dict(), "rates": "yes"})

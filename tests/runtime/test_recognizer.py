@@ -107,6 +107,22 @@ def test_layers_that_do_not_chain_are_refused():
         ConvNet.from_tensors(t, _meta())
 
 
+def test_a_bundle_whose_features_and_weights_disagree_on_the_rates_is_refused():
+    meta = _meta()
+    meta["features"] = FeatureSpec(rates=True).to_dict()  # 28 features claimed, weights and normalisation for 14
+    with pytest.raises(ToucheError, match=r"convs\.0\.weight"):
+        ConvNet.from_tensors(_tensors(), meta)
+    t = _tensors()
+    t["convs.0.weight"] = np.concatenate([t["convs.0.weight"]] * 2, axis=1)  # weights for 28
+    with pytest.raises(ToucheError, match="mean"):
+        ConvNet.from_tensors(t, meta)
+    meta["normalization"] = FeatureNormalizer(np.zeros(28), np.ones(28)).to_dict()
+    assert ConvNet.from_tensors(t, meta).n_features == 28  # all three agree
+    meta["architecture"]["in_features"] = 14
+    with pytest.raises(ToucheError, match="in_features"):
+        ConvNet.from_tensors(t, meta)
+
+
 def _feed(det, frames):
     out = []
     for lab, p in frames:

@@ -31,8 +31,9 @@ def test_the_mirrored_classes():
         assert CLASS_DIRECTIONS[int(MIRRORED_CLASS[c])] == pytest.approx((-dx, dy))
 
 
-def test_the_features_of_a_mirrored_recording_are_the_mirrored_features(player):
-    spec = FeatureSpec()
+@pytest.mark.parametrize("rates", [False, True])
+def test_the_features_of_a_mirrored_recording_are_the_mirrored_features(player, rates):
+    spec = FeatureSpec(rates=rates)
     mirrored = mirror_stream(player)
     assert mirrored.handedness == "right"
     assert np.array_equal(mirrored.label, MIRRORED_CLASS[player.label])
@@ -48,6 +49,8 @@ def test_mirroring_twice_gives_the_recording_back(player):
         assert np.array_equal(getattr(twice, key), getattr(player, key)), key
     assert twice.handedness == player.handedness
     x = stream_features(player, FeatureSpec())
+    assert np.array_equal(mirror_features(mirror_features(x)), x)
+    x = stream_features(player, FeatureSpec(rates=True))
     assert np.array_equal(mirror_features(mirror_features(x)), x)
 
 

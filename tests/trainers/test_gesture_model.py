@@ -47,15 +47,17 @@ def test_default_config_is_the_papers_network():
 
 
 # the paper's network, and the one whose progress head has layers of its own
-NETWORKS = {"paper": {}, "progress layers": {"progress_dilations": (8, 4, 1), "progress_channels": 24}}
+NETWORKS = {"paper": {}, "progress layers": {"progress_dilations": (8, 4, 1), "progress_channels": 24},
+            "rates": {"feature_rates": True, "progress_dilations": (8, 4, 1), "progress_channels": 24}}
 
 
 def _trained_like_model(seed=0, network="paper"):
     """The network with random weights and real normalisation (no training needed)."""
     torch.manual_seed(seed)
     stream = toy_stream(seed=seed, n_gestures=5)
-    x = stream_features(stream, GestureConfig().features)
-    model = GestureNet(GestureConfig(**NETWORKS[network]))
+    cfg = GestureConfig(**NETWORKS[network])
+    x = stream_features(stream, cfg.features)
+    model = GestureNet(cfg)
     model.set_normalizer(FeatureNormalizer.fit([x]))
     with torch.no_grad():  # larger weights than the initialisation make the parity test sharper
         for p in model.parameters():

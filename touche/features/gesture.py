@@ -7,6 +7,12 @@ The one definition that training, evaluation and the runtime share. Per frame, 1
 each hand's pose expressed in a yaw-only reference frame that follows the head with
 exponential smoothing (:func:`touche.geometry.head_reference_frames`), quaternions (x, y, z, w)
 with their sign kept continuous along the stream (the first frame takes w >= 0).
+
+With ``FeatureSpec.rates`` each of the 14 is followed, after them all, by its change per
+second (``RATE_NAMES``: this frame's value less the previous frame's, times the fps; 0 on a
+stream's first frame): 28 floats. The paper's network reads the 14; the rates show the
+instant a still blade starts to move, which its first, dilated layer sees only four frames
+at a time (docs/notes/issue-15-strikes.md, part 6).
 :func:`stream_features` computes a whole stream at once; :class:`GestureFeatureStream` computes
 the same numbers one frame at a time (the streaming twin, tested equal).
 
@@ -43,7 +49,8 @@ from touche.geometry import (
 )
 
 FEATURE_NAMES = tuple(f"{hand}.{c}" for hand in ("left", "right") for c in ("x", "y", "z", "qx", "qy", "qz", "qw"))
-N_FEATURES = len(FEATURE_NAMES)
+N_FEATURES = len(FEATURE_NAMES)  # the poses; a spec with rates has twice as many (FeatureSpec.n_features)
+RATE_NAMES = tuple(f"d.{n}" for n in FEATURE_NAMES)  # each pose feature's change per second
 IGNORE = -1  # target class of frames the losses and metrics skip
 DEFAULT_SKIP_FLAGS = int(SegmentFlag.BAD | SegmentFlag.REDO | SegmentFlag.INCOMPLETE)
 
@@ -67,20 +74,33 @@ class FeatureSpec:
 
     fps: float = 90.0
     head_time_constant_s: float = 0.5  # exponential smoothing of the head reference frame
+    rates: bool = False  # also each feature's change per second (RATE_NAMES); the paper's: False
 
     @property
     def alpha(self) -> float:
         return smoothing_alpha(self.head_time_constant_s, self.fps)
 
+    @property
+    def names(self) -> tuple[str, ...]:
+        return FEATURE_NAMES + (RATE_NAMES if self.rates else ())
+
+    @property
+    def n_features(self) -> int:
+        return len(self.names)
+
     def to_dict(self) -> dict[str, Any]:
-        return {**asdict(self), "names": list(FEATURE_NAMES)}
+        return {**asdict(self), "names": list(self.names)}
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> FeatureSpec:
+        rates = d.get("rates", False)  # bundles written before rates existed have none
+        if not isinstance(rates, bool):
+            raise ToucheError(f"model features' rates must be true or false, not {rates!r}")
+        spec = cls(fps=float(d["fps"]), head_time_constant_s=float(d["head_time_constant_s"]), rates=rates)
         names = d.get("names")
-        if names is not None and tuple(names) != FEATURE_NAMES:
-            raise ToucheError(f"model features {names} differ from this version's {list(FEATURE_NAMES)}")
-        return cls(fps=float(d["fps"]), head_time_constant_s=float(d["head_time_constant_s"]))
+        if names is not None and tuple(names) != spec.names:
+            raise ToucheError(f"model features {names} differ from this version's {list(spec.names)}")
+        return spec
 
 
 def _canonical_start(q: np.ndarray) -> np.ndarray:
@@ -102,15 +122,23 @@ def hand_features(head: np.ndarray, left: np.ndarray, right: np.ndarray, spec: F
     return np.concatenate(parts, axis=1) if len(head) else np.zeros((0, N_FEATURES))
 
 
+def with_rates(x: np.ndarray, fps: float) -> np.ndarray:
+    """(N, F) features followed by their change per second (N, 2F): 0 on the first frame."""
+    rate = np.zeros_like(x)
+    rate[1:] = np.diff(x, axis=0) * fps
+    return np.concatenate([x, rate], axis=1)
+
+
 def stream_features(stream: GestureStream, spec: FeatureSpec) -> np.ndarray:
-    """(N, 14) float32 features of a stream (its own fps must match the spec's)."""
+    """(N, spec.n_features) float32 features of a stream (its own fps must match the spec's)."""
     if abs(stream.fps - spec.fps) > 1e-6:
         raise ToucheError(f"stream {stream.name!r} is sampled at {stream.fps:g} fps; the features expect {spec.fps:g} fps")
-    return hand_features(stream.head, stream.left, stream.right, spec).astype(np.float32)
+    x = hand_features(stream.head, stream.left, stream.right, spec)
+    return (with_rates(x, spec.fps) if spec.rates else x).astype(np.float32)
 
 
 class GestureFeatureStream:
-    """Streaming twin of :func:`hand_features`: one frame in, 14 features out."""
+    """Streaming twin of :func:`stream_features`: one frame in, ``spec.n_features`` features out."""
 
     def __init__(self, spec: FeatureSpec) -> None:
         self.spec = spec
@@ -120,6 +148,7 @@ class GestureFeatureStream:
     def reset(self) -> None:
         self._smoother.reset()
         self._last_q: list[tuple[float, ...] | None] = [None, None]
+        self._last: np.ndarray | None = None  # the previous frame's pose features (for the rates)
 
     def update(self, head: np.ndarray, left: np.ndarray, right: np.ndarray) -> np.ndarray:
         ref = self._smoother.update(head)
@@ -140,14 +169,20 @@ class GestureFeatureStream:
                 q = (-q[0], -q[1], -q[2], -q[3])
             self._last_q[i] = q
             out[7 * i : 7 * i + 7] = (cos_t * dx - sin_t * dz, py - ry, sin_t * dx + cos_t * dz, *q)
-        return out
+        if not self.spec.rates:
+            return out
+        rate = np.zeros(N_FEATURES) if self._last is None else (out - self._last) * self.spec.fps
+        self._last = out
+        return np.concatenate([out, rate])
 
 
 def mirror_features(x: np.ndarray) -> np.ndarray:
-    """(..., 14) features of the mirrored recording: the hands swapped, each pose reflected."""
+    """(..., 14) or (..., 28) features of the mirrored recording: the hands swapped, each pose
+    reflected; a rate mirrors as its feature does (the mirror is linear)."""
     x = np.asarray(x)
-    out = np.concatenate([x[..., 7:], x[..., :7]], axis=-1) * np.tile(_POSE_MIRROR, 2)
-    return out.astype(x.dtype, copy=False)
+    blocks = x.reshape(*x.shape[:-1], -1, 2, 7)  # (..., poses or poses and rates, hand, 7)
+    out = blocks[..., ::-1, :] * _POSE_MIRROR
+    return out.reshape(x.shape).astype(x.dtype, copy=False)
 
 
 def mirror_stream(stream: GestureStream) -> GestureStream:
@@ -188,8 +223,8 @@ class FeatureNormalizer:
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> FeatureNormalizer:
         mean, std = np.asarray(d["mean"], dtype=np.float64), np.asarray(d["std"], dtype=np.float64)
-        if mean.shape != (N_FEATURES,) or std.shape != (N_FEATURES,) or np.any(std <= 0):
-            raise ToucheError(f"feature normalisation must hold {N_FEATURES} means and positive stds")
+        if mean.shape not in ((N_FEATURES,), (2 * N_FEATURES,)) or std.shape != mean.shape or np.any(std <= 0):
+            raise ToucheError(f"feature normalisation must hold {N_FEATURES} (or, with rates, {2 * N_FEATURES}) means and as many positive stds")
         return cls(mean=mean, std=std)
 
 

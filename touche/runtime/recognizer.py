@@ -13,7 +13,7 @@ runs without torch from a model bundle (``gesture.safetensors`` + ``gesture.json
   50 %;
 - :class:`GestureRecognizer` chains features (``touche.features.gesture``), network and events.
 
-Shapes: T frames, F features (14), C channels, K taps, L classes (9).
+Shapes: T frames, F features (14; 28 with the features' rates), C channels, K taps, L classes (9).
 """
 
 from __future__ import annotations
@@ -30,7 +30,6 @@ from touche import ToucheError
 from touche.data import CLASSES, GestureStream
 from touche.data.limits import hint, limit
 from touche.features.gesture import (
-    N_FEATURES,
     FeatureNormalizer,
     FeatureSpec,
     GestureFeatureStream,
@@ -76,8 +75,9 @@ class ConvNet:
         self.class_w, self.class_b = class_w, class_b  # (L, C), (L,)
         self.progress_w, self.progress_b = progress_w.reshape(-1), float(np.ravel(progress_b)[0])  # (C,), scalar
         self.normalizer = normalizer
-        c_out = _chain(layers, "layer")
-        c_progress = _chain(self.progress_layers, "progress layer") if self.progress_layers else c_out
+        self.n_features = len(normalizer.mean)
+        c_out = _chain(layers, "layer", self.n_features)
+        c_progress = _chain(self.progress_layers, "progress layer", self.n_features) if self.progress_layers else c_out
         if class_w.shape != (len(CLASSES), c_out) or self.progress_w.shape != (c_progress,):
             raise ToucheError(f"gesture model heads {class_w.shape} / {progress_w.shape} do not fit {c_out} / {c_progress} channels")
 
@@ -93,12 +93,13 @@ class ConvNet:
     @classmethod
     def from_tensors(cls, tensors: dict[str, np.ndarray], meta: dict[str, Any], where: str = "gesture model") -> ConvNet:
         """The network of a bundle, every number of its description checked against the tensors."""
-        channels, kernel, dilations, p_channels, p_dilations = _architecture(tensors, meta, where)
-        layers = _layers(tensors, "convs", channels, kernel, dilations, where)
-        progress_layers = _layers(tensors, "pconvs", p_channels, kernel, p_dilations, where)
+        n_in = _feature_spec(meta, where).n_features  # the features the bundle reads: 14, or 28 with rates
+        channels, kernel, dilations, p_channels, p_dilations = _architecture(tensors, meta, n_in, where)
+        layers = _layers(tensors, "convs", channels, kernel, dilations, n_in, where)
+        progress_layers = _layers(tensors, "pconvs", p_channels, kernel, p_dilations, n_in, where)
         head = p_channels if p_dilations else channels
         norm = meta_dict(meta, "normalization", where)
-        normalizer = FeatureNormalizer(meta_vector(norm, "mean", N_FEATURES, where), meta_vector(norm, "std", N_FEATURES, where, positive=True))
+        normalizer = FeatureNormalizer(meta_vector(norm, "mean", n_in, where), meta_vector(norm, "std", n_in, where, positive=True))
         return cls(
             layers,
             tensor(tensors, "class_head.weight", (len(CLASSES), channels), where).astype(np.float64),
@@ -119,9 +120,8 @@ class ConvNet:
         return logits, progress
 
 
-def _chain(layers: list[ConvLayer], what: str) -> int:
-    """The channels out of a stack that starts from the features; refused where they do not chain."""
-    c_in = N_FEATURES
+def _chain(layers: list[ConvLayer], what: str, c_in: int) -> int:
+    """The channels out of a stack that starts from ``c_in`` features; refused where they do not chain."""
     for i, layer in enumerate(layers):
         if layer.weight.ndim != 3 or layer.weight.shape[1] != c_in or layer.bias.shape != (layer.weight.shape[0],):
             raise ToucheError(f"gesture model {what} {i} has weights {layer.weight.shape} that do not chain")
@@ -129,8 +129,9 @@ def _chain(layers: list[ConvLayer], what: str) -> int:
     return c_in
 
 
-def _layers(tensors: dict[str, np.ndarray], prefix: str, channels: int, kernel: int, dilations: list[int], where: str) -> list[ConvLayer]:
-    layers, c_in = [], N_FEATURES
+def _layers(tensors: dict[str, np.ndarray], prefix: str, channels: int, kernel: int, dilations: list[int], c_in: int,
+            where: str) -> list[ConvLayer]:
+    layers = []
     for i, d in enumerate(dilations):
         weight = tensor(tensors, f"{prefix}.{i}.weight", (channels, c_in, kernel), where)
         bias = tensor(tensors, f"{prefix}.{i}.bias", (channels,), where)
@@ -255,11 +256,12 @@ _CONV_KEY = re.compile(r"(p?convs)\.(\d+)\.")
 MAX_CHANNELS = 4096
 
 
-def _architecture(tensors: dict[str, np.ndarray], meta: dict[str, Any], where: str) -> tuple[int, int, list[int], int, list[int]]:
-    """(channels, kernel size, dilations, progress channels, progress dilations) of a bundle,
-    checked before anything is allocated; no progress dilations: the heads share the layers."""
+def _architecture(tensors: dict[str, np.ndarray], meta: dict[str, Any], n_in: int, where: str) -> tuple[int, int, list[int], int, list[int]]:
+    """(channels, kernel size, dilations, progress channels, progress dilations) of a bundle
+    that reads ``n_in`` features, checked before anything is allocated; no progress dilations:
+    the heads share the layers."""
     arch = meta_dict(meta, "architecture", where)
-    for key, n in (("in_features", N_FEATURES), ("n_classes", len(CLASSES))):
+    for key, n in (("in_features", n_in), ("n_classes", len(CLASSES))):
         if key in arch:  # written by the trainer; the tensors' shapes are checked either way
             meta_int(arch, key, n, n, where)
     channels = meta_int(arch, "channels", 1, MAX_CHANNELS, where)
@@ -273,7 +275,7 @@ def _architecture(tensors: dict[str, np.ndarray], meta: dict[str, Any], where: s
         if layers != set(range(n)):
             raise BundleError(where, f"the weights hold {len(layers)} {what}convolution layers but {key} lists {n}")
     # the streaming rings hold span x C_in x C_out weights per layer: bound them before building
-    cells = sum(((kernel - 1) * d + 1) * (N_FEATURES if i == 0 else c) * c
+    cells = sum(((kernel - 1) * d + 1) * (n_in if i == 0 else c) * c
                 for c, ds in ((channels, dilations), (p_channels, p_dilations)) for i, d in enumerate(ds))
     if cells > limit("max_streaming_weights"):
         raise BundleError(where, f"the streaming network would hold {cells:,} weights ({hint('max_streaming_weights')})")

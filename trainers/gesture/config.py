@@ -36,6 +36,7 @@ class GestureConfig(Config):
     # features
     fps: float = 90.0
     head_time_constant_s: float = 0.5
+    feature_rates: bool = False  # also each feature's change per second (FeatureSpec.rates); the paper's: False
     # training
     preset: str = "quick"
     steps: int = 800
@@ -85,7 +86,7 @@ class GestureConfig(Config):
 
     @property
     def features(self) -> FeatureSpec:
-        return FeatureSpec(fps=self.fps, head_time_constant_s=self.head_time_constant_s)
+        return FeatureSpec(fps=self.fps, head_time_constant_s=self.head_time_constant_s, rates=self.feature_rates)
 
 
 PRESETS: dict[str, dict[str, Any]] = {

@@ -97,7 +97,7 @@ class WindowSampler:
         self.prob = lengths / lengths.sum()
 
     def __call__(self, step: int, rows: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(x (R, W, 14) float32, y (R, W) int64, progress (R, W) float32, gesture frames (R, W) bool).
+        """(x (R, W, F) float32, y (R, W) int64, progress (R, W) float32, gesture frames (R, W) bool).
 
         ``rows``: which rows of the step's global batch to fill (one rank's shard; default all B).
         Every window is drawn, filled or not, so a row holds the same window in any shard.
@@ -107,7 +107,7 @@ class WindowSampler:
         W, B = cfg.window, cfg.batch_size
         rows = np.arange(B) if rows is None else np.asarray(rows)
         slot = {int(b): r for r, b in enumerate(rows)}
-        x = np.zeros((len(rows), W, N_FEATURES), dtype=np.float32)
+        x = np.zeros((len(rows), W, self.streams[0].x.shape[1]), dtype=np.float32)
         y = np.full((len(rows), W), IGNORE, dtype=np.int64)
         p = np.zeros((len(rows), W), dtype=np.float32)
         for b, si in enumerate(rng.choice(len(self.streams), size=B, p=self.prob)):
@@ -120,8 +120,9 @@ class WindowSampler:
             stop = min(start + W, n)
             m = stop - start
             x[r, :m], y[r, :m], p[r, :m] = s.x[start:stop], s.y[start:stop], s.p[start:stop]
-            if m < W:  # repeat the last pose: padding stays plausible input, and is not scored
+            if m < W:  # repeat the last pose, still: padding stays plausible input, and is not scored
                 x[r, m:] = s.x[stop - 1]
+                x[r, m:, N_FEATURES:] = 0.0  # the rates, where the features have them
             if start > 0:  # no full receptive field here: do not score
                 y[r, : cfg.receptive_field - 1] = IGNORE
         return x, y, p, y > 0

@@ -21,7 +21,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from touche.data import CLASSES
-from touche.features.gesture import N_FEATURES, FeatureNormalizer
+from touche.features.gesture import FeatureNormalizer
 from touche.runtime.bundle import load_model
 from touche.runtime.recognizer import MODEL_NAME, EventConfig
 from trainers.gesture.config import GestureConfig
@@ -45,15 +45,16 @@ class Dropout(nn.Module):
 
 
 class GestureNet(nn.Module):
-    """(B, T, 14) raw features -> class logits (B, T, 9), progress (B, T) in [0, 1]."""
+    """(B, T, F) raw features (14, or 28 with ``feature_rates``) -> class logits (B, T, 9), progress (B, T) in [0, 1]."""
 
     def __init__(self, cfg: GestureConfig) -> None:
         super().__init__()
         self.cfg = cfg
-        self.register_buffer("feature_mean", torch.zeros(N_FEATURES))
-        self.register_buffer("feature_std", torch.ones(N_FEATURES))
-        self.convs = _conv_stack(cfg.dilations, cfg.channels, cfg.kernel_size)
-        self.pconvs = _conv_stack(cfg.progress_dilations, cfg.progress_channels, cfg.kernel_size)
+        n_in = cfg.features.n_features
+        self.register_buffer("feature_mean", torch.zeros(n_in))
+        self.register_buffer("feature_std", torch.ones(n_in))
+        self.convs = _conv_stack(cfg.dilations, cfg.channels, cfg.kernel_size, n_in)
+        self.pconvs = _conv_stack(cfg.progress_dilations, cfg.progress_channels, cfg.kernel_size, n_in)
         self.drop = Dropout(cfg.dropout)
         self.pdrop = Dropout(cfg.progress_dropout)
         self.class_head = nn.Linear(cfg.channels, cfg.n_classes)
@@ -80,8 +81,8 @@ class GestureNet(nn.Module):
         return h.transpose(1, 2)
 
 
-def _conv_stack(dilations: tuple[int, ...], channels: int, kernel: int) -> nn.ModuleList:
-    convs, c_in = [], N_FEATURES
+def _conv_stack(dilations: tuple[int, ...], channels: int, kernel: int, c_in: int) -> nn.ModuleList:
+    convs = []
     for d in dilations:
         convs.append(nn.Conv1d(c_in, channels, kernel, dilation=d))
         c_in = channels
@@ -107,7 +108,7 @@ def bundle_meta(model: GestureNet, extra: dict[str, Any] | None = None) -> dict[
     return {
         "model": "gesture-conv1d",
         "architecture": {
-            "in_features": N_FEATURES,
+            "in_features": cfg.features.n_features,
             "channels": cfg.channels,
             "kernel_size": cfg.kernel_size,
             "dilations": list(cfg.dilations),
