@@ -52,6 +52,7 @@ def test_mirroring_twice_gives_the_recording_back(player):
     assert np.array_equal(mirror_features(mirror_features(x)), x)
     x = stream_features(player, FeatureSpec(rates=True))
     assert np.array_equal(mirror_features(mirror_features(x)), x)
+    assert mirror_features(x[:0, None]).shape == (0, 1, 28)  # a batch with no window mirrored
 
 
 def test_a_mirrored_rotation_turns_the_other_way():

@@ -180,7 +180,7 @@ def mirror_features(x: np.ndarray) -> np.ndarray:
     """(..., 14) or (..., 28) features of the mirrored recording: the hands swapped, each pose
     reflected; a rate mirrors as its feature does (the mirror is linear)."""
     x = np.asarray(x)
-    blocks = x.reshape(*x.shape[:-1], -1, 2, 7)  # (..., poses or poses and rates, hand, 7)
+    blocks = x.reshape(*x.shape[:-1], x.shape[-1] // 14, 2, 7)  # (..., poses or poses and rates, hand, 7)
     out = blocks[..., ::-1, :] * _POSE_MIRROR
     return out.reshape(x.shape).astype(x.dtype, copy=False)
 
