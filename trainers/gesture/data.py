@@ -107,7 +107,7 @@ class WindowSampler:
         W, B = cfg.window, cfg.batch_size
         rows = np.arange(B) if rows is None else np.asarray(rows)
         slot = {int(b): r for r, b in enumerate(rows)}
-        x = np.zeros((len(rows), W, self.streams[0].x.shape[1]), dtype=np.float32)
+        x = np.zeros((len(rows), W, cfg.features.n_features), dtype=np.float32)
         y = np.full((len(rows), W), IGNORE, dtype=np.int64)
         p = np.zeros((len(rows), W), dtype=np.float32)
         for b, si in enumerate(rng.choice(len(self.streams), size=B, p=self.prob)):
