@@ -99,7 +99,10 @@ class FeatureSpec:
         spec = cls(fps=float(d["fps"]), head_time_constant_s=float(d["head_time_constant_s"]), rates=rates)
         names = d.get("names")
         if names is not None and tuple(names) != spec.names:
-            raise ToucheError(f"model features {names} differ from this version's {list(spec.names)}")
+            first = next((i for i, (a, b) in enumerate(zip(names, spec.names)) if a != b), min(len(names), spec.n_features))
+            given, want = (n[first] if first < len(n) else "nothing" for n in (names, spec.names))
+            raise ToucheError(f"model features ({len(names)} names) differ from this version's {spec.n_features} "
+                              f"({'with' if rates else 'without'} rates): name {first} is {given!r}, not {want!r}")
         return spec
 
 
