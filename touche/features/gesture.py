@@ -8,13 +8,14 @@ each hand's pose expressed in a yaw-only reference frame that follows the head w
 exponential smoothing (:func:`touche.geometry.head_reference_frames`), quaternions (x, y, z, w)
 with their sign kept continuous along the stream (the first frame takes w >= 0).
 
+:func:`stream_features` computes a whole stream at once; :class:`GestureFeatureStream` computes
+the same numbers one frame at a time (the streaming twin, tested equal).
+
 With ``FeatureSpec.rates`` each of the 14 is followed, after them all, by its change per
 second (``RATE_NAMES``: this frame's value less the previous frame's, times the fps; 0 on a
 stream's first frame): 28 floats. The paper's network reads the 14; the rates show the
 instant a still blade starts to move, which its first, dilated layer sees only four frames
 at a time (docs/notes/issue-15-strikes.md, part 6).
-:func:`stream_features` computes a whole stream at once; :class:`GestureFeatureStream` computes
-the same numbers one frame at a time (the streaming twin, tested equal).
 
 Normalisation (:class:`FeatureNormalizer`) is fitted on the training streams and stored with the
 model, so the runtime applies exactly what training saw.
@@ -183,7 +184,7 @@ def mirror_features(x: np.ndarray) -> np.ndarray:
     """(..., 14) or (..., 28) features of the mirrored recording: the hands swapped, each pose
     reflected; a rate mirrors as its feature does (the mirror is linear)."""
     x = np.asarray(x)
-    blocks = x.reshape(*x.shape[:-1], x.shape[-1] // 14, 2, 7)  # (..., poses or poses and rates, hand, 7)
+    blocks = x.reshape(*x.shape[:-1], x.shape[-1] // N_FEATURES, 2, 7)  # (..., poses or poses and rates, hand, 7)
     out = blocks[..., ::-1, :] * _POSE_MIRROR
     return out.reshape(x.shape).astype(x.dtype, copy=False)
 
