@@ -152,7 +152,7 @@ class GestureFeatureStream:
     def reset(self) -> None:
         self._smoother.reset()
         self._last_q: list[tuple[float, ...] | None] = [None, None]
-        self._last: np.ndarray | None = None  # the previous frame's pose features (for the rates)
+        self._last: list[tuple[float, ...] | None] = [None, None]  # each hand's last pose features (for the rates)
 
     def update(self, head: np.ndarray, left: np.ndarray, right: np.ndarray) -> np.ndarray:
         ref = self._smoother.update(head)
@@ -161,7 +161,7 @@ class GestureFeatureStream:
         # frame (the batch path, :func:`hand_features`, uses scipy; the tests hold them equal).
         rx, ry, rz, s, c = float(ref[0]), float(ref[1]), float(ref[2]), float(ref[4]), float(ref[6])
         cos_t, sin_t = c * c - s * s, 2.0 * s * c
-        out = np.empty(N_FEATURES)
+        out = np.empty(self.spec.n_features)  # the poses, then (with rates) their rates, written in place
         for i, hand in enumerate((left, right)):
             px, py, pz, bx, by, bz, bw = (float(v) for v in hand[:7])
             dx, dz = px - rx, pz - rz
@@ -172,12 +172,13 @@ class GestureFeatureStream:
             ):
                 q = (-q[0], -q[1], -q[2], -q[3])
             self._last_q[i] = q
-            out[7 * i : 7 * i + 7] = (cos_t * dx - sin_t * dz, py - ry, sin_t * dx + cos_t * dz, *q)
-        if not self.spec.rates:
-            return out
-        rate = np.zeros(N_FEATURES) if self._last is None else (out - self._last) * self.spec.fps
-        self._last = out
-        return np.concatenate([out, rate])
+            pose = (cos_t * dx - sin_t * dz, py - ry, sin_t * dx + cos_t * dz, *q)
+            out[7 * i : 7 * i + 7] = pose
+            if self.spec.rates:  # after the 14: this pose's change since the last frame, per second (0 on the first)
+                before, fps = self._last[i] or pose, self.spec.fps
+                out[N_FEATURES + 7 * i : N_FEATURES + 7 * i + 7] = [(a - b) * fps for a, b in zip(pose, before)]
+                self._last[i] = pose
+        return out
 
 
 def mirror_features(x: np.ndarray) -> np.ndarray:
