@@ -30,7 +30,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from collector.strike_segments import SegmentConfig, tip_in_view, velocity
+from collector.strike_segments import SegmentConfig, speed, tip_in_view
 from touche import ToucheError
 from touche.data import Dataset, GestureStream
 from touche.runtime.recognizer import GestureEvent
@@ -45,11 +45,15 @@ SHARES = (0.0, 0.02, 0.03, 0.05, 0.075, 0.1, 0.15, 0.2, 0.3)  # of the strike's 
 LATENCY_BOUNDS_MS = (100, 150, 200, float("inf"))
 
 
-def ideal_begins(stream: GestureStream, s: StreamData, share: float) -> list[GestureEvent]:
-    """One begin per kept strike of ``s``: its class, at the first frame from the stillest one
-    near its press at which the tip is faster than ``share`` of the strike's peak."""
-    sp = np.linalg.norm(velocity(tip_in_view(stream), stream.fps, SegmentConfig().smooth_s), axis=1)
-    before, after = (int(round(w * stream.fps)) for w in REST_WINDOW_S)
+def tip_speed(stream: GestureStream) -> np.ndarray:
+    """(N,) the blade tip's speed in the player's view, smoothed as the segmenter smooths it."""
+    return speed(tip_in_view(stream), stream.fps, SegmentConfig().smooth_s)
+
+
+def ideal_begins(sp: np.ndarray, s: StreamData, share: float) -> list[GestureEvent]:
+    """One begin per kept strike of ``s`` (tip speed ``sp``): its class, at the first frame from
+    the stillest one near its press at which the tip is faster than ``share`` of the strike's peak."""
+    before, after = (int(round(w * s.fps)) for w in REST_WINDOW_S)
     out = []
     for row in s.segments:
         a, b, label = int(row["start"]), int(row["stop"]), int(row["label"])
@@ -69,18 +73,18 @@ def main() -> None:
     p.add_argument("data", help="a gestures file with button-labelled strikes (a virtual player's, a collector's)")
     args = p.parse_args()
     cfg = GestureConfig()
-    pairs: list[tuple[GestureStream, StreamData]] = []
+    pairs: list[tuple[np.ndarray, StreamData]] = []  # each stream's tip speed, its targets
     with Dataset.open(args.data, kind="gestures") as ds:
         for name in ds.names():
             stream = ds.read_stream(name)
-            pairs.append((stream, prepare_stream(stream, cfg)))
+            pairs.append((tip_speed(stream), prepare_stream(stream, cfg)))
     if not any(len(s.segments) for _, s in pairs):
         raise SystemExit(f"bench_onset_bound: {args.data}: no strikes, so no begins to bound")
     print(f"{args.data}: {sum(len(s.segments) for _, s in pairs)} strikes in {len(pairs)} streams")
     print("the ideal detector fires when the tip passes a share of its peak, from the stillest frame near the press:")
     rows = []
     for share in SHARES:
-        m = event_metrics([(s, ideal_begins(stream, s, share)) for stream, s in pairs])
+        m = event_metrics([(s, ideal_begins(sp, s, share)) for sp, s in pairs])
         rows.append((share, m))
         print(f"  {share:6.1%} of the peak  F1 {m['f1']:.3f}  median latency {m['median_latency_ms']:4.0f} ms  "
               f"precision {m['precision']:.3f}  recall {m['recall']:.3f}")
