@@ -9,7 +9,8 @@ Prints microseconds per frame and ratios; asserts nothing (timings vary with the
 Without --run it uses the paper's network with random weights (the weights change the cost
 only through the inputs that are 0 after a ReLU, which the compiled loops skip). With --run it also times the paper's network (random weights) streaming
 in the same process, the two interleaved, best of nine each: the baseline the 10 us target
-was set for, beside the run's network (the quick preset's has progress layers of its own).
+was set for, beside the run's network (the quick preset's has progress layers of its own and
+reads the features' rates, 28 inputs).
 """
 
 from __future__ import annotations
@@ -83,9 +84,7 @@ def main() -> int:
 
     torch.set_num_threads(1)
     stream = toy_stream("bench", seed=0, n_gestures=max(4, args.frames // 80))
-    cfg = GestureConfig()
-    x = stream_features(stream, cfg.features)[: args.frames]
-    n = len(x)
+    x_paper = stream_features(stream, GestureConfig().features)[: args.frames]  # the paper's 14 features
     tmp = None
     if args.run:
         run = Path(args.run)
@@ -96,9 +95,11 @@ def main() -> int:
             onnx_path = export_onnx(model, tmp.name)
     else:
         tmp = tempfile.TemporaryDirectory()
-        model, run = _paper_bundle(x, tmp.name)
+        model, run = _paper_bundle(x_paper, tmp.name)
         onnx_path = export_onnx(model, run)
     rec = GestureRecognizer.load(run)
+    x = stream_features(stream, rec.spec)[: args.frames]  # the run's features: 14, or 28 with the rates
+    n = len(x)
     rf = rec.net.receptive_field
     head, left, right = stream.head.astype(np.float64), stream.left.astype(np.float64), stream.right.astype(np.float64)
 
@@ -167,12 +168,12 @@ def main() -> int:
     print("target: <= 10 us per frame for the streaming network (the paper's)")
     if args.run:
         with tempfile.TemporaryDirectory() as folder:
-            paper = GestureRecognizer.load(_paper_bundle(x, folder)[1]).stream
+            paper = GestureRecognizer.load(_paper_bundle(x_paper, folder)[1]).stream
 
             def paper_net():
                 paper.reset()
                 for i in range(n):
-                    paper.step(x[i])
+                    paper.step(x_paper[i])
 
             both = _best_interleaved({"the run's network": numpy_net, "the paper's network": paper_net}, n)
         ours, theirs = both["the run's network"], both["the paper's network"]
