@@ -35,6 +35,8 @@ class RunDir:
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
+        if self.path.exists() and not self.path.is_dir():  # the data file itself, say: as train all says it
+            raise ToucheError(f"{self.path}: is a file, not a run folder")
         self.path.mkdir(parents=True, exist_ok=True)
         self.log_path = self.path / "log.jsonl"
         self.weights_path = self.path / f"{CHECKPOINT}.safetensors"

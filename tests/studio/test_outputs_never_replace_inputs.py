@@ -144,6 +144,8 @@ def test_train_evaluate_and_export_refuse_their_inputs(tmp_path, gestures):
     (run / "gesture.json").symlink_to(gestures)  # a bundle file that is the data itself
     _refused(_touche(["train", "gesture", gestures.name, "--out", "run", "--preset", "smoke"], tmp_path),
              "RUN file gesture.json", "DATA")
+    _refused(_touche(["train", "gesture", gestures.name, "--out", gestures.name, "--preset", "smoke"], tmp_path),
+             gestures.name, "is a file, not a run folder")  # the run folder named as the data itself
     (run / "gesture.json").unlink()
     (run / "gesture.json").write_text("{}")
     _refused(_touche(["evaluate", "gesture", "run", gestures.name, "--out", f"./{gestures.name}"], tmp_path),
