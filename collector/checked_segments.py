@@ -19,9 +19,9 @@ speed). A collector's button is held for more of it: the virtual player presses 
 strike starts and lets go as it ends. ``bounds="button"`` widens each strike by
 ``BUTTON_LEAD`` of its length before and ``BUTTON_LAG`` after (never over a neighbour), so
 that real strikes are labelled as the recogniser's training data are. On the virtual players
-the segmenter's cut runs from 0.22-0.23 to 0.81-0.82 of the button press (medians over 208
-and 282 takes of the held-out and sample recipes); ``tests/collector/test_checked_segments.py``
-measures it again.
+the segmenter's cut runs from 0.14-0.15 to 0.78-0.79 of the button press (medians over 258
+and 338 takes of the held-out and sample recipes; the player presses as its blade turns into
+the cut); ``tests/collector/test_checked_segments.py`` measures it again.
 """
 
 from __future__ import annotations
@@ -36,8 +36,8 @@ from touche.data import CLASSES, GestureStream
 from touche.data.gestures import make_segments
 
 MAX_BYTES = 1 << 20  # a checked-segments file is small; refuse anything larger before reading it
-BUTTON_LEAD = 0.37  # a press starts this share of the segmenter's cut before it (0.225 / 0.595) ...
-BUTTON_LAG = 0.31  # ... and ends this share after it (0.185 / 0.595)
+BUTTON_LEAD = 0.22  # a press starts this share of the segmenter's cut before it (0.142 / 0.644) ...
+BUTTON_LAG = 0.33  # ... and ends this share after it (0.215 / 0.644)
 BOUNDS = ("checked", "button")
 
 

@@ -114,15 +114,7 @@ class Move:
             free_w[m] = np.maximum(free_w[m], a)
             free_p[m] = self.free
             return
-        # the blade turns (no straight line of the tip through the hands), the hands travel
-        here_P = P[m]
-        arm = T[m] - here_P
-        length = np.linalg.norm(arm, axis=1)
-        to = self.T - self.P
-        to_length = float(np.linalg.norm(to))
-        D = turn(arm / length[:, None], to / to_length, a)
-        P[m] = here_P + a[:, None] * (self.P - here_P)
-        T[m] = P[m] + (length + a * (to_length - length))[:, None] * D
+        T[m], P[m] = swing(T[m], P[m], self.T, self.P, a)  # no straight line of the tip through the hands
         roll[m] += a * self.roll
 
 
@@ -144,24 +136,42 @@ def _slerp(u: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
     return w
 
 
+VIA = np.array([0.0, 1.0, -1.0]) / math.sqrt(2.0)  # where a blade turns between opposite directions: ahead and up
+
+
 def turn(u: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
-    """Blade directions a share ``a`` of the turn from ``u`` (N, 3) to ``v`` (3,): through
-    their bisector, or over the top when they are nearly opposite (never through zero)."""
+    """Blade directions a share ``a`` of the turn from ``u`` (N, 3) to ``v`` (3,) or (N, 3):
+    through their bisector, bent towards ahead-and-up as they come to be opposite (never
+    through zero): from ahead to back over the top, from up to down through the front, never
+    through straight back (where a controller's roll is undefined). The bend grows smoothly
+    with the angle between them (from 120 degrees), so a turn whose ends move does not jump."""
     v = np.broadcast_to(v, u.shape)
     mid = u + v
-    norm = np.linalg.norm(mid, axis=1)
-    opposite = norm < 0.5
-    mid[~opposite] /= norm[~opposite, None]
-    if opposite.any():  # over the top: up, square to u
-        up = np.array([0.0, 1.0, 0.0]) - u[opposite, 1:2] * u[opposite]
-        up_n = np.linalg.norm(up, axis=1)
-        up[up_n < 1e-3] = np.array([1.0, 0.0, 0.0])
-        mid[opposite] = up / np.linalg.norm(up, axis=1, keepdims=True)
+    via = VIA - (u @ VIA)[:, None] * u  # ahead-and-up, square to u
+    via_n = np.linalg.norm(via, axis=1)
+    via[via_n < 1e-3] = np.array([1.0, 0.0, 0.0])
+    via /= np.linalg.norm(via, axis=1, keepdims=True)
+    over = np.clip(1.0 - np.linalg.norm(mid, axis=1), 0.0, 1.0)  # |u + v| = 2 cos(angle / 2): 1 at 120 degrees
+    mid = mid + over[:, None] * via
+    mid /= np.maximum(np.linalg.norm(mid, axis=1, keepdims=True), 1e-12)
     first = a < 0.5
     out = np.empty_like(u)
     out[first] = _slerp(u[first], mid[first], 2.0 * a[first])
     out[~first] = _slerp(mid[~first], v[~first], 2.0 * a[~first] - 1.0)
     return out
+
+
+def swing(T0: np.ndarray, P0: np.ndarray, T1: np.ndarray, P1: np.ndarray, a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Tip targets and hand centres (N, 3) a share ``a`` (N,) of the way from (``T0``, ``P0``)
+    (N, 3) to (``T1``, ``P1``) ((3,) or (N, 3)): the hands travel straight, the blade turns about
+    them (``turn``) and its reach changes evenly, so the tip never passes through the hands."""
+    arm = T0 - P0
+    length = np.linalg.norm(arm, axis=1)
+    to = np.broadcast_to(T1 - P1, arm.shape)
+    to_length = np.linalg.norm(to, axis=1)
+    D = turn(arm / length[:, None], to / to_length[:, None], a)
+    P = P0 + a[:, None] * (P1 - P0)
+    return P + (length + a * (to_length - length))[:, None] * D, P
 
 
 def _unit(v: np.ndarray) -> np.ndarray:

@@ -19,6 +19,9 @@ Per strike (``MEASURES``):
 | ``early_turn`` | which way the path bends: the angle (rad) from the chord to the tip's travel over the strike's first third, in the view plane, counterclockwise as the player sees it positive (mirrored for left-handers) |
 | ``windup_s`` | how long the wind-up lasted: the run, just before the strike (through a turn of at most ``WINDUP_DIP_S``), in which the tip moved against the strike's direction faster than ``WINDUP_FRAC`` of the strike's peak, at most ``WINDUP_MAX_S``; NaN when there is none (the strike starts from rest) |
 | ``windup_height_m`` | how far that wind-up raised the blade's tip, for strikes that go down (classes with a downward part); NaN otherwise |
+| ``turn_slowest`` | how slow the blade gets as it turns from its last fast move (the wind-up, or a move before it) into the strike: the tip's lowest speed over the turn, as a share of the strike's peak. The turn runs from the last frame, at most ``TURN_LOOK_S`` before the strike, at which the tip was faster than ``TURN_FAST`` of the strike's peak, to the strike's start; NaN when there is none (the strike starts from rest) |
+| ``turn_still_s`` | how long the tip is nearly still in that turn (slower than ``TURN_STILL`` of the strike's peak) |
+| ``windup_peak`` | how fast that last move was: the tip's peak speed over the ``TURN_LOOK_S`` before the turn's slowest frame, as a share of the strike's peak |
 | ``fast_s`` | how long the carrying hand is faster than ``FAST_SPEED`` around its peak within the strike (the fast phase) |
 | ``hand_below_m``, ``hand_ahead_m`` | where the carrying hand is during the strike, from the eyes (mean over the strike) |
 | ``blade_elevation`` | the blade's mean elevation over the strike (rad, up positive) |
@@ -61,7 +64,7 @@ from touche.data.schema import CLASS_DIRECTIONS
 from touche.geometry import head_reference_frames, relative_pose, smoothing_alpha
 
 MEASURES = ("duration_s", "peak_speed", "mean_speed", "peak_hand_speed", "peak_at", "path_m", "curvature", "early_turn",
-            "windup_s", "windup_height_m", "fast_s", "hand_below_m", "hand_ahead_m", "blade_elevation")
+            "windup_s", "windup_height_m", "turn_slowest", "turn_still_s", "windup_peak", "fast_s", "hand_below_m", "hand_ahead_m", "blade_elevation")
 REST_MEASURES = ("rest_below_m", "rest_ahead_m", "rest_across_m", "rest_elevation", "rest_azimuth")
 STREAM_MEASURES = ("hands_together", "fast_between")
 BETWEEN_FAST = 3.0  # m/s: the tip this fast between strikes is moving as fast as a wind-up
@@ -69,6 +72,9 @@ TOGETHER_M = 0.25
 WINDUP_FRAC = 0.15
 WINDUP_MAX_S = 1.5
 WINDUP_DIP_S = 0.2  # the blade slows down while it turns from the wind-up into the strike
+TURN_LOOK_S = 0.5
+TURN_FAST = 0.4
+TURN_STILL = 0.1
 PROFILE_POINTS = 21
 FAST_SPEED = 1.5  # m/s: the hand's fast phase (the founders' brief: real strikes ~0.35 s at ~4 m/s)
 REST_SPEED = 0.3  # m/s
@@ -149,7 +155,7 @@ def _strike(tip, v, hand, hand_sp, a: int, b: int, label: int, fps: float, mirro
     across = chord[:2] / max(float(np.linalg.norm(chord[:2])), 1e-9)
     windup = _windup_start(v[:, :2] @ across, a, float(sp[a:b].max()), fps)
     goes_down = CLASS_DIRECTIONS[label][1] < -0.1 if label in CLASS_DIRECTIONS else False
-    return {
+    return _turn(sp, a, float(sp[a:b].max()), fps) | {
         "duration_s": (b - a) / fps,
         "peak_speed": float(sp[a:b].max()),
         "mean_speed": float(sp[a:b].mean()),
@@ -161,6 +167,21 @@ def _strike(tip, v, hand, hand_sp, a: int, b: int, label: int, fps: float, mirro
         "windup_s": (a - windup) / fps if windup is not None else np.nan,
         "windup_height_m": float(tip[a, 1] - tip[windup, 1]) if windup is not None and goes_down else np.nan,
     }
+
+
+def _turn(sp: np.ndarray, a: int, peak: float, fps: float) -> dict[str, float]:
+    """``turn_slowest``, ``turn_still_s`` and ``windup_peak`` of the strike starting at frame
+    ``a`` (the tip's speed ``sp``, the strike's peak ``peak``)."""
+    lo = max(0, a - int(round(TURN_LOOK_S * fps)))
+    fast = np.flatnonzero(sp[lo:a] > TURN_FAST * peak)
+    if not fast.size or peak <= 0:
+        return {"turn_slowest": np.nan, "turn_still_s": np.nan, "windup_peak": np.nan}
+    w = lo + int(fast[-1])
+    turn = sp[w:a + 1]
+    slowest = w + int(np.argmin(turn))
+    before = sp[max(0, slowest - int(round(TURN_LOOK_S * fps))):slowest + 1]
+    return {"turn_slowest": float(sp[slowest]) / peak, "turn_still_s": float(np.sum(turn < TURN_STILL * peak)) / fps,
+            "windup_peak": float(before.max()) / peak}
 
 
 def hand_in_view(stream: GestureStream) -> tuple[np.ndarray, np.ndarray]:

@@ -37,7 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from collector.player_moves import Move, MoveRanges, plan_moves
+from collector.player_moves import Move, MoveRanges, plan_moves, swing
 from touche.data.schema import CLASS_DIRECTIONS, HANDEDNESS, SegmentFlag
 from touche.geometry import DEFAULT_BLADE_M, continuous_quaternions, turn_ahead_to
 
@@ -66,7 +66,7 @@ class StrikeRanges:
     """
 
     tempo: tuple[float, float] = (0.8, 1.25)  # per player: > 1 slower
-    wind_tempo: tuple[float, float] = (0.2, 1.0)  # per player, on top of the tempo for wind-ups
+    wind_tempo: tuple[float, float] = (0.7, 1.5)  # per player, on top of the tempo for wind-ups
     # per player, the guard, from the eyes: the hands' centre below (x height), ahead (x reach)
     # and out to the upper hand's side (m); the blade's elevation and azimuth (rad, towards that side)
     guard_below: tuple[float, float] = (0.29, 0.39)
@@ -76,18 +76,18 @@ class StrikeRanges:
     guard_azimuth: tuple[float, float] = (-0.8, 0.9)
     jitter: tuple[float, float] = (0.85, 1.15)  # per strike, times the tempo
     wind_s: tuple[float, float] = (0.18, 0.38)  # per metre of the tip's way from the guard (0.25..2.5 m)
-    strike_s: tuple[float, float] = (0.75, 1.2)
+    strike_s: tuple[float, float] = (0.85, 1.35)
     follow_s: tuple[float, float] = (0.12, 0.28)
     recover_s: tuple[float, float] = (0.55, 0.85)  # per metre of the tip's way back to the guard
     centre_below: tuple[float, float] = (0.19, 0.29)  # per player: the hands' centre in a strike below the eyes, x height ...
     centre_ahead: tuple[float, float] = (-0.1, 0.1)  # ... and ahead of them, x reach
     hand_travel: tuple[float, float] = (0.6, 1.0)  # the hands' travel along the class direction, x reach
     hand_bulge_m: tuple[float, float] = (0.25, 0.45)  # ... bowing forward mid-strike
-    sweep: tuple[float, float] = (2.4, 3.6)  # the blade's turn about the hands (rad) ...
+    sweep: tuple[float, float] = (2.8, 4.0)  # the blade's turn about the hands (rad) ...
     lead: tuple[float, float] = (0.32, 0.53)  # ... this share of it before pointing ahead ...
     lead_down: tuple[float, float] = (0.35, 0.65)  # ... and this much more for a cut straight down (it starts over the top)
     lift: tuple[float, float] = (0.125, 0.825)  # ... raised by this share of the blade (square to the class direction)
-    curvature: float = 0.4  # sideways bend of the turn, |share of the blade| below this ...
+    curvature: float = 0.55  # sideways bend of the turn, |share of the blade| below this ...
     bend_habit: tuple[float, float] = (0.8, 1.0)  # ... per player: the share of strikes bent counterclockwise as it sees them (mirrored for left-handers)
     skew: tuple[float, float] = (0.75, 1.45)  # time warp of the strike (u ** skew): < 1 peaks early
     one_hand: tuple[float, float] = (0.3, 1.0)  # per player: share of strikes struck one-handed ...
@@ -98,6 +98,10 @@ class StrikeRanges:
     raise_back: tuple[float, float] = (0.35, 0.75)
     raise_up: tuple[float, float] = (0.6, 1.0)
     raise_pull: tuple[float, float] = (0.4, 0.9)
+    # per strike: the strike starts before the wind-up has ended, by this share of the wind-up
+    # (at most half the strike); the wind-up's last way rides on the cut's start, as the
+    # submovements of a person's reach overlap, so the blade turns into the cut without a stop
+    flow: tuple[float, float] = (0.6, 1.0)
 
 
 @dataclass
@@ -127,10 +131,17 @@ class Strike:
     flags: int = 0
     raise_offset: np.ndarray | None = None  # a cut down: the blade's start pulled towards the player's raise (fades over the cut)
     after: tuple[Move, ...] = ()  # the moves that follow the follow-through (collector.player_moves)
+    flow: float = 0.0  # the strike starts this long before the wind-up ends (s)
+
+    @property
+    def t_wound(self) -> float:
+        """When the wind-up ends (at S)."""
+        return self.t0 + self.durations[0]
 
     @property
     def t_strike(self) -> float:
-        return self.t0 + self.durations[0]
+        """When the strike starts: ``flow`` before the wind-up ends."""
+        return self.t_wound - self.flow
 
     @property
     def t_follow(self) -> float:
@@ -240,6 +251,7 @@ class VirtualPlayer:
         az = -math.pi + back
         self.raise_dir = np.array([self.side * math.sin(az) * math.cos(up), math.sin(up), -math.cos(az) * math.cos(up)])
         self.raise_pull = float(self._bend_rng.uniform(*r.raise_pull))
+        self._flow_rng = np.random.default_rng([seed, 3])  # the overlap of wind-up and strike: the other draws as without it
         self.strikes: list[Strike] = []
         self._ends: list[float] = []  # last_event of each strike, for bisect
 
@@ -291,9 +303,10 @@ class VirtualPlayer:
         wind, strike, follow, recover = self._durations(arc)
         if hesitation:
             strike += hesitation[1]
-        t_strike = t0 + wind
+        flow = min(float(self._flow_rng.uniform(*self.ranges.flow)) * wind, 0.5 * strike)
+        t_strike = t0 + wind - flow
         t_hit_end = t_strike + strike
-        press = t_strike + float(np.clip(rng.normal(-0.03, 0.035), -0.1, 0.06))
+        press = t_strike + 0.5 * flow + float(np.clip(rng.normal(-0.03, 0.035), -0.1, 0.06))  # as the blade turns into the cut
         release = t_hit_end + float(np.clip(rng.normal(0.03, 0.04), -0.05, 0.12))
         if rng.random() < st.p_hold_too_long:
             release += float(rng.uniform(2.6, 3.4))
@@ -308,7 +321,7 @@ class VirtualPlayer:
         planned = Strike(
             prompted=prompted, label=label, t0=t0, durations=(wind, strike, follow, recover), **arc,
             roll=float(rng.normal(0, 0.25)), hesitation=hesitation, free=free, press=press, release=release,
-            tap=tap, flags=int(flags),
+            tap=tap, flags=int(flags), flow=flow,
         )
         return self._with_moves(planned)
 
@@ -428,19 +441,23 @@ class VirtualPlayer:
     def _apply(self, k: Strike, t, T, P, roll, lean, button) -> None:
         wind, strike, follow, recover = k.durations
         # wind-up: guard -> S
-        m = (t >= k.t0) & (t < k.t_strike)
+        m = (t >= k.t0) & (t < k.t_wound)
+        both = m & (t >= k.t_strike)  # the strike has begun: the wind-up's way still to go rides on it
         if m.any():
-            a = _min_jerk((t[m] - k.t0) / wind)[:, None]
-            T[m] = (1 - a) * T[m] + a * k.S
-            P[m] = (1 - a) * P[m] + a * k.PS
-            roll[m] += a[:, 0] * 0.5 * k.roll
+            a = _min_jerk((t[m] - k.t0) / wind)
+            T[m], P[m] = swing(T[m], P[m], k.S, k.PS, a)  # the blade swings about the hands, not through them
+            roll[m] += a * 0.5 * k.roll
+            rest_T, rest_P = T[both] - k.S, P[both] - k.PS
         # strike: S -> E along a curved arc
         m = (t >= k.t_strike) & (t < k.t_follow)
         if m.any():
             u = (t[m] - k.t_strike) / strike
             sp = self._strike_progress(u, k)
             T[m], P[m] = self._arc(k, sp)
-            roll[m] += k.roll * (0.5 + 0.5 * sp)
+            if both.any():
+                T[both] += rest_T
+                P[both] += rest_P
+            roll[m] += k.roll * (0.5 * (t[m] >= k.t_wound) + 0.5 * sp)
         # follow-through beyond E, slowing down
         m = (t >= k.t_follow) & (t < k.t_recover)
         if m.any():
@@ -452,11 +469,11 @@ class VirtualPlayer:
         # recovery: back to the guard
         m = (t >= k.t_recover) & (t < k.t_end)
         if m.any():
-            a = _min_jerk((t[m] - k.t_recover) / recover)[:, None]
+            a = _min_jerk((t[m] - k.t_recover) / recover)
             F, PF = k.E + (k.E - k.S) * 0.15, k.PE + (k.PE - k.PS) * 0.12
-            T[m] = (1 - a) * F + a * T[m]
-            P[m] = (1 - a) * PF + a * P[m]
-            roll[m] += (1 - a[:, 0]) * k.roll
+            n = int(m.sum())
+            T[m], P[m] = swing(np.broadcast_to(F, (n, 3)), np.broadcast_to(PF, (n, 3)), T[m], P[m], a)
+            roll[m] += (1 - a) * k.roll
         m = (t >= k.t0) & (t < k.t_end)
         if m.any():
             x = (t[m] - k.t0) / (k.t_end - k.t0)

@@ -86,3 +86,20 @@ def test_turn_goes_over_the_top_between_opposite_directions():
 def test_bad_move_ranges_are_refused(bad):
     with pytest.raises(ValueError, match="move"):
         MoveRanges(**bad)
+
+
+def test_turn_from_up_to_down_goes_through_the_front():
+    """Opposite directions up and down: the blade turns through ahead (as a wind-up for a cut
+    up lowers it in front), never through straight back, where a controller's roll is undefined."""
+    u = np.array([[0.0, 1.0, 0.0]] * 5)
+    d = turn(u, np.array([0.0, -1.0, 0.0]), np.linspace(0.0, 1.0, 5))
+    assert np.allclose(d[2], [0.0, 0.0, -1.0]) and np.all(d[:, 2] <= 1e-9)
+
+
+def test_turn_does_not_jump_when_its_start_moves_through_the_bend():
+    """The bend towards ahead-and-up grows with the angle: a start that slides from 100 to 179
+    degrees away from the end gives halfway directions that move a little from one to the next."""
+    angles = np.radians(np.linspace(100.0, 179.0, 400))
+    u = np.column_stack([np.sin(angles), np.zeros_like(angles), -np.cos(angles)])  # in the floor plane
+    mid = turn(u, np.array([0.0, 0.0, -1.0]), np.full(len(u), 0.5))
+    assert np.linalg.norm(np.diff(mid, axis=0), axis=1).max() < 0.02

@@ -57,9 +57,23 @@ def test_measures_of_a_half_circle():
     assert m["peak_hand_speed"] < 1e-6  # the hand only turns
     assert m["windup_s"] == pytest.approx(0.3, abs=0.06)
     assert np.isnan(m["windup_height_m"])  # a strike to the right: no wind-up height
+    # the wind-up stops dead before the strike (both min-jerk): the blade is still in the turn,
+    # and the wind-up (a quarter circle in 0.3 s) peaks at 0.83 of the strike (a half circle in 0.5 s)
+    assert m["turn_slowest"] < 0.05  # (the 30 ms smoothing keeps a little)
+    assert 0.01 < m["turn_still_s"] < 0.06  # the wind-up's last ~26 ms under a tenth of the peak; the strike's slow start is in its segment
+    assert m["windup_peak"] == pytest.approx((np.pi / 2 / 0.3) / (np.pi / 0.5), rel=0.1)
     assert table.streams["hands_together"] == [pytest.approx(1.5 / 3.0, abs=0.01)]
     profile = table.profiles[0]
     assert profile.max() == pytest.approx(1.0) and profile[0] < 0.3 and profile[-1] < 0.3
+
+
+def test_a_strike_from_rest_has_no_turn():
+    s, _ = arc_stream()
+    still = s.t < 1.3  # no wind-up: the blade rests at its start until the strike
+    s.right[still, 3:] = s.right[int(round(1.3 * FPS)), 3:]
+    table = StrikeTable()
+    table.add(s, s.segments)
+    assert all(np.isnan(table.strikes[k][0]) for k in ("turn_slowest", "turn_still_s", "windup_peak"))
 
 
 def test_the_segmenter_finds_the_strike_not_its_windup():

@@ -150,3 +150,43 @@ def test_cuts_down_start_from_the_players_raise(handedness):
             assert np.allclose(start, vp.raise_dir, atol=1e-6)
         else:
             assert k.raise_offset is None and start @ vp.raise_dir < 0.99
+
+
+@pytest.mark.parametrize("ranges", [StrikeRanges(), StrikeRanges(flow=(0.0, 0.0), wind_tempo=(0.2, 1.0))], ids=["flowing", "stopping"])
+def test_the_blade_never_jumps(ranges):
+    """Over many players and every class, no controller turns more than ~50 degrees in one
+    frame: the blade swings about the hands (in wind-ups, recoveries and moves), never through
+    them or through straight back. (Straight blends of the tip flipped ~2.5 % of strikes.)"""
+    worst = 1.0
+    for seed in range(12):
+        vp = VirtualPlayer(seed=seed, height_m=1.5 + 0.04 * seed, handedness="left" if seed % 2 else "right", ranges=ranges)
+        t, rng = 0.0, np.random.default_rng(seed)
+        for label in rng.permutation(np.repeat(np.arange(1, 9), 2)):
+            t = vp.prompt(int(label), t).last_event + 0.3
+        poses, _ = vp.evaluate(np.arange(0.0, vp.busy_until + 1.0, 1.0 / 90.0))
+        for j in (1, 2):
+            q = poses[:, j, 3:]
+            worst = min(worst, float(np.abs(np.einsum("ij,ij->i", q[1:], q[:-1])).min()))
+    assert worst > 0.9, worst
+
+
+def test_the_wind_up_flows_into_the_strike():
+    """With ``flow`` the strike starts before the wind-up ends, so the tip does not stop in the
+    turn (real cuts: slowest 0.13 of the peak, ``bench/bench_calibration.py``); without it the
+    tip stops dead. The strike still ends where it did, and the button is pressed in the turn."""
+    from collector.calibration import table_of
+    slowest = {}
+    for flow in ((0.0, 0.0), (0.8, 0.8)):
+        s = generate_stream("vp", subject="vp", height_m=1.75, handedness="right", reps=2, seed=6,
+                            ranges=StrikeRanges(flow=flow), moves=NO_MOVES)
+        table = table_of([s], takes_only=True)
+        slowest[flow] = (np.median(table.values("turn_slowest")), np.median(table.values("turn_still_s")))
+    assert slowest[(0.0, 0.0)][0] < 0.04 and slowest[(0.0, 0.0)][1] > 0.05, slowest
+    assert slowest[(0.8, 0.8)][0] > 0.08 and slowest[(0.8, 0.8)][1] < 0.02, slowest
+    vp = VirtualPlayer(seed=3, ranges=StrikeRanges(flow=(0.8, 0.8)))
+    for i, label in enumerate(range(1, 9)):
+        k = vp.prompt(label, 6.0 * i)
+        wind, strike = k.durations[:2]
+        assert k.flow == pytest.approx(min(0.8 * wind, 0.5 * strike))
+        assert k.t_strike == pytest.approx(k.t0 + wind - k.flow) and k.t_follow == pytest.approx(k.t_strike + strike)
+        assert k.t_strike - 0.1 <= k.press <= k.t_wound + 0.06
