@@ -111,10 +111,12 @@ PRESETS: dict[str, dict[str, Any]] = {
     # (the frontier of bench_begin_events) 0.925-0.936 against 0.73, "none" kept 0.93-0.94 against
     # 0.88-0.89, mid accuracy 0.952-0.956 against 0.935-0.942, MAE 0.062-0.063 against 0.070-0.075. With
     # them the tuning can buy latency: event_latency_cost 0.3 gave held-out F1 0.954-0.961 at 156-200 ms
-    # against 0.954-0.961 at 178-233 ms (docs/notes/issue-15-strikes.md, part 6).
+    # against 0.954-0.961 at 178-233 ms (docs/notes/issue-15-strikes.md, part 6). On the player whose
+    # wind-up flows into its cut (part 7) a strike's start is less sharp, and 0.3 bought latency with F1
+    # (held-out 0.935-0.942 at 133-167 ms over three seeds); 0.1 gives 0.935-0.959 at 133-211 ms.
     "quick": {"preset": "quick", "steps": 2800, "batch_size": 16, "window": 256, "lr": 3e-3, "eval_every": 100, "threads": 1,
               "progress_dilations": (8, 4, 1), "progress_channels": 48, "progress_dropout": 0.1, "feature_rates": True,
-              "event_latency_cost": 0.3},
+              "event_latency_cost": 0.1},
     # the paper: batches of 175 sequences of 2000 frames, 6200 epochs (~one batch per epoch
     # on the paper's 7x augmented 11 minutes)
     "paper": {"preset": "paper", "steps": 6200, "batch_size": 175, "window": 2000, "lr": 1e-3, "eval_every": 200, "checkpoint_every": 100},
