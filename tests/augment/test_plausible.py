@@ -2,7 +2,9 @@
 
 The class is the direction in which the blade tip travels, as the player sees it. For every
 good take, the angle between the tip's travel (in the head's heading frame) and its class
-direction must stay well inside the class's ±22.5° sector after augmentation.
+direction must stay inside the class's ±22.5° sector after augmentation. (The player's
+strikes bend as real ones do, and its press comes as the blade turns out of the wind-up, so a
+take's net travel is up to ~16° off its class before augmentation.)
 """
 
 import numpy as np
@@ -38,7 +40,7 @@ def player(request):
 def test_the_check_tells_classes_apart(player):
     good = player.segments["flags"] == 0
     assert good.sum() >= 6
-    assert direction_errors(player)[good].max() < 10.0
+    assert direction_errors(player)[good].max() < 18.0
     wrong = (player.segments["label"] - 1 + 2) % 8 + 1  # a quarter turn off
     assert direction_errors(player, wrong)[good].min() > 60.0
 
@@ -49,5 +51,5 @@ def test_default_augmentation_keeps_every_strike_in_its_class(player):
     for i in range(1, 9):
         copy = augment_stream(player, i, seed=0)
         after = direction_errors(copy)
-        assert after[good].max() < 15.0, (i, copy.augment)
+        assert after[good].max() < 21.0, (i, copy.augment)
         assert np.abs(after - before)[good].max() < 10.0

@@ -58,8 +58,9 @@ def test_virtual_player_clean_streams_have_no_problems_and_planted_ones_are_foun
         s.save()
     r = run_qa(path)
     reasons = {e["details"]["segment"]: e["reasons"] for e in r["suspicious"]}
-    # the prompt still names the class performed; the cut press hardly moved
-    assert reasons == {2: ["prompt_mismatch", "direction_mismatch"], 5: ["too_short", "little_motion"]}
+    # the prompt still names the class performed; the cut press (its first 5 frames) lies in the
+    # turn from the wind-up, where the blade still moves the wind-up's way
+    assert reasons == {2: ["prompt_mismatch", "direction_mismatch"], 5: ["too_short", "direction_mismatch"]}
 
 
 def test_virtual_player_dropout_is_tracking_lost(tmp_path: Path) -> None:
