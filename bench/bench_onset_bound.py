@@ -18,6 +18,13 @@ a begin before the press is false, and its strike then has none. For each share,
 the median latency; then, for each bound on the latency, the best share under it. A latency
 target off this table cannot be met by any recogniser on this data, only by data in which
 the motion shows the press sooner.
+
+It assumes that a strike starts from rest, as the virtual player's did before its wind-up
+flowed into the cut (``StrikeRanges.flow``, ``docs/virtual-player.md``). On a player whose
+blade never stops there is no still frame to count from: on the demo's held-out players the
+detector then fires before the press on about one strike in six (precision 0.84), and the
+rows bound nothing. A rule from the tip's velocity along the strike's travel, tried instead,
+fired later than the recogniser itself (``docs/notes/issue-15-strikes.md``, part 7).
 """
 
 from __future__ import annotations

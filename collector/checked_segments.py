@@ -19,8 +19,8 @@ speed). A collector's button is held for more of it: the virtual player presses 
 strike starts and lets go as it ends. ``bounds="button"`` widens each strike by
 ``BUTTON_LEAD`` of its length before and ``BUTTON_LAG`` after (never over a neighbour), so
 that real strikes are labelled as the recogniser's training data are. On the virtual players
-the segmenter's cut runs from 0.14-0.15 to 0.78-0.79 of the button press (medians over 258
-and 338 takes of the held-out and sample recipes; the player presses as its blade turns into
+the segmenter's cut runs from 0.14-0.15 to 0.77-0.79 of the button press (medians over 256
+and 344 takes of the held-out and sample recipes; the player presses as its blade turns into
 the cut); ``tests/collector/test_checked_segments.py`` measures it again.
 """
 

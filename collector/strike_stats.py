@@ -22,6 +22,7 @@ Per strike (``MEASURES``):
 | ``turn_slowest`` | how slow the blade gets as it turns from its last fast move (the wind-up, or a move before it) into the strike: the tip's lowest speed over the turn, as a share of the strike's peak. The turn runs from the last frame, at most ``TURN_LOOK_S`` before the strike, at which the tip was faster than ``TURN_FAST`` of the strike's peak, to the strike's start; NaN when there is none (the strike starts from rest) |
 | ``turn_still_s`` | how long the tip is nearly still in that turn (slower than ``TURN_STILL`` of the strike's peak) |
 | ``windup_peak`` | how fast that last move was: the tip's peak speed over the ``TURN_LOOK_S`` before the turn's slowest frame, as a share of the strike's peak |
+| ``head_travel_m``, ``head_peak_speed`` | how far the head goes over the strike (the straight line from its first frame to its last, m) and its peak speed (m/s): people step and lunge with their cuts |
 | ``fast_s`` | how long the carrying hand is faster than ``FAST_SPEED`` around its peak within the strike (the fast phase) |
 | ``hand_below_m``, ``hand_ahead_m`` | where the carrying hand is during the strike, from the eyes (mean over the strike) |
 | ``blade_elevation`` | the blade's mean elevation over the strike (rad, up positive) |
@@ -64,7 +65,7 @@ from touche.data.schema import CLASS_DIRECTIONS
 from touche.geometry import head_reference_frames, relative_pose, smoothing_alpha
 
 MEASURES = ("duration_s", "peak_speed", "mean_speed", "peak_hand_speed", "peak_at", "path_m", "curvature", "early_turn",
-            "windup_s", "windup_height_m", "turn_slowest", "turn_still_s", "windup_peak", "fast_s", "hand_below_m", "hand_ahead_m", "blade_elevation")
+            "windup_s", "windup_height_m", "turn_slowest", "turn_still_s", "windup_peak", "head_travel_m", "head_peak_speed", "fast_s", "hand_below_m", "hand_ahead_m", "blade_elevation")
 REST_MEASURES = ("rest_below_m", "rest_ahead_m", "rest_across_m", "rest_elevation", "rest_azimuth")
 STREAM_MEASURES = ("hands_together", "fast_between")
 BETWEEN_FAST = 3.0  # m/s: the tip this fast between strikes is moving as fast as a wind-up
@@ -100,6 +101,8 @@ class StrikeTable:
         sp = np.linalg.norm(v, axis=1)
         hand = carrier_pose(stream)[:, :3]
         hand_sp = speed(hand, stream.fps, cfg.smooth_s)
+        head = stream.head[:, :3].astype(np.float64)
+        head_sp = speed(head, stream.fps, cfg.smooth_s)
         place, blade = hand_in_view(stream)
         in_strike = np.zeros(len(tip), dtype=bool)
         for row in seg:
@@ -108,7 +111,8 @@ class StrikeTable:
             if b - a < 3:
                 continue
             m = _strike(tip, v, hand, hand_sp, a, b, int(row["label"]), stream.fps, -1.0 if stream.handedness == "left" else 1.0)
-            m.update(_place(place[a:b], blade[a:b]), fast_s=_fast_phase(hand_sp[a:b]) / stream.fps)
+            m.update(_place(place[a:b], blade[a:b]), fast_s=_fast_phase(hand_sp[a:b]) / stream.fps,
+                     head_travel_m=float(np.linalg.norm(head[b - 1] - head[a])), head_peak_speed=float(head_sp[a:b].max()))
             for k in MEASURES:
                 self.strikes[k].append(m[k])
             self.profiles.append(np.interp(np.linspace(0, 1, PROFILE_POINTS), np.linspace(0, 1, b - a),

@@ -13,7 +13,12 @@ planned as a *tip target* T(t) and a *hand centre* P(t):
     guard --wind-up--> S --strike--> E --follow-through--> F --recovery--> guard
 
 and after the follow-through a few fast moves that are no strikes (raises, returns, thrusts,
-jabs: ``collector.player_moves``) may run over the recovery, with the button up.
+jabs: ``collector.player_moves``) may run over the recovery, with the button up. The strike
+starts before the wind-up has ended (``flow``), so the blade turns into the cut without a stop,
+as real blades do; the button is pressed in that turn. Wind-ups, recoveries and moves swing
+the blade about the hands (``player_moves.swing``), never through them. With each strike the
+body steps along the cut and lunges (head and hands together, ``body_follow``,
+``body_lunge``), and comes back over the recovery.
 
 In the strike the hands travel along the class direction d (right, up as the player sees it)
 while the blade turns about them through ``sweep`` in the plane of d and ahead: from pointing
@@ -81,13 +86,13 @@ class StrikeRanges:
     recover_s: tuple[float, float] = (0.55, 0.85)  # per metre of the tip's way back to the guard
     centre_below: tuple[float, float] = (0.19, 0.29)  # per player: the hands' centre in a strike below the eyes, x height ...
     centre_ahead: tuple[float, float] = (-0.1, 0.1)  # ... and ahead of them, x reach
-    hand_travel: tuple[float, float] = (0.6, 1.0)  # the hands' travel along the class direction, x reach
+    hand_travel: tuple[float, float] = (0.45, 0.85)  # the hands' travel along the class direction, x reach
     hand_bulge_m: tuple[float, float] = (0.25, 0.45)  # ... bowing forward mid-strike
     sweep: tuple[float, float] = (2.8, 4.0)  # the blade's turn about the hands (rad) ...
     lead: tuple[float, float] = (0.32, 0.53)  # ... this share of it before pointing ahead ...
     lead_down: tuple[float, float] = (0.35, 0.65)  # ... and this much more for a cut straight down (it starts over the top)
     lift: tuple[float, float] = (0.125, 0.825)  # ... raised by this share of the blade (square to the class direction)
-    curvature: float = 0.55  # sideways bend of the turn, |share of the blade| below this ...
+    curvature: float = 0.65  # sideways bend of the turn, |share of the blade| below this ...
     bend_habit: tuple[float, float] = (0.8, 1.0)  # ... per player: the share of strikes bent counterclockwise as it sees them (mirrored for left-handers)
     skew: tuple[float, float] = (0.75, 1.45)  # time warp of the strike (u ** skew): < 1 peaks early
     one_hand: tuple[float, float] = (0.3, 1.0)  # per player: share of strikes struck one-handed ...
@@ -102,6 +107,11 @@ class StrikeRanges:
     # (at most half the strike); the wind-up's last way rides on the cut's start, as the
     # submovements of a person's reach overlap, so the blade turns into the cut without a stop
     flow: tuple[float, float] = (0.6, 1.0)
+    # per player: how far the body goes with a strike (it steps and lunges, head and hands
+    # together): along the class direction as the player sees it (m) ...
+    body_follow: tuple[float, float] = (0.1, 0.35)
+    # ... and ahead in a cut down, back in a cut up (m, times the class direction's up part)
+    body_lunge: tuple[float, float] = (0.1, 0.7)
 
 
 @dataclass
@@ -132,6 +142,7 @@ class Strike:
     raise_offset: np.ndarray | None = None  # a cut down: the blade's start pulled towards the player's raise (fades over the cut)
     after: tuple[Move, ...] = ()  # the moves that follow the follow-through (collector.player_moves)
     flow: float = 0.0  # the strike starts this long before the wind-up ends (s)
+    body: np.ndarray | None = None  # the body's shift at the strike's end (body frame, m): out over the strike, back over the recovery
 
     @property
     def t_wound(self) -> float:
@@ -252,6 +263,9 @@ class VirtualPlayer:
         self.raise_dir = np.array([self.side * math.sin(az) * math.cos(up), math.sin(up), -math.cos(az) * math.cos(up)])
         self.raise_pull = float(self._bend_rng.uniform(*r.raise_pull))
         self._flow_rng = np.random.default_rng([seed, 3])  # the overlap of wind-up and strike: the other draws as without it
+        self._body_rng = np.random.default_rng([seed, 4])  # the body's steps: likewise
+        self.body_follow = float(self._body_rng.uniform(*r.body_follow))
+        self.body_lunge = float(self._body_rng.uniform(*r.body_lunge))
         self.strikes: list[Strike] = []
         self._ends: list[float] = []  # last_event of each strike, for bisect
 
@@ -321,7 +335,7 @@ class VirtualPlayer:
         planned = Strike(
             prompted=prompted, label=label, t0=t0, durations=(wind, strike, follow, recover), **arc,
             roll=float(rng.normal(0, 0.25)), hesitation=hesitation, free=free, press=press, release=release,
-            tap=tap, flags=int(flags), flow=flow,
+            tap=tap, flags=int(flags), flow=flow, body=self._body_shift(label),
         )
         return self._with_moves(planned)
 
@@ -353,6 +367,14 @@ class VirtualPlayer:
             arc["raise_offset"] = self.raise_pull * (self.raise_dir - D0 / np.linalg.norm(D0))
         (arc["S"], arc["E"]), _ = _blade_arc(d, arc, np.array([0.0, 1.0]))
         return arc
+
+    def _body_shift(self, label: int) -> np.ndarray | None:
+        """Where a strike of ``label`` takes the body (body frame), with a per-strike jitter."""
+        if self.body_follow == 0.0 and self.body_lunge == 0.0:
+            return None
+        dx, dy = CLASS_DIRECTIONS[label]
+        k = float(self._body_rng.uniform(0.75, 1.25))
+        return k * np.array([self.body_follow * dx, self.body_follow * dy, self.body_lunge * dy])
 
     def _bend(self, curvature: float) -> float:
         """The drawn bend on the player's habitual side (positive: counterclockwise as a
@@ -398,11 +420,14 @@ class VirtualPlayer:
         lean = np.zeros(n)
         button = np.zeros(n, dtype=bool)
         free_w, free_p = np.zeros(n), np.zeros((n, 3))  # the lower hand off the hilt: weight, place
+        shift = np.zeros((n, 3))  # the body's steps with the strikes (body frame)
         lo = bisect.bisect_left(self._ends, float(t[0]))
         for strike in self.strikes[lo:]:
             if strike.first_event > t[-1]:
                 break
             self._apply(strike, t, T, P, roll, lean, button)
+            if strike.body is not None:
+                self._step(strike, t, shift)
             if strike.free is not None:
                 self._let_go(strike, t, free_w, free_p)
             for move in strike.after:
@@ -429,7 +454,7 @@ class VirtualPlayer:
         # body frame -> world: slow yaw drift and sway
         yaw = self.yaw0 + self._yaw(t)[:, 0]
         r_body = Rotation.from_rotvec(np.outer(yaw, [0.0, 1.0, 0.0]))
-        origin = self.stance + self._sway(t)
+        origin = self.stance + self._sway(t) + r_body.apply(shift)
         poses = np.empty((n, 3, 7))
         hand_r = (upper, r_upper), (lower, r_lower)
         right, left = hand_r if self.side > 0 else hand_r[::-1]
@@ -483,6 +508,17 @@ class VirtualPlayer:
             button |= (t >= k.tap[0]) & (t < k.tap[1])
 
     @staticmethod
+    def _step(k: Strike, t: np.ndarray, shift: np.ndarray) -> None:
+        """The body goes ``k.body`` with the strike's fast part (``STEP_SPAN`` of it) and comes
+        back over its recovery."""
+        m = (t >= k.t_strike) & (t < k.t_end)
+        if m.any():
+            x = t[m]
+            go, span = STEP_SPAN[0] * k.durations[1], (STEP_SPAN[1] - STEP_SPAN[0]) * k.durations[1]
+            a = np.minimum(_min_jerk((x - k.t_strike - go) / span), 1.0 - _min_jerk((x - k.t_recover) / k.durations[3]))
+            shift[m] += a[:, None] * k.body
+
+    @staticmethod
     def _let_go(k: Strike, t: np.ndarray, w: np.ndarray, p: np.ndarray) -> None:
         """A one-handed strike: the lower hand leaves the hilt over the wind-up, swings out to
         ``k.free`` and comes back over the first ``FREE_HAND_BACK`` of the recovery."""
@@ -517,6 +553,7 @@ class VirtualPlayer:
         return _blade_arc(np.array([dx, dy, 0.0]), arc, sp)
 
 
+STEP_SPAN = (0.1, 0.75)  # the body's step with a strike: over this share of the strike's time
 FREE_HAND_BACK = 0.5  # share of the recovery in which the free hand of a one-handed strike comes back
 TIP_TARGET_M = 0.9  # the tip target's distance from the hands during a strike
 MIN_END_RAD = 0.3  # a cut ends with its blade at least this far past ahead, along its direction ...

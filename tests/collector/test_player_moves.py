@@ -55,7 +55,8 @@ def test_moves_are_fast_but_smooth():
         y0[seg["start"]:seg["stop"]] = True
     calm_speed = np.linalg.norm(velocity(tip_in_view(calm), calm.fps, 0.03), axis=1)
     assert fast_none > 1.5 * np.mean(calm_speed[~y0] > 3.0)  # much more fast motion outside the strikes
-    assert s.head[:, 1].min() > 1.4 and s.right[:, 1].min() > 0.2  # standing, hands above the knees
+    # standing (a lunge takes the eyes at most ~0.45 m down, as far as the real ones go), hands above the knees
+    assert s.head[:, 1].min() > 0.936 * 1.75 - 0.45 and s.right[:, 1].min() > 0.2
 
 
 def test_moves_leave_the_strikes_as_they_were():

@@ -62,6 +62,7 @@ def test_measures_of_a_half_circle():
     assert m["turn_slowest"] < 0.05  # (the 30 ms smoothing keeps a little)
     assert 0.01 < m["turn_still_s"] < 0.06  # the wind-up's last ~26 ms under a tenth of the peak; the strike's slow start is in its segment
     assert m["windup_peak"] == pytest.approx((np.pi / 2 / 0.3) / (np.pi / 0.5), rel=0.1)
+    assert m["head_travel_m"] == 0.0 and m["head_peak_speed"] < 1e-9  # the head stays
     assert table.streams["hands_together"] == [pytest.approx(1.5 / 3.0, abs=0.01)]
     profile = table.profiles[0]
     assert profile.max() == pytest.approx(1.0) and profile[0] < 0.3 and profile[-1] < 0.3

@@ -49,10 +49,12 @@ def test_grip_two_hands_on_the_hilt_and_plausible_heights(stream):
     gap = np.linalg.norm(stream.right[:, :3] - stream.left[:, :3], axis=1)
     grip = stream.attrs["grip_m"]
     assert 0.08 <= grip <= 0.20
-    on_hilt = np.abs(gap - grip) < 1e-3  # the same grip whenever both hands hold the hilt
-    assert on_hilt.mean() > 0.2
     upper, lower = (stream.right, stream.left) if stream.handedness == "right" else (stream.left, stream.right)
     blade = blade_from_controller(upper, 1.0)
+    # the same grip, on the blade's line, whenever both hands hold the hilt (a free hand may pass at that distance)
+    off_line = np.linalg.norm(np.cross(lower[:, :3] - upper[:, :3], blade[:, 0] - blade[:, 1]), axis=1)
+    on_hilt = (np.abs(gap - grip) < 1e-3) & (off_line < 1e-3)
+    assert on_hilt.mean() > 0.2
     # the lower hand sits on the hilt, behind the upper one (away from the tip)
     towards_tip = np.einsum("ij,ij->i", lower[:, :3] - upper[:, :3], blade[:, 0] - blade[:, 1])
     assert np.all(towards_tip[on_hilt] < 0)
@@ -190,3 +192,26 @@ def test_the_wind_up_flows_into_the_strike():
         assert k.flow == pytest.approx(min(0.8 * wind, 0.5 * strike))
         assert k.t_strike == pytest.approx(k.t0 + wind - k.flow) and k.t_follow == pytest.approx(k.t_strike + strike)
         assert k.t_strike - 0.1 <= k.press <= k.t_wound + 0.06
+
+
+def test_the_body_steps_with_the_strike_and_back():
+    """``body_follow`` / ``body_lunge``: the body (head and hands together) goes along the cut,
+    ahead in a cut down, and comes back over the recovery; everything else is as without it."""
+    still = StrikeRanges(body_follow=(0.0, 0.0), body_lunge=(0.0, 0.0))
+    steps = StrikeRanges(body_follow=(0.3, 0.3), body_lunge=(0.5, 0.5))
+    players = [VirtualPlayer(seed=9, ranges=r, moves=NO_MOVES) for r in (still, steps)]
+    down = [p.prompt(5, 1.0) for p in players]  # a cut straight down
+    assert down[0].body is None and down[1].body is not None
+    t = np.arange(0.0, down[1].last_event + 1.0, 1.0 / 90.0)
+    (a, _), (b, _) = (p.evaluate(t) for p in players)
+    moved = b[..., :3] - a[..., :3]
+    np.testing.assert_allclose(moved[:, 1], moved[:, 0], atol=1e-9)  # the hands go as the head goes
+    np.testing.assert_allclose(moved[:, 2], moved[:, 0], atol=1e-9)
+    np.testing.assert_allclose(b[..., 3:], a[..., 3:], atol=1e-12)  # nothing turns
+    k = down[1]
+    at_end = moved[np.searchsorted(t, k.t_follow), 0]
+    yaw = players[1].yaw0 + players[1]._yaw(np.array([k.t_follow]))[0, 0]
+    ahead = np.array([-np.sin(yaw), 0.0, -np.cos(yaw)])
+    assert 0.75 * 0.3 - 1e-9 <= -at_end[1] <= 1.25 * 0.3 + 1e-9  # down by the follow (times the strike's jitter)
+    assert at_end @ ahead == pytest.approx(-at_end[1] * 0.5 / 0.3, rel=1e-6)  # ahead by the lunge
+    assert np.abs(moved[t < k.t_strike]).max() == 0.0 and np.abs(moved[t >= k.t_end]).max() < 1e-12
