@@ -36,7 +36,9 @@ def test_a_fight_over_udp_runs_in_real_time_and_ends_when_the_engine_stops():
         dev.close()
     end = play.events[-1]
     assert end["type"] == "end" and end["reason"].startswith("device lost")  # the engine stopped sending
-    assert 150 <= stats["frames"] <= 2.5 * 90 + 60  # its stream plus the silence before it counts as lost
+    # its stream, plus the silence before it (the sender's start-up: ~0.5 s, 1.2 s on a loaded
+    # 2-core machine) and the 0.5 s after it that count as lost; far short of the 10 s asked for
+    assert 150 <= stats["frames"] <= 2.5 * 90 + 180
     assert stats["realtime_factor"] < 1.5  # paced by the clock, not run flat out
     tips = np.array([r.to_dict()["player_blade"][0] for r in frames])
     # the poses came from the stream: they change and the strike moves the tip. How many distinct
