@@ -104,7 +104,7 @@ class StrikeRanges:
     raise_up: tuple[float, float] = (0.6, 1.0)
     raise_pull: tuple[float, float] = (0.4, 0.9)
     # per strike: the strike starts before the wind-up has ended, by this share of the wind-up
-    # (at most half the strike); the wind-up's last way rides on the cut's start, as the
+    # (at most all of it, and at most half the strike); the wind-up's last way rides on the cut's start, as the
     # submovements of a person's reach overlap, so the blade turns into the cut without a stop
     flow: tuple[float, float] = (0.6, 1.0)
     # per player: how far the body goes with a strike (it steps and lunges, head and hands
@@ -317,7 +317,7 @@ class VirtualPlayer:
         wind, strike, follow, recover = self._durations(arc)
         if hesitation:
             strike += hesitation[1]
-        flow = min(float(self._flow_rng.uniform(*self.ranges.flow)) * wind, 0.5 * strike)
+        flow = min(min(float(self._flow_rng.uniform(*self.ranges.flow)), 1.0) * wind, 0.5 * strike)
         t_strike = t0 + wind - flow
         t_hit_end = t_strike + strike
         press = t_strike + 0.5 * flow + float(np.clip(rng.normal(-0.03, 0.035), -0.1, 0.06))  # as the blade turns into the cut

@@ -192,6 +192,8 @@ def test_the_wind_up_flows_into_the_strike():
         assert k.flow == pytest.approx(min(0.8 * wind, 0.5 * strike))
         assert k.t_strike == pytest.approx(k.t0 + wind - k.flow) and k.t_follow == pytest.approx(k.t_strike + strike)
         assert k.t_strike - 0.1 <= k.press <= k.t_wound + 0.06
+    late = VirtualPlayer(seed=3, ranges=StrikeRanges(flow=(3.0, 3.0))).prompt(5, 0.0)  # more than the whole wind-up
+    assert late.t0 <= late.t_strike < late.t_wound
 
 
 def test_the_body_steps_with_the_strike_and_back():
