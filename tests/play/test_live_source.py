@@ -41,8 +41,11 @@ def test_a_fight_over_udp_runs_in_real_time_and_ends_when_the_engine_stops():
     assert 150 <= stats["frames"] <= 2.5 * 90 + 180
     assert stats["realtime_factor"] < 1.5  # paced by the clock, not run flat out
     tips = np.array([r.to_dict()["player_blade"][0] for r in frames])
-    # the poses came from the stream: they change and the strike moves the tip. How many distinct
-    # poses arrive depends on the machine's load (a starved sender catches up in bursts, and the
-    # receiver keeps the latest of each burst; CI saw 41), so only a floor far above a still pose.
-    assert len({tuple(t) for t in tips}) > 10
+    # the stream arrived (loopback UDP keeps what a busy receiver has not read yet) ...
+    assert dev.stats.received > 0.5 * 2.5 * 90, dev.stats
+    # ... and the fight's poses came from it: they change. How many distinct poses the fight
+    # sees depends on the machine's load (a starved sender catches up in bursts, and the
+    # receiver keeps the latest of each burst; CI saw 41, and 6 on a slow day), so only a
+    # floor above a still pose.
+    assert len({tuple(t) for t in tips}) > 3
     assert np.ptp(tips, axis=0).max() > 0.3
