@@ -100,9 +100,7 @@ class Move:
 
     def weight(self, t: np.ndarray) -> np.ndarray:
         """0 -> 1 (out), 1 (hold), 1 -> 0 (back) at times ``t``."""
-        out = _min_jerk((t - self.t0) / self.out_s)
-        back = _min_jerk((t - self.t0 - self.out_s - self.hold_s) / self.back_s)
-        return np.minimum(out, 1.0 - back)
+        return envelope(t, self.t0, self.out_s, self.t0 + self.out_s + self.hold_s, self.back_s)
 
     def apply(self, t: np.ndarray, T: np.ndarray, P: np.ndarray, roll: np.ndarray,
               free_w: np.ndarray, free_p: np.ndarray) -> None:
@@ -116,6 +114,12 @@ class Move:
             return
         T[m], P[m] = swing(T[m], P[m], self.T, self.P, a)  # no straight line of the tip through the hands
         roll[m] += a * self.roll
+
+
+def envelope(t: np.ndarray, out_at: float, out_s: float, back_at: float, back_s: float) -> np.ndarray:
+    """0 -> 1 on a min-jerk from ``out_at`` over ``out_s``, and back to 0 from ``back_at`` over
+    ``back_s`` (s): the weight of a move, a free hand or a step."""
+    return np.minimum(_min_jerk((t - out_at) / out_s), 1.0 - _min_jerk((t - back_at) / back_s))
 
 
 def _min_jerk(x: np.ndarray) -> np.ndarray:

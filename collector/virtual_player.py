@@ -42,7 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from collector.player_moves import Move, MoveRanges, plan_moves, swing
+from collector.player_moves import Move, MoveRanges, envelope, plan_moves, swing
 from touche.data.schema import CLASS_DIRECTIONS, HANDEDNESS, SegmentFlag
 from touche.geometry import DEFAULT_BLADE_M, continuous_quaternions, turn_ahead_to
 
@@ -515,7 +515,7 @@ class VirtualPlayer:
         if m.any():
             x = t[m]
             go, span = STEP_SPAN[0] * k.durations[1], (STEP_SPAN[1] - STEP_SPAN[0]) * k.durations[1]
-            a = np.minimum(_min_jerk((x - k.t_strike - go) / span), 1.0 - _min_jerk((x - k.t_recover) / k.durations[3]))
+            a = envelope(x, k.t_strike + go, span, k.t_recover, k.durations[3])
             shift[m] += a[:, None] * k.body
 
     @staticmethod
@@ -526,7 +526,7 @@ class VirtualPlayer:
         if m.any():
             x = t[m]
             back = FREE_HAND_BACK * k.durations[3]  # it is on the hilt again before the blade is back in guard
-            a = np.minimum(_min_jerk((x - k.t0) / k.durations[0]), 1.0 - _min_jerk((x - k.t_recover) / back))
+            a = envelope(x, k.t0, k.durations[0], k.t_recover, back)
             w[m] = np.maximum(w[m], a)
             p[m] = k.free
 
