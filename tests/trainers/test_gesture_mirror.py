@@ -9,6 +9,7 @@ and the classes must mirror with them. The trained recogniser on mirrored player
 import numpy as np
 import pytest
 
+from touche import ToucheError
 from touche.data import CLASSES
 from touche.data.schema import CLASS_DIRECTIONS
 from touche.features.gesture import MIRRORED_CLASS, FeatureSpec, mirror_features, mirror_stream, stream_features
@@ -96,6 +97,35 @@ def test_training_batches_mirror_a_share_of_windows_with_their_classes():
     np.testing.assert_array_equal(shard[1], ym[4:])
     none = training_batch((x.copy(), y.copy(), p, g), 7, GestureConfig(mirror=0.0, early_weight=0.0, guard_weight=0.0))
     assert np.array_equal(none[0], x) and np.array_equal(none[1], y) and np.all(none[4] == 1.0)
+
+
+def test_training_batches_drop_the_orientation_of_a_share_of_windows():
+    """``orientation_dropout``: those windows' quaternions (and rates) read 0, their positions,
+    classes and progress stay; the same step drops the same windows, in a shard as in the batch."""
+    from trainers.gesture.data import orientation_columns
+
+    assert orientation_columns(14).tolist() == [3, 4, 5, 6, 10, 11, 12, 13]
+    assert orientation_columns(28).tolist() == [3, 4, 5, 6, 10, 11, 12, 13, 17, 18, 19, 20, 24, 25, 26, 27]
+    x, y, p, g = _batch()
+    x = np.concatenate([x, x], axis=2)  # features with their rates
+    q = orientation_columns(28)
+    keep = np.setdiff1d(np.arange(28), q)
+    cfg = GestureConfig(mirror=0.0, orientation_dropout=0.5, seed=3)
+    xd, yd, pd, *_ = training_batch((x.copy(), y.copy(), p, g), 7, cfg)
+    dropped = np.array([np.all(w[:, q] == 0.0) for w in xd])
+    assert 0 < dropped.sum() < len(x)
+    np.testing.assert_array_equal(xd[~dropped], x[~dropped])
+    np.testing.assert_array_equal(xd[:, :, keep], x[:, :, keep])
+    np.testing.assert_array_equal(yd, y)
+    np.testing.assert_array_equal(pd, p)
+    assert np.array_equal(training_batch((x.copy(), y.copy(), p, g), 7, cfg)[0], xd)
+    shard = training_batch((x[4:].copy(), y[4:].copy(), p[4:], g[4:]), 7,
+                           GestureConfig(mirror=0.0, orientation_dropout=0.5, seed=3, batch_size=8), rows=np.arange(4, 8))
+    np.testing.assert_array_equal(shard[0], xd[4:])
+    every = training_batch((x.copy(), y.copy(), p, g), 7, GestureConfig(mirror=0.0, orientation_dropout=1.0))[0]
+    assert np.all(every[:, :, q] == 0.0) and np.array_equal(every[:, :, keep], x[:, :, keep])
+    with pytest.raises(ToucheError, match="orientation_dropout"):
+        GestureConfig(orientation_dropout=1.5)
 
 
 def test_frame_weights_reward_early_frames_and_guard_the_strike():

@@ -57,6 +57,10 @@ class GestureConfig(Config):
     event_latency_cost: float = 0.0  # ... by begin-event F1 less this per second of median latency
     # early detection: what the loss rewards and the windows it sees (data.training_batch)
     mirror: float = 0.5  # share of training windows mirrored left <-> right, their classes with them
+    # share of training windows whose controller orientations (and their rates) read 0: the
+    # network learns the classes from the hands' paths too (real strikes from mocap, whose blade is
+    # estimated from a hand, are read better; "none" less well: docs/gesture-recogniser.md, "Real motion")
+    orientation_dropout: float = 0.0
     early_weight: float = 0.0  # extra cross-entropy weight of a strike's first frames: 1 + this at its onset ...
     early_span: float = 0.5  # ... falling linearly to 1 at this true progress
     guard_s: float = 0.1  # "none" frames up to this long before a strike's onset or after its end ...
@@ -71,6 +75,7 @@ class GestureConfig(Config):
         self.at_least(0, "weight_decay", "progress_weight", "grad_clip", "head_time_constant_s", "early_weight",
                       "guard_s", "guard_weight", "event_latency_cost")
         self.require(0.0 <= self.mirror <= 1.0, "mirror", "in [0, 1]")
+        self.require(0.0 <= self.orientation_dropout <= 1.0, "orientation_dropout", "in [0, 1]")
         self.require(0.0 < self.early_span <= 1.0, "early_span", "in (0, 1]")
         self.require(0.0 <= self.dropout < 1.0, "dropout", "in [0, 1)")
         self.require(0.0 <= self.progress_dropout < 1.0, "progress_dropout", "in [0, 1)")

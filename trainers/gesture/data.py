@@ -5,7 +5,8 @@ neither loss nor any metric; the first frames of a window that lack their recept
 context are not scored either. No torch here: the window sampler returns numpy arrays.
 
 :func:`training_batch` turns the sampler's windows into what the loss sees: a share of them
-mirrored left <-> right with their classes (``mirror``), and per-frame weights
+mirrored left <-> right with their classes (``mirror``), a share without the controllers'
+orientation (``orientation_dropout``: those features set to 0), and per-frame weights
 (:func:`frame_weights`) that reward early correct frames (``early_weight``) and punish a class
 called just before a strike's onset (``onset_guard_*``), where a begin event is a false one.
 """
@@ -20,9 +21,11 @@ import numpy as np
 from touche import ToucheError
 from touche.data import N_CLASSES, Dataset, GestureStream
 from touche.features.gesture import (
+    FEATURE_NAMES,
     IGNORE,
     MIRRORED_CLASS,
     N_FEATURES,
+    RATE_NAMES,
     frame_targets,
     kept_segments,
     mirror_features,
@@ -129,6 +132,13 @@ class WindowSampler:
 
 
 MIRROR_DRAW = 1  # the mirror's generator: (seed, step, MIRROR_DRAW), apart from the sampler's
+ORIENTATION_DRAW = 2  # likewise, the windows whose orientation features are dropped
+
+
+def orientation_columns(n_features: int) -> np.ndarray:
+    """The columns of the controllers' orientation (quaternions, and their rates when the
+    features have them) in features of ``n_features`` columns."""
+    return np.array([i for i in range(n_features) if ".q" in (FEATURE_NAMES + RATE_NAMES)[i]], dtype=np.int64)
 
 
 def normalizer_frames(streams: list[StreamData], cfg: GestureConfig) -> list[np.ndarray]:
@@ -181,4 +191,9 @@ def training_batch(batch: tuple[np.ndarray, ...], step: int, cfg: GestureConfig,
         x = x.copy()
         x[flip] = mirror_features(x[flip])
         y = np.where(flip[:, None] & (y > 0), MIRRORED_CLASS[np.maximum(y, 0)], y)
+    if cfg.orientation_dropout > 0:
+        draw = np.random.default_rng([cfg.seed, step, ORIENTATION_DRAW]).random(len(x) if rows is None else cfg.batch_size)
+        drop = np.flatnonzero((draw if rows is None else draw[np.asarray(rows)]) < cfg.orientation_dropout)
+        x = x.copy()
+        x[np.ix_(drop, np.arange(x.shape[1]), orientation_columns(x.shape[2]))] = 0.0
     return x, y, p, gesture, frame_weights(y, p, cfg)
