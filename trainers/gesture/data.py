@@ -177,6 +177,14 @@ def _within(marks: np.ndarray, frames: int, *, ahead: bool) -> np.ndarray:
     return out[:, ::-1] if not ahead else out
 
 
+def _windows_drawn(cfg: GestureConfig, step: int, rows: np.ndarray | None, n: int, which: int, share: float) -> np.ndarray:
+    """(n,) bool: which of these windows a share-``share`` draw of ``step`` picks. The draw is
+    over the step's whole batch (generator (seed, step, ``which``)), so that a window of a
+    shard (``rows``) is picked as it is in the whole batch."""
+    draw = np.random.default_rng([cfg.seed, step, which]).random(n if rows is None else cfg.batch_size)
+    return (draw if rows is None else draw[np.asarray(rows)]) < share
+
+
 def training_batch(batch: tuple[np.ndarray, ...], step: int, cfg: GestureConfig,
                    rows: np.ndarray | None = None) -> tuple[np.ndarray, ...]:
     """The sampler's (x, y, p, gesture) for ``step`` with a share of windows mirrored, and
@@ -186,14 +194,12 @@ def training_batch(batch: tuple[np.ndarray, ...], step: int, cfg: GestureConfig,
     shard, as the sampler's); a row is mirrored or not alike in any shard."""
     x, y, p, gesture = batch
     if cfg.mirror > 0:
-        draw = np.random.default_rng([cfg.seed, step, MIRROR_DRAW]).random(len(x) if rows is None else cfg.batch_size)
-        flip = (draw if rows is None else draw[np.asarray(rows)]) < cfg.mirror
+        flip = _windows_drawn(cfg, step, rows, len(x), MIRROR_DRAW, cfg.mirror)
         x = x.copy()
         x[flip] = mirror_features(x[flip])
         y = np.where(flip[:, None] & (y > 0), MIRRORED_CLASS[np.maximum(y, 0)], y)
     if cfg.orientation_dropout > 0:
-        draw = np.random.default_rng([cfg.seed, step, ORIENTATION_DRAW]).random(len(x) if rows is None else cfg.batch_size)
-        drop = np.flatnonzero((draw if rows is None else draw[np.asarray(rows)]) < cfg.orientation_dropout)
+        drop = np.flatnonzero(_windows_drawn(cfg, step, rows, len(x), ORIENTATION_DRAW, cfg.orientation_dropout))
         x = x.copy()
         x[np.ix_(drop, np.arange(x.shape[1]), orientation_columns(x.shape[2]))] = 0.0
     return x, y, p, gesture, frame_weights(y, p, cfg)
