@@ -33,7 +33,7 @@ from touche.skeleton import JOINTS, PARENTS
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "data"
 UNITS = {"duration_s": "s", "peak_speed": "m/s", "mean_speed": "m/s", "peak_hand_speed": "m/s", "peak_at": "",
          "path_m": "m", "curvature": "", "early_turn": "rad", "windup_s": "s", "windup_height_m": "m", "turn_slowest": "", "turn_still_s": "s", "windup_peak": "", "head_travel_m": "m", "head_peak_speed": "m/s", "hands_together": "", "fast_between": "",
-         "fast_s": "s", "hand_below_m": "m", "hand_ahead_m": "m", "blade_elevation": "rad", "rest_below_m": "m",
+         "fast_s": "s", "hand_below_m": "m", "hand_ahead_m": "m", "blade_elevation": "rad", "blade_start": "rad", "blade_mid": "rad", "blade_end": "rad", "blade_turn": "rad", "rest_below_m": "m",
          "rest_ahead_m": "m", "rest_across_m": "m", "rest_elevation": "rad", "rest_azimuth": "rad"}
 
 

@@ -19,8 +19,8 @@ speed). A collector's button is held for more of it: the virtual player presses 
 strike starts and lets go as it ends. ``bounds="button"`` widens each strike by
 ``BUTTON_LEAD`` of its length before and ``BUTTON_LAG`` after (never over a neighbour), so
 that real strikes are labelled as the recogniser's training data are. On the virtual players
-the segmenter's cut runs from 0.14-0.15 to 0.77-0.79 of the button press (medians over 256
-and 344 takes of the held-out and sample recipes; the player presses as its blade turns into
+the segmenter's cut runs from 0.12 to 0.78 of the button press (medians over 227
+and 308 takes of the held-out and sample recipes; the player presses as its blade turns into
 the cut); ``tests/collector/test_checked_segments.py`` measures it again.
 """
 
@@ -36,8 +36,8 @@ from touche.data import CLASSES, GestureStream
 from touche.data.gestures import make_segments
 
 MAX_BYTES = 1 << 20  # a checked-segments file is small; refuse anything larger before reading it
-BUTTON_LEAD = 0.22  # a press starts this share of the segmenter's cut before it (0.142 / 0.644) ...
-BUTTON_LAG = 0.33  # ... and ends this share after it (0.215 / 0.644)
+BUTTON_LEAD = 0.18  # a press starts this share of the segmenter's cut before it (0.121 / 0.659) ...
+BUTTON_LAG = 0.33  # ... and ends this share after it (0.220 / 0.659)
 BOUNDS = ("checked", "button")
 
 

@@ -26,6 +26,8 @@ Per strike (``MEASURES``):
 | ``fast_s`` | how long the carrying hand is faster than ``FAST_SPEED`` around its peak within the strike (the fast phase) |
 | ``hand_below_m``, ``hand_ahead_m`` | where the carrying hand is during the strike, from the eyes (mean over the strike) |
 | ``blade_elevation`` | the blade's mean elevation over the strike (rad, up positive) |
+| ``blade_start``, ``blade_mid``, ``blade_end`` | how far the blade has turned into the cut at the strike's first, middle and last frame: its angle from ahead towards the class direction, in the plane of the two (rad; negative: still pointing against the cut, as at the end of a wind-up) |
+| ``blade_turn`` | the angle between the blade's direction at the strike's first frame and at its last (rad) |
 
 Where the hands are and how the blade points is measured in the player's view (the yaw-only
 frame that follows the head, the recogniser's frame, ``touche.features.gesture``); across and
@@ -65,7 +67,8 @@ from touche.data.schema import CLASS_DIRECTIONS
 from touche.geometry import head_reference_frames, relative_pose, smoothing_alpha
 
 MEASURES = ("duration_s", "peak_speed", "mean_speed", "peak_hand_speed", "peak_at", "path_m", "curvature", "early_turn",
-            "windup_s", "windup_height_m", "turn_slowest", "turn_still_s", "windup_peak", "head_travel_m", "head_peak_speed", "fast_s", "hand_below_m", "hand_ahead_m", "blade_elevation")
+            "windup_s", "windup_height_m", "turn_slowest", "turn_still_s", "windup_peak", "head_travel_m", "head_peak_speed", "fast_s", "hand_below_m", "hand_ahead_m", "blade_elevation",
+            "blade_start", "blade_mid", "blade_end", "blade_turn")
 REST_MEASURES = ("rest_below_m", "rest_ahead_m", "rest_across_m", "rest_elevation", "rest_azimuth")
 STREAM_MEASURES = ("hands_together", "fast_between")
 BETWEEN_FAST = 3.0  # m/s: the tip this fast between strikes is moving as fast as a wind-up
@@ -111,7 +114,8 @@ class StrikeTable:
             if b - a < 3:
                 continue
             m = _strike(tip, v, hand, hand_sp, a, b, int(row["label"]), stream.fps, -1.0 if stream.handedness == "left" else 1.0)
-            m.update(_place(place[a:b], blade[a:b]), fast_s=_fast_phase(hand_sp[a:b]) / stream.fps,
+            m.update(_place(place[a:b], blade[a:b]), **_blade_turn(blade[a:b], int(row["label"]), -1.0 if stream.handedness == "left" else 1.0),
+                     fast_s=_fast_phase(hand_sp[a:b]) / stream.fps,
                      head_travel_m=float(np.linalg.norm(head[b - 1] - head[a])), head_peak_speed=float(head_sp[a:b].max()))
             for k in MEASURES:
                 self.strikes[k].append(m[k])
@@ -205,6 +209,19 @@ def _elevation(blade: np.ndarray) -> np.ndarray:
 def _place(place: np.ndarray, blade: np.ndarray) -> dict[str, float]:
     return {"hand_below_m": float(-place[:, 1].mean()), "hand_ahead_m": float(-place[:, 2].mean()),
             "blade_elevation": float(_elevation(blade).mean())}
+
+
+def _blade_turn(blade: np.ndarray, label: int, mirror: float) -> dict[str, float]:
+    """``blade_start``, ``blade_mid``, ``blade_end`` and ``blade_turn`` of a strike of class
+    ``label`` whose blade directions (in the player's view, mirrored by ``mirror``) are ``blade``."""
+    if label not in CLASS_DIRECTIONS:
+        return dict.fromkeys(("blade_start", "blade_mid", "blade_end", "blade_turn"), float("nan"))
+    dx, dy = CLASS_DIRECTIONS[label]
+    d = np.array([mirror * dx, dy]) / math.hypot(dx, dy)
+    at = {k: blade[i] for k, i in (("blade_start", 0), ("blade_mid", (len(blade) - 1) // 2), ("blade_end", len(blade) - 1))}
+    out = {k: math.atan2(float(b[:2] @ d), float(-b[2])) for k, b in at.items()}
+    out["blade_turn"] = math.acos(float(np.clip(blade[0] @ blade[-1], -1.0, 1.0)))
+    return out
 
 
 def _rest(place: np.ndarray, blade: np.ndarray) -> dict[str, float]:

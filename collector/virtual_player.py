@@ -80,21 +80,22 @@ class StrikeRanges:
     guard_pitch: tuple[float, float] = (0.58, 1.42)
     guard_azimuth: tuple[float, float] = (-0.8, 0.9)
     jitter: tuple[float, float] = (0.85, 1.15)  # per strike, times the tempo
-    wind_s: tuple[float, float] = (0.18, 0.38)  # per metre of the tip's way from the guard (0.25..2.5 m)
-    strike_s: tuple[float, float] = (0.85, 1.35)
+    wind_s: tuple[float, float] = (0.22, 0.45)  # per metre of the tip's way from the guard (0.25..2.5 m)
+    strike_s: tuple[float, float] = (0.78, 1.25)
     follow_s: tuple[float, float] = (0.12, 0.28)
     recover_s: tuple[float, float] = (0.55, 0.85)  # per metre of the tip's way back to the guard
     centre_below: tuple[float, float] = (0.19, 0.29)  # per player: the hands' centre in a strike below the eyes, x height ...
-    centre_ahead: tuple[float, float] = (-0.1, 0.1)  # ... and ahead of them, x reach
-    hand_travel: tuple[float, float] = (0.45, 0.85)  # the hands' travel along the class direction, x reach
-    hand_bulge_m: tuple[float, float] = (0.25, 0.45)  # ... bowing forward mid-strike
-    sweep: tuple[float, float] = (2.8, 4.0)  # the blade's turn about the hands (rad) ...
-    lead: tuple[float, float] = (0.32, 0.53)  # ... this share of it before pointing ahead ...
+    centre_ahead: tuple[float, float] = (-0.19, 0.01)  # ... and ahead of them, x reach
+    hand_travel: tuple[float, float] = (0.3, 0.7)  # the hands' travel along the class direction, x reach
+    hand_bulge_m: tuple[float, float] = (0.38, 0.62)  # ... bowing forward mid-strike
+    sweep: tuple[float, float] = (1.9, 3.7)  # the blade's turn about the hands (rad) ...
+    lead: tuple[float, float] = (0.4, 0.6)  # ... this share of it before pointing ahead ...
     lead_down: tuple[float, float] = (0.35, 0.65)  # ... and this much more for a cut straight down (it starts over the top)
     lift: tuple[float, float] = (0.125, 0.825)  # ... raised by this share of the blade (square to the class direction)
+    blade_lag: tuple[float, float] = (1.5, 2.0)  # ... and late: its turn follows the strike's progress ** this (> 1: the wrists snap late)
     curvature: float = 0.65  # sideways bend of the turn, |share of the blade| below this ...
     bend_habit: tuple[float, float] = (0.8, 1.0)  # ... per player: the share of strikes bent counterclockwise as it sees them (mirrored for left-handers)
-    skew: tuple[float, float] = (0.75, 1.45)  # time warp of the strike (u ** skew): < 1 peaks early
+    skew: tuple[float, float] = (0.6, 1.2)  # time warp of the strike (u ** skew): < 1 peaks early
     one_hand: tuple[float, float] = (0.3, 1.0)  # per player: share of strikes struck one-handed ...
     two_handed_players: float = 0.35  # ... except this share of players, who never let go
     free_hand_m: tuple[float, float] = (0.35, 0.6)  # the free hand's distance out to its side
@@ -143,6 +144,7 @@ class Strike:
     after: tuple[Move, ...] = ()  # the moves that follow the follow-through (collector.player_moves)
     flow: float = 0.0  # the strike starts this long before the wind-up ends (s)
     body: np.ndarray | None = None  # the body's shift at the strike's end (body frame, m): out over the strike, back over the recovery
+    blade_lag: float = 1.0  # the blade's turn follows the strike's progress ** this: > 1 it lags the hands and snaps late
 
     @property
     def t_wound(self) -> float:
@@ -264,6 +266,7 @@ class VirtualPlayer:
         self.raise_pull = float(self._bend_rng.uniform(*r.raise_pull))
         self._flow_rng = np.random.default_rng([seed, 3])  # the overlap of wind-up and strike: the other draws as without it
         self._body_rng = np.random.default_rng([seed, 4])  # the body's steps: likewise
+        self._lag_rng = np.random.default_rng([seed, 5])  # the blade's lag behind the hands: likewise
         self.body_follow = float(self._body_rng.uniform(*r.body_follow))
         self.body_lunge = float(self._body_rng.uniform(*r.body_lunge))
         self.strikes: list[Strike] = []
@@ -360,7 +363,8 @@ class VirtualPlayer:
         lead = float(rng.uniform(*r.lead)) + max(-dy, 0.0) * float(rng.uniform(*r.lead_down))
         arc = {"PS": Pc - travel, "PE": Pc + travel, "sweep": sweep, "lead": min(lead, 1.0 - MIN_END_RAD / sweep, MAX_BACK_RAD / sweep),
                "curvature": self._bend(float(rng.uniform(-r.curvature, r.curvature))), "hand_bulge": float(rng.uniform(*r.hand_bulge_m)),
-               "skew": float(rng.uniform(*r.skew)), "lift": float(rng.uniform(*r.lift))}
+               "skew": float(rng.uniform(*r.skew)), "lift": float(rng.uniform(*r.lift)),
+               "blade_lag": float(self._lag_rng.uniform(*r.blade_lag))}
         if dy < -0.1:  # a cut down starts from the player's raise
             start = _blade_arc(d, arc, np.array([0.0]))
             D0 = start[0][0] - start[1][0]
@@ -549,7 +553,7 @@ class VirtualPlayer:
     @staticmethod
     def _arc(k: Strike, sp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         dx, dy = CLASS_DIRECTIONS[k.label]
-        arc = {f: getattr(k, f) for f in ("sweep", "lead", "curvature", "hand_bulge", "lift", "PS", "PE", "raise_offset")}
+        arc = {f: getattr(k, f) for f in ("sweep", "lead", "curvature", "hand_bulge", "lift", "PS", "PE", "raise_offset", "blade_lag")}
         return _blade_arc(np.array([dx, dy, 0.0]), arc, sp)
 
 
@@ -573,7 +577,8 @@ def _blade_arc(d: np.ndarray, arc: dict, sp: np.ndarray) -> tuple[np.ndarray, np
     n = np.array([-d[1], d[0], 0.0])
     h = (1.0 - HAND_WHIP) * sp + HAND_WHIP * _min_jerk(sp)  # the hands lead in the middle, the blade whips at the ends
     bump = np.sin(math.pi * h)[:, None]
-    phi = (arc["sweep"] * (sp - arc["lead"]))[:, None]
+    lag = arc.get("blade_lag", 1.0)
+    phi = (arc["sweep"] * ((sp if lag == 1.0 else np.clip(sp, 0.0, None) ** lag) - arc["lead"]))[:, None]
     up = np.array([0.0, 1.0, 0.0]) - d[1] * d  # up, square to d: a cut across keeps its blade up, one down or up not
     D = np.cos(phi) * np.array([0.0, 0.0, -1.0]) + np.sin(phi) * d + arc["lift"] * up + arc["curvature"] * bump * n
     if arc.get("raise_offset") is not None:

@@ -91,20 +91,20 @@ def test_mocap_to_stream_applies_the_checked_cmu_strikes(shared_data, tmp_path, 
 
 
 def test_button_bounds_widen_the_cut_as_a_press_would(tmp_path):
-    """``bounds="button"``: 0.22 of a strike's length before it, 0.33 after; never past the
+    """``bounds="button"``: 0.18 of a strike's length before it, 0.33 after; never past the
     stream, never over halfway to a neighbour."""
     path = _write(tmp_path, {"s1": {"frames": 200, "strikes": [[5, 45, "left"], [60, 90, "down"], [150, 195, "up"]]}})
     out = apply_checked(_stream(), read_checked(path), path, bounds="button")
     bounds = [(int(a), int(b)) for a, b in zip(out.segments["start"], out.segments["stop"])]
-    assert bounds == [(0, 52), (53, 100), (140, 200)]  # 5-9 clipped at 0; 45+13 and 60-7 meet halfway; 195+15 clipped at 200
+    assert bounds == [(0, 52), (55, 100), (142, 200)]  # 5-7 clipped at 0; 45+13 stops halfway, 60-5 does not reach it; 195+15 clipped at 200
     assert out.segments["label"].tolist() == [CLASSES.index(c) for c in ("left", "down", "up")]
     with pytest.raises(ValueError, match="bounds must be one of checked, button"):
         apply_checked(_stream(), read_checked(path), path, bounds="wide")
 
 
 def test_the_button_shares_still_hold_for_the_virtual_player():
-    """The shares are measured: on the virtual player the segmenter's cut runs from ~0.14 to
-    ~0.79 of the button press. A player that changes how it strikes must have them measured again."""
+    """The shares are measured: on the virtual player the segmenter's cut runs from ~0.12 to
+    ~0.78 of the button press. A player that changes how it strikes must have them measured again."""
     from collector.checked_segments import BUTTON_LAG, BUTTON_LEAD
     from collector.sample import generate_stream
     from collector.strike_segments import find_strikes

@@ -68,6 +68,34 @@ def test_measures_of_a_half_circle():
     assert profile.max() == pytest.approx(1.0) and profile[0] < 0.3 and profile[-1] < 0.3
 
 
+def test_the_blades_turn_into_the_cut():
+    """A cut to the right whose blade turns in the plane of ahead and right, from pointing left
+    through ahead to pointing right: the angles from ahead towards the cut at its first, middle
+    and last frame, and the turn between the first and the last; mirrored alike."""
+    from touche.features.gesture import mirror_stream
+
+    t = np.arange(0.0, 1.5, 1.0 / FPS)
+    u = _ease((t - 0.5) / 0.5)
+    theta = np.pi - np.pi * u
+    blade = np.column_stack([np.cos(theta), np.zeros(len(t)), -np.sin(theta)])
+    q = np.stack([Rotation.align_vectors([b], [[0.0, 0.0, -1.0]])[0].as_quat() for b in blade])
+    right = np.column_stack([np.tile([0.2, 1.2, -0.4], (len(t), 1)), q])
+    left = right.copy()
+    left[:, 0] -= 0.1
+    head = np.tile([0.0, 1.6, 0.0, 0.0, 0.0, 0.0, 1.0], (len(t), 1))
+    a, b = int(round(0.5 * FPS)), int(round(1.0 * FPS)) + 1
+    s = GestureStream.from_segments("cut", t, head, left, right, [(a, b, 3)])
+    turned = np.pi / 2 - theta  # from ahead towards the right
+    for stream in (s, mirror_stream(s)):
+        table = StrikeTable()
+        table.add(stream, stream.segments)
+        m = {k: v[0] for k, v in table.strikes.items()}
+        assert m["blade_start"] == pytest.approx(turned[a], abs=1e-6) and turned[a] == pytest.approx(-np.pi / 2)
+        assert m["blade_mid"] == pytest.approx(turned[a + (b - a - 1) // 2], abs=1e-6)
+        assert m["blade_end"] == pytest.approx(turned[b - 1], abs=1e-6) and turned[b - 1] == pytest.approx(np.pi / 2)
+        assert m["blade_turn"] == pytest.approx(np.pi, abs=1e-6)
+
+
 def test_a_strike_from_rest_has_no_turn():
     s, _ = arc_stream()
     still = s.t < 1.3  # no wind-up: the blade rests at its start until the strike

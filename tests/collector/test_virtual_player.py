@@ -115,9 +115,9 @@ def test_quaternions_are_continuous(stream):
 
 
 def test_height_and_arm_length_scale_the_motion():
-    def reach(**kw):
+    def reach(**kw):  # the hand's extent from the head: the body's steps move both and do not scale with the arm
         s = generate_stream("vp", subject="vp", handedness="right", reps=1, seed=2, **kw)
-        return np.ptp(s.right[:, :3], axis=0).max(), np.median(s.head[:, 1])
+        return np.ptp(s.right[:, :3] - s.head[:, :3], axis=0).max(), np.median(s.head[:, 1])
 
     short_reach, short_eye = reach(height_m=1.55)
     tall_reach, tall_eye = reach(height_m=1.95)
@@ -217,3 +217,23 @@ def test_the_body_steps_with_the_strike_and_back():
     assert 0.75 * 0.3 - 1e-9 <= -at_end[1] <= 1.25 * 0.3 + 1e-9  # down by the follow (times the strike's jitter)
     assert at_end @ ahead == pytest.approx(-at_end[1] * 0.5 / 0.3, rel=1e-6)  # ahead by the lunge
     assert np.abs(moved[t < k.t_strike]).max() == 0.0 and np.abs(moved[t >= k.t_end]).max() < 1e-12
+
+
+def test_a_lagging_blade_turns_late_between_the_same_ends():
+    """``blade_lag`` > 1: the blade's turn follows the strike's progress to that power, so the
+    cut starts and ends where it would, the hands' path is the same, and in between the blade
+    still points further against the cut."""
+    from collector.virtual_player import _blade_arc
+
+    d = np.array([1.0, 0.0, 0.0])
+    arc = {"PS": np.array([-0.3, 1.2, -0.3]), "PE": np.array([0.3, 1.2, -0.3]), "sweep": 3.0, "lead": 0.5,
+           "curvature": 0.0, "hand_bulge": 0.3, "lift": 0.0}
+    sp = np.linspace(0.0, 1.0, 11)
+    T1, P1 = _blade_arc(d, arc | {"blade_lag": 1.0}, sp)
+    T2, P2 = _blade_arc(d, arc | {"blade_lag": 2.0}, sp)
+    np.testing.assert_allclose(T2[[0, -1]], T1[[0, -1]])
+    np.testing.assert_allclose(P2, P1)
+    along = lambda T, P: ((T - P) / np.linalg.norm(T - P, axis=1, keepdims=True)) @ d  # noqa: E731
+    assert np.all(along(T2, P2)[1:-1] < along(T1, P1)[1:-1])
+    T0, _ = _blade_arc(d, arc, sp)  # a strike planned before the field: no lag
+    np.testing.assert_allclose(T0, T1)
