@@ -114,6 +114,11 @@ class StrikeRanges:
     # ... and ahead in a cut down, back in a cut up (m, times the class direction's up part)
     body_lunge: tuple[float, float] = (0.1, 0.7)
 
+    def __post_init__(self) -> None:
+        lo, hi = self.blade_lag
+        if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 < lo <= hi <= 5.0):
+            raise ValueError(f"blade_lag must be two numbers with 0 < low <= high <= 5, not {self.blade_lag!r}")
+
 
 @dataclass
 class Strike:

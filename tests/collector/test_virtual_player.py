@@ -237,3 +237,6 @@ def test_a_lagging_blade_turns_late_between_the_same_ends():
     assert np.all(along(T2, P2)[1:-1] < along(T1, P1)[1:-1])
     T0, _ = _blade_arc(d, arc, sp)  # a strike planned before the field: no lag
     np.testing.assert_allclose(T0, T1)
+    for bad in ((0.0, 1.0), (1.0, float("nan")), (2.0, 1.0)):
+        with pytest.raises(ValueError, match="blade_lag"):
+            StrikeRanges(blade_lag=bad)
