@@ -574,7 +574,7 @@ def _blade_arc(d: np.ndarray, arc: dict, sp: np.ndarray) -> tuple[np.ndarray, np
     """Tip target T and hand centre P at strike progress ``sp`` (N,): the hands travel from
     ``PS`` to ``PE`` while the blade turns through ``sweep`` about them in the plane of the
     class direction ``d`` and ahead (-Z): from pointing against ``d`` (``lead`` of the turn),
-    through ahead, on along ``d``,
+    through ahead, on along ``d``, following the progress to the power ``blade_lag`` (> 1: late),
     raised by ``lift`` square to ``d`` and bent sideways by ``curvature``; the hands bow
     forward by ``hand_bulge``. A cut down starts pulled towards the player's raise
     (``raise_offset``, fading over the cut). Body frame; ``arc`` holds the Strike's fields of
