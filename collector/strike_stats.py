@@ -108,13 +108,14 @@ class StrikeTable:
         head_sp = speed(head, stream.fps, cfg.smooth_s)
         place, blade = hand_in_view(stream)
         in_strike = np.zeros(len(tip), dtype=bool)
+        mirror = -1.0 if stream.handedness == "left" else 1.0
         for row in seg:
             a, b = int(row["start"]), int(row["stop"])
             in_strike[a:b] = True
             if b - a < 3:
                 continue
-            m = _strike(tip, v, hand, hand_sp, a, b, int(row["label"]), stream.fps, -1.0 if stream.handedness == "left" else 1.0)
-            m.update(_place(place[a:b], blade[a:b]), **_blade_turn(blade[a:b], int(row["label"]), -1.0 if stream.handedness == "left" else 1.0),
+            m = _strike(tip, v, hand, hand_sp, a, b, int(row["label"]), stream.fps, mirror)
+            m.update(_place(place[a:b], blade[a:b]), **_blade_turn(blade[a:b], int(row["label"]), mirror),
                      fast_s=_fast_phase(hand_sp[a:b]) / stream.fps,
                      head_travel_m=float(np.linalg.norm(head[b - 1] - head[a])), head_peak_speed=float(head_sp[a:b].max()))
             for k in MEASURES:

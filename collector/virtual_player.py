@@ -582,8 +582,7 @@ def _blade_arc(d: np.ndarray, arc: dict, sp: np.ndarray) -> tuple[np.ndarray, np
     n = np.array([-d[1], d[0], 0.0])
     h = (1.0 - HAND_WHIP) * sp + HAND_WHIP * _min_jerk(sp)  # the hands lead in the middle, the blade whips at the ends
     bump = np.sin(math.pi * h)[:, None]
-    lag = arc.get("blade_lag", 1.0)
-    phi = (arc["sweep"] * ((sp if lag == 1.0 else np.clip(sp, 0.0, None) ** lag) - arc["lead"]))[:, None]
+    phi = (arc["sweep"] * (np.clip(sp, 0.0, None) ** arc.get("blade_lag", 1.0) - arc["lead"]))[:, None]
     up = np.array([0.0, 1.0, 0.0]) - d[1] * d  # up, square to d: a cut across keeps its blade up, one down or up not
     D = np.cos(phi) * np.array([0.0, 0.0, -1.0]) + np.sin(phi) * d + arc["lift"] * up + arc["curvature"] * bump * n
     if arc.get("raise_offset") is not None:
